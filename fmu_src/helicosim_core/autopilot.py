@@ -1,0 +1,293 @@
+"""Attitude autopilot of Section 3: three angles from two motors (SPEC §2 steps 1-9).
+
+Per sample T_e [s] (the communication step the controller is given):
+
+1. rates from the encoder angles (filtered differentiator) or from the rate inputs;
+2. errors e = x - x_d and the per-axis laws (ASTW (20)-(22) or PID (32)) -> demands a;
+3. virtual controls (24): v1* = (J_psi/L_a)(a_psi + psi_d''), v2* = (J_eps/L_a)(a_eps + eps_d'');
+4. gravity compensation (16): nu1 = v1*, nu2 = v2* + (G/L_a) cos(eps), same sign as plant (2);
+5. u1 = S sqrt(nu1^2/cos^2(eps) + nu2^2), S = sgn(nu2) (12)-(13); theta_d* from (14)-(15);
+6. theta_d, theta_d', theta_d'' from the second-order filter of Fig. 4 on sat(theta_d*);
+7. u2 = (J_theta/L_h)(a_theta + theta_d'') (24);
+8. voltages (31) V_f = (u1 + u2)/(2 K_F), V_b = (u1 - u2)/(2 K_F), saturated at +-V_max; the
+   integrators that push further into a saturated motor hold for this sample.
+
+(15) is evaluated as theta_d* = atan(nu1 / (cos(eps) nu2)), the principal value the paper
+writes: it equals atan2(nu1, cos(eps) nu2) for nu2 > 0 and keeps (6) consistent with
+S = sgn(nu2) when nu2 < 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace, fields
+
+from .filters import SecondOrderFilter
+from .laws import ASTW, PID, AxisLaw, sgn
+from .plant import saturate
+
+DEG = math.pi / 180.0
+ASTW_MODE, PID_MODE = 1, 2
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Controller parameters; field names are the FMU parameter names (SPEC §3)."""
+
+    mode: int = ASTW_MODE            # 1 = ASTW, 2 = PID
+    # sliding variables (22) [1/s]
+    lambda_psi: float = 2.0
+    lambda_eps: float = 3.0
+    lambda_theta: float = 1.0
+    # ASTW, Table II: c_alpha [1/s], c_beta [1], mu [rad/s], alpha_m [1]
+    c_alpha_psi: float = 0.1
+    c_beta_psi: float = 0.2
+    mu_psi: float = 0.1
+    alpha_m_psi: float = 0.2
+    c_alpha_eps: float = 1.0
+    c_beta_eps: float = 0.2
+    mu_eps: float = 0.1
+    alpha_m_eps: float = 0.2
+    c_alpha_theta: float = 0.1
+    c_beta_theta: float = 0.2
+    mu_theta: float = 0.1
+    alpha_m_theta: float = 0.2
+    # PID, Table III: omega [rad/s], zeta [1]; integral clamp [rad/s2]
+    omega_psi: float = 0.6
+    zeta_psi: float = 0.25
+    omega_eps: float = 1.6
+    zeta_eps: float = 0.15
+    omega_theta: float = 6.0
+    zeta_theta: float = 0.1
+    a_i_max: float = 5.0
+    # pitch reference filter (Fig. 4)
+    omega_f: float = 10.0            # [rad/s]
+    zeta_f: float = 1.0              # [1]
+    theta_d_max: float = 30.0 * DEG  # [rad] saturation of theta_d*
+    # rate estimation (step 9)
+    use_rate_inputs: bool = False    # True: use the rate inputs instead of the estimator
+    rate_cutoff: float = 10.0        # [Hz]
+    rate_zeta: float = 0.9           # [1]
+    # optional reference prefilter
+    prefilter: bool = False
+    omega_pf: float = 1.0            # [rad/s]
+    zeta_pf: float = 1.0             # [1]
+    # design model (Table I), used by (16), (24), (31)
+    K_F: float = 0.1188              # [N/V]
+    g: float = 9.81                  # [m/s2]
+    M_h: float = 1.426               # [kg]
+    M_w: float = 1.87                # [kg]
+    L_a: float = 0.660               # [m]
+    L_w: float = 0.470               # [m]
+    L_h: float = 0.178               # [m]
+    J_eps: float = 1.0348            # [kg.m2]
+    J_theta: float = 0.0451          # [kg.m2]
+    J_psi: float = 1.0348            # [kg.m2]
+    V_max: float = 24.0              # [V]
+
+    @property
+    def G(self) -> float:
+        """G = g (M_h L_a - M_w L_w) [N.m], the same convention as the plant (2)."""
+        return self.g * (self.M_h * self.L_a - self.M_w * self.L_w)
+
+    @classmethod
+    def from_mapping(cls, values: dict) -> "ControllerParams":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise KeyError(f"unknown controller parameter(s): {', '.join(unknown)}")
+        return replace(cls(), **values)
+
+
+@dataclass
+class Inputs:
+    """One sample of controller inputs [rad, rad/s, rad/s2]."""
+
+    eps_ref: float = 0.0
+    eps_ref_dot: float = 0.0
+    eps_ref_ddot: float = 0.0
+    psi_ref: float = 0.0
+    psi_ref_dot: float = 0.0
+    psi_ref_ddot: float = 0.0
+    eps_meas: float = -27.5 * DEG
+    theta_meas: float = 0.0
+    psi_meas: float = 0.0
+    eps_dot: float = 0.0
+    theta_dot: float = 0.0
+    psi_dot: float = 0.0
+
+
+@dataclass
+class Outputs:
+    """Controller outputs: voltages [V] and diagnostics."""
+
+    Vf: float = 0.0
+    Vb: float = 0.0
+    theta_d: float = 0.0       # [rad]
+    u1: float = 0.0            # [N] collective thrust demand (12)
+    u2: float = 0.0            # [N] differential thrust demand (24)
+    sigma_eps: float = 0.0     # [rad/s] (22)
+    sigma_theta: float = 0.0
+    sigma_psi: float = 0.0
+    alpha_eps: float = 0.0     # [1] ASTW gain (21); 0 for PID
+    alpha_theta: float = 0.0
+    alpha_psi: float = 0.0
+    saturated: bool = False    # a motor voltage is at its limit
+
+
+def make_laws(p: ControllerParams) -> tuple[AxisLaw, AxisLaw, AxisLaw]:
+    """(psi, eps, theta) laws for the selected mode."""
+    if p.mode == ASTW_MODE:
+        return (ASTW(p.lambda_psi, p.c_alpha_psi, p.c_beta_psi, p.mu_psi, p.alpha_m_psi),
+                ASTW(p.lambda_eps, p.c_alpha_eps, p.c_beta_eps, p.mu_eps, p.alpha_m_eps),
+                ASTW(p.lambda_theta, p.c_alpha_theta, p.c_beta_theta, p.mu_theta, p.alpha_m_theta))
+    if p.mode == PID_MODE:
+        return (PID(p.omega_psi, p.zeta_psi, p.a_i_max, p.lambda_psi),
+                PID(p.omega_eps, p.zeta_eps, p.a_i_max, p.lambda_eps),
+                PID(p.omega_theta, p.zeta_theta, p.a_i_max, p.lambda_theta))
+    raise ValueError(f"mode = {p.mode!r}: expected 1 (ASTW) or 2 (PID)")
+
+
+def decouple(nu1: float, nu2: float, eps: float) -> tuple[float, float]:
+    """(u1, theta_d*) from the virtual controls (12)-(15)."""
+    ce = math.cos(eps)
+    S = sgn(nu2)                                                  # (13)
+    u1 = S * math.sqrt(nu1 * nu1 / (ce * ce) + nu2 * nu2)         # (12)
+    if nu2 != 0.0:
+        theta_star = math.atan(nu1 / (ce * nu2))                  # (15)
+    else:
+        theta_star = sgn(nu1) * 0.5 * math.pi
+    return u1, theta_star
+
+
+def voltages(u1: float, u2: float, K_F: float) -> tuple[float, float]:
+    """Motor voltages (31) [V] before saturation."""
+    return (u1 + u2) / (2.0 * K_F), (u1 - u2) / (2.0 * K_F)
+
+
+class Autopilot:
+    """The shared autopilot structure; the per-axis laws are pluggable (:mod:`.laws`)."""
+
+    def __init__(self, params: ControllerParams | None = None,
+                 laws: tuple[AxisLaw, AxisLaw, AxisLaw] | None = None):
+        self.p = params or ControllerParams()
+        p = self.p
+        for name in ("K_F", "L_a", "L_h", "J_eps", "J_theta", "J_psi", "V_max",
+                     "theta_d_max", "rate_cutoff"):
+            v = getattr(p, name)
+            if not (v > 0.0 and math.isfinite(v)):
+                raise ValueError(f"controller parameter {name} = {v!r} must be finite and > 0")
+        self.law_psi, self.law_eps, self.law_theta = laws or make_laws(p)
+        self.theta_filter = SecondOrderFilter(p.omega_f, p.zeta_f)
+        wc = 2.0 * math.pi * p.rate_cutoff
+        self.rate_est = [SecondOrderFilter(wc, p.rate_zeta) for _ in range(3)]
+        self.ref_filters = [SecondOrderFilter(p.omega_pf, p.zeta_pf) for _ in range(2)]
+        self.reset()
+
+    def reset(self) -> None:
+        for law in (self.law_psi, self.law_eps, self.law_theta):
+            law.reset()
+        self.theta_filter.reset(0.0)
+        self.initialized = False
+        self._pending = None
+
+    def initialize(self, u: Inputs) -> None:
+        """Start the estimators at the first measurement and the prefilter at the reference."""
+        for f, y in zip(self.rate_est, (u.eps_meas, u.theta_meas, u.psi_meas)):
+            f.reset(y, 0.0)
+        self.ref_filters[0].reset(u.eps_ref, 0.0)
+        self.ref_filters[1].reset(u.psi_ref, 0.0)
+        self.initialized = True
+
+    # ------------------------------------------------------------------------------
+    def _references(self, u: Inputs):
+        if not self.p.prefilter:
+            return (u.eps_ref, u.eps_ref_dot, u.eps_ref_ddot,
+                    u.psi_ref, u.psi_ref_dot, u.psi_ref_ddot)
+        fe, fp = self.ref_filters
+        return (fe.y, fe.y_dot, fe.acceleration(u.eps_ref),
+                fp.y, fp.y_dot, fp.acceleration(u.psi_ref))
+
+    def _rates(self, u: Inputs):
+        if self.p.use_rate_inputs:
+            return u.eps_dot, u.theta_dot, u.psi_dot
+        return tuple(f.y_dot for f in self.rate_est)
+
+    def compute(self, u: Inputs) -> Outputs:
+        """Outputs for inputs u from the current state; the state is not changed."""
+        p = self.p
+        if not self.initialized:
+            self.initialize(u)
+        eps_d, deps_d, ddeps_d, psi_d, dpsi_d, ddpsi_d = self._references(u)
+        deps, dth, dpsi = self._rates(u)
+        eps, th, psi = u.eps_meas, u.theta_meas, u.psi_meas
+        a_psi = self.law_psi.output(psi - psi_d, dpsi - dpsi_d)
+        a_eps = self.law_eps.output(eps - eps_d, deps - deps_d)
+        v1s = (p.J_psi / p.L_a) * (a_psi + ddpsi_d)                        # (24)
+        v2s = (p.J_eps / p.L_a) * (a_eps + ddeps_d)                        # (24)
+        nu1 = v1s                                                          # (16)
+        nu2 = v2s + (p.G / p.L_a) * math.cos(eps)                          # (16)
+        u1, theta_star = decouple(nu1, nu2, eps)                           # (12)-(15)
+        tf = self.theta_filter
+        theta_cmd = saturate(theta_star, p.theta_d_max)
+        th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)   # Fig. 4
+        a_th = self.law_theta.output(th - th_d, dth - dth_d)
+        u2 = (p.J_theta / p.L_h) * (a_th + ddth_d)                         # (24)
+        Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)                           # (31)
+        Vf, Vb = saturate(Vf_raw, p.V_max), saturate(Vb_raw, p.V_max)
+        self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1)
+        return Outputs(Vf=Vf, Vb=Vb, theta_d=th_d, u1=u1, u2=u2,
+                       sigma_eps=self.law_eps.sigma, sigma_theta=self.law_theta.sigma,
+                       sigma_psi=self.law_psi.sigma,
+                       alpha_eps=self.law_eps.alpha, alpha_theta=self.law_theta.alpha,
+                       alpha_psi=self.law_psi.alpha,
+                       saturated=(Vf != Vf_raw) or (Vb != Vb_raw))
+
+    def _holds(self, Vf_raw: float, Vb_raw: float, nu1: float, nu2: float, u1: float):
+        """Per axis (psi, eps, theta): hold the integrator if it pushes into a saturated motor."""
+        V_max = self.p.V_max
+        sat = (1.0 if Vf_raw > V_max else (-1.0 if Vf_raw < -V_max else 0.0),
+               1.0 if Vb_raw > V_max else (-1.0 if Vb_raw < -V_max else 0.0))
+        if sat == (0.0, 0.0):
+            return False, False, False
+        S = sgn(nu2)
+        # sign of d(V_f), d(V_b) per unit increase of each axis demand
+        effect = {
+            "psi": (S * sgn(nu1), S * sgn(nu1)),      # via |nu1| in (12)
+            "eps": (1.0 if S != 0.0 else 0.0,) * 2,    # via nu2 in (12)
+            "theta": (1.0, -1.0),                      # via u2 in (31)
+        }
+        laws = {"psi": self.law_psi, "eps": self.law_eps, "theta": self.law_theta}
+        holds = []
+        for axis in ("psi", "eps", "theta"):
+            d = laws[axis].integrator_direction()
+            holds.append(any(d * effect[axis][m] * sat[m] > 0.0 for m in (0, 1)))
+        return tuple(holds)
+
+    def commit(self, T_e: float) -> None:
+        """Advance every state by one sample T_e [s] after :meth:`compute`."""
+        theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1 = self._pending
+        h_psi, h_eps, h_th = self._holds(Vf_raw, Vb_raw, nu1, nu2, u1)
+        self.law_psi.commit(T_e, h_psi)
+        self.law_eps.commit(T_e, h_eps)
+        self.law_theta.commit(T_e, h_th)
+        self.theta_filter.advance(theta_cmd, T_e)
+        self._pending = None
+
+    def step(self, u: Inputs, T_e: float) -> Outputs:
+        """One controller sample: estimators take the new measurement, then compute, commit.
+
+        The outputs act on the interval [t, t + T_e) that starts at the sample.
+        """
+        if not (T_e > 0.0 and math.isfinite(T_e)):
+            raise ValueError(f"sample time T_e = {T_e!r} must be finite and > 0")
+        if not self.initialized:
+            self.initialize(u)
+        for f, y in zip(self.rate_est, (u.eps_meas, u.theta_meas, u.psi_meas)):
+            f.advance(y, T_e)
+        if self.p.prefilter:
+            self.ref_filters[0].advance(u.eps_ref, T_e)
+            self.ref_filters[1].advance(u.psi_ref, T_e)
+        out = self.compute(u)
+        self.commit(T_e)
+        return out

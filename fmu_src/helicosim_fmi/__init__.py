@@ -1,0 +1,1 @@
+"""helicosim_fmi: the FMI layer shared by the helicosim FMUs (pythonfmu facade helpers)."""

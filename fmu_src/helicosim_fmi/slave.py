@@ -1,0 +1,155 @@
+"""The shared FMI layer of the helicosim FMUs, on pythonfmu.
+
+A model facade declares its interface once, as a table of :class:`Var` rows (name,
+causality, variability, type, start, unit, range, description). From that one table:
+
+- the slave registers its pythonfmu variables (value references follow table order);
+- ``harness.build`` completes the model description pythonfmu writes (units, ranges,
+  unit definitions, initial unknowns), reading the same table from the built FMU.
+
+The facade implements :meth:`TableSlave.make_model`, :meth:`TableSlave.model_outputs`
+and :meth:`TableSlave.model_step`; this class handles initialization, input checking,
+error logging and the FMI status policy.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from dataclasses import dataclass
+from typing import Optional
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.default_experiment import DefaultExperiment
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable. ``unit`` is an SI unit string of the unit table (``harness.units``)."""
+
+    name: str
+    causality: str          # "input" | "output" | "parameter"
+    type: str               # "Real" | "Integer" | "Boolean"
+    start: float | int | bool
+    unit: Optional[str]
+    description: str
+    min: Optional[float] = None
+    max: Optional[float] = None
+    variability: Optional[str] = None   # default: continuous (Real in/out), fixed (parameter)
+    display_unit: Optional[str] = None  # e.g. "deg" for angles
+
+    @property
+    def fmi_variability(self) -> str:
+        if self.variability:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_CAST = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+class TableSlave(Fmi2Slave):
+    """Base class: variables from ``VARIABLES``; the model is built at initialization."""
+
+    VARIABLES: tuple[Var, ...] = ()
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=200.0, step_size=0.01)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.author = "helicosim"
+        self.license = "MIT"
+        for v in self.VARIABLES:
+            setattr(self, v.name, _CAST[v.type](v.start))
+            self.register_variable(_TYPES[v.type](
+                v.name,
+                causality=getattr(Fmi2Causality, v.causality),
+                variability=getattr(Fmi2Variability, v.fmi_variability),
+                description=v.description + (f" [{v.unit}]" if v.unit else "")))
+        self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
+        self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
+        self.model = None
+        self.failed = False
+
+    # -- to implement by the facade ---------------------------------------------------
+    def make_model(self):
+        """Build the model from the current parameter values (raise ValueError if invalid)."""
+        raise NotImplementedError
+
+    def model_outputs(self, initial: bool) -> dict:
+        """Current outputs of the model by port name."""
+        raise NotImplementedError
+
+    def model_step(self, current_time: float, step_size: float) -> None:
+        raise NotImplementedError
+
+    # -- FMI -----------------------------------------------------------------------
+    def _fail(self, what: str, exc: BaseException | None = None) -> bool:
+        reason = f"{type(exc).__name__}: {exc}" if exc is not None else ""
+        msg = f"{self.instance_name}: {what}" + (f": {reason}" if reason else "")
+        if exc is not None and not isinstance(exc, (ValueError, KeyError)):
+            msg += "\n" + "".join(traceback.format_exception(exc)).rstrip()
+        self.log(msg, Fmi2Status.error)
+        self.failed = True
+        return False
+
+    def _publish(self, initial: bool) -> None:
+        for name, value in self.model_outputs(initial).items():
+            setattr(self, name, value)
+
+    def _check_parameters(self) -> None:
+        for v in self.VARIABLES:
+            if v.causality == "parameter" and v.type == "Real":
+                value = getattr(self, v.name)
+                if not math.isfinite(value):
+                    raise ValueError(f"parameter {v.name} = {value!r} is not finite")
+                if v.min is not None and value < v.min or v.max is not None and value > v.max:
+                    raise ValueError(f"parameter {v.name} = {value!r} is outside "
+                                     f"[{v.min}, {v.max}] {v.unit or ''}".rstrip())
+
+    def exit_initialization_mode(self):
+        # pythonfmu turns an exception raised here into fmi2Fatal: invalid parameters are
+        # fatal (the instance is unusable); a bad input only fails the next doStep.
+        try:
+            self._check_parameters()
+            self.model = self.make_model()
+        except Exception as exc:  # noqa: BLE001 - reported to the importer through the log
+            self._fail("initialization failed", exc)
+            raise
+        try:
+            self._check_inputs()
+        except ValueError as exc:
+            self.log(f"{self.instance_name}: at initialization: {exc}", Fmi2Status.warning)
+            return
+        try:
+            self._publish(initial=True)
+        except Exception as exc:  # noqa: BLE001
+            self._fail("initialization failed", exc)
+            raise
+
+    def _check_inputs(self) -> None:
+        for name in self._inputs:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"input {name} = {value!r} is not finite")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failed:
+            return self._fail("doStep called after an earlier error")
+        if self.model is None:
+            return self._fail("doStep called before initialization")
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            return self._fail(f"step size {step_size!r} must be finite and > 0")
+        try:
+            self._check_inputs()
+        except ValueError as exc:
+            return self._fail(f"doStep at t = {current_time:.6g} s rejected", exc)
+        try:
+            self.model_step(current_time, step_size)
+            self._publish(initial=False)
+        except Exception as exc:  # noqa: BLE001 - reported to the importer through the log
+            return self._fail(f"doStep at t = {current_time:.6g} s failed", exc)
+        return True

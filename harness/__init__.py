@@ -1,0 +1,13 @@
+"""helicosim harness: an fmpy-based co-simulation master for FMI 2.0 co-simulation FMUs.
+
+Public API: :func:`run`, :func:`check_system`, :class:`RunResult`; the CLI is
+``helicosim`` (``python -m harness``). The harness speaks only FMI: it never imports the
+models' code, so any FMU that fits the system file's contract runs where ours do.
+"""
+
+from .api import DEFAULT_SYSTEM, RunResult, check_system, run
+from .errors import (ContractError, HelicosimError, ScenarioError, SimulationError,
+                     SystemFileError)
+
+__all__ = ["run", "check_system", "RunResult", "DEFAULT_SYSTEM", "HelicosimError",
+           "ContractError", "ScenarioError", "SimulationError", "SystemFileError"]

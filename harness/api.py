@@ -1,0 +1,197 @@
+"""The Python API behind the CLI: check a system, run a scenario, get the results.
+
+>>> from harness import run
+>>> result = run("scenarios/tracking_gust.csv", controller="pid", params="rig", out="out/pid")
+>>> result.df["plant.psi"].abs().max(), result.metrics["mean_abs_e_psi_deg"]
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from .contract import Report, require
+from .errors import HelicosimError, SimulationError, SystemFileError
+from .master import RunRecord, simulate
+from .metrics import compute_metrics
+from .scenario import read_scenario
+from .system import System, load_parameter_set, load_system
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SYSTEM = ROOT / "systems" / "closed_loop.toml"
+
+
+@dataclass
+class RunResult:
+    """Results of one run: the record, its metrics, its manifest, and where they were written."""
+
+    columns: list[str]
+    data: np.ndarray
+    metrics: dict
+    manifest: dict
+    status: str
+    message: str = ""
+    out: Path | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def df(self):
+        """The record as a pandas DataFrame (``time`` plus ``component.variable`` columns)."""
+        import pandas as pd
+        return pd.DataFrame(self.data, columns=self.columns)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "complete"
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version()}
+    for pkg in ("helicosim", "fmpy", "pythonfmu", "numpy", "pandas"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
+    """Parse ``comp.var=value`` (value: number, true/false, or string)."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise HelicosimError(f"--set {text!r}: expected component.variable=value")
+    target, value = text.split("=", 1)
+    comp, var = target.strip().split(".", 1)
+    v = value.strip()
+    if v.lower() in ("true", "false"):
+        return (comp, var), v.lower() == "true"
+    try:
+        num = float(v)
+        return (comp, var), int(num) if num.is_integer() and "." not in v and "e" not in v.lower() else num
+    except ValueError:
+        return (comp, var), v
+
+
+def start_values(system: System, controller: str | None = None, params: str | None = None,
+                 overrides: dict | None = None) -> dict:
+    """Start values from the component tables, the parameter set, the choices and --set."""
+    values: dict[tuple[str, str], object] = {}
+    for name, comp in system.components.items():
+        for var, value in comp.start.items():
+            values[(name, var)] = value
+    pset = params or system.default_parameter_set
+    if pset is not None:
+        values.update(load_parameter_set(system, pset))
+    if controller is not None:
+        group = system.choices.get("controller")
+        if not group or controller not in group:
+            known = ", ".join(sorted(group)) if group else "none"
+            raise SystemFileError(f"{system.path}: controller {controller!r} is not a "
+                                  f"[choices.controller] option (known: {known})")
+        values.update(group[controller])
+    values.update(overrides or {})
+    return values
+
+
+def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
+    """Load a system file and check its contract (see :mod:`harness.contract`)."""
+    from .contract import check
+    return check(load_system(system))
+
+
+def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
+        controller: str | None = None, params: str | None = None,
+        set_values: dict | list[str] | None = None, out: str | Path | None = None,
+        stop_time: float | None = None, window: tuple[float, float] | None = None,
+        progress: bool = False, raise_on_failure: bool = True) -> RunResult:
+    """Run a scenario CSV through a system; write results if ``out`` is given.
+
+    Raises :class:`HelicosimError` subclasses for bad input before anything is simulated,
+    and :class:`SimulationError` after writing the partial results of a failed run
+    (unless ``raise_on_failure`` is False).
+    """
+    wall0 = time.perf_counter()
+    sys_ = load_system(system)
+    if isinstance(set_values, list):
+        set_values = dict(parse_assignment(s) for s in set_values)
+    values = start_values(sys_, controller, params, set_values)
+    report = require(sys_)
+    for (comp, var) in values:
+        if comp not in report.descriptions:
+            raise SystemFileError(f"start value for {comp}.{var}: no component named '{comp}'")
+        names = {v.name for v in report.descriptions[comp].modelVariables}
+        if var not in names:
+            raise SystemFileError(f"start value for {comp}.{var}: {comp} has no variable '{var}'")
+    scen = None
+    t0 = sys_.start_time
+    if scenario is not None:
+        scen = read_scenario(scenario, sys_.required_columns, sys_.optional_columns,
+                             t_start=t0, t_stop=stop_time)
+        t_stop = stop_time if stop_time is not None else float(scen.time[-1])
+    else:
+        if stop_time is None:
+            de = next(iter(report.descriptions.values())).defaultExperiment
+            stop_time = float(de.stopTime) if de is not None and de.stopTime else None
+        if stop_time is None:
+            raise HelicosimError("no scenario and no stop time given")
+        t_stop = stop_time
+    rec: RunRecord = simulate(sys_, report, scen, t_stop, values, progress=progress)
+    metrics = compute_metrics(rec.columns, rec.data, sys_.metrics, report.to_base, window,
+                              sys_.step) if len(rec.data) else {}
+    manifest = {
+        "status": rec.status,
+        "message": rec.message,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "system": str(sys_.path),
+        "coupling": sys_.coupling, "order": sys_.order, "step": sys_.step,
+        "start_time": t0, "stop_time": t_stop,
+        "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
+        "controller": controller, "parameter_set": params or sys_.default_parameter_set,
+        "start_values": {f"{c}.{v}": val for (c, v), val in sorted(values.items())},
+        "scenario": ({"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns}
+                     if scen else None),
+        "components": {name: {"fmu": str(comp.fmu), "sha256": _sha256(comp.fmu),
+                              "guid": report.descriptions[name].guid,
+                              "model": report.descriptions[name].modelName,
+                              "generation_tool": report.descriptions[name].generationTool}
+                       for name, comp in sys_.components.items()},
+        "units": rec.units,
+        "versions": _versions(),
+        "warnings": rec.warnings,
+        "wall_time_s": None,
+    }
+    result = RunResult(columns=rec.columns, data=rec.data, metrics=metrics, manifest=manifest,
+                       status=rec.status, message=rec.message, warnings=rec.warnings)
+    manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+    if out is not None:
+        write_results(result, Path(out))
+    if rec.status == "failed" and raise_on_failure:
+        raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
+    return result
+
+
+def write_results(result: RunResult, out: Path) -> None:
+    """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json, manifest.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.csv", "w", newline="") as f:
+        f.write(",".join(result.columns) + "\n")
+        for row in result.data:
+            f.write(",".join(repr(float(x)) for x in row) + "\n")
+    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
+    (out / "manifest.json").write_text(json.dumps(result.manifest, indent=2, default=str) + "\n")
+    result.out = out

@@ -1,0 +1,139 @@
+"""Build the helicosim FMUs with pythonfmu and complete their model descriptions.
+
+pythonfmu writes a model description without units, ranges, unit definitions or
+initial unknowns, and declares ``needsExecutionTool="true"``. :func:`build_fmu` builds
+with pythonfmu, then rewrites ``modelDescription.xml`` inside the archive from the
+facade's variable table (``VARIABLES``), so every Real carries its unit, display unit and
+range, the units are defined, and ModelStructure lists outputs and initial unknowns.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+from .errors import HelicosimError
+from .units import BASE, UNITS
+
+ROOT = Path(__file__).resolve().parent.parent
+FMU_SRC = ROOT / "fmu_src"
+PROJECT_PACKAGES = (FMU_SRC / "helicosim_core", FMU_SRC / "helicosim_fmi")
+DEFAULT_DEST = ROOT / "build" / "fmus"
+
+#: The FMUs of this project: (script, model identifier).
+MODELS = (
+    (ROOT / "plant_fmu" / "heli3dof.py", "Heli3Dof"),
+    (ROOT / "controller_fmu" / "heli3dof_controller.py", "Heli3DofController"),
+)
+
+
+def _load_table(script: Path):
+    sys.path.insert(0, str(FMU_SRC))
+    try:
+        spec = importlib.util.spec_from_file_location(f"_helicosim_table_{script.stem}", script)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(FMU_SRC))
+    return module.VARIABLES
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def complete_model_description(xml_bytes: bytes, table) -> bytes:
+    """Return the model description with units, ranges, unit definitions, initial unknowns."""
+    root = ET.fromstring(xml_bytes)
+    by_name = {v.name: v for v in table}
+    cosim = root.find("CoSimulation")
+    cosim.set("needsExecutionTool", "false")
+    cosim.set("canHandleVariableCommunicationStepSize", "true")
+    cosim.set("canBeInstantiatedOnlyOncePerProcess", "false")
+
+    used = set()
+    variables = root.find("ModelVariables")
+    outputs = []
+    for index, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        v = by_name[sv.get("name")]
+        if v.causality == "output":
+            outputs.append(index)
+        if v.type != "Real":
+            continue
+        real = sv.find("Real")
+        if v.unit:
+            if v.unit not in UNITS:
+                raise HelicosimError(f"variable {v.name}: unit {v.unit!r} is not in harness.units")
+            real.set("unit", v.unit)
+            used.add(v.unit)
+            if v.display_unit:
+                real.set("displayUnit", v.display_unit)
+        if v.min is not None:
+            real.set("min", _fmt(v.min))
+        if v.max is not None:
+            real.set("max", _fmt(v.max))
+
+    units_el = ET.Element("UnitDefinitions")
+    for name in sorted(used):
+        exps, factor, displays = UNITS[name]
+        unit_el = ET.SubElement(units_el, "Unit", name=name)
+        base = {k: str(e) for k, e in exps.items() if k in BASE}
+        if factor != 1.0:
+            base["factor"] = _fmt(factor)
+        ET.SubElement(unit_el, "BaseUnit", base)
+        for dname, dfactor in displays.items():
+            ET.SubElement(unit_el, "DisplayUnit", name=dname, factor=_fmt(dfactor))
+    root.insert(list(root).index(cosim) + 1, units_el)
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    if outputs:
+        out_el = ET.SubElement(structure, "Outputs")
+        init_el = ET.SubElement(structure, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(out_el, "Unknown", index=str(i))
+            ET.SubElement(init_el, "Unknown", index=str(i))
+    for el in root.iter():
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    text = ET.tostring(root, encoding="unicode")
+    return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def build_fmu(script: Path, dest: Path = DEFAULT_DEST) -> Path:
+    """Build one FMU from a facade script into ``dest`` and return its path."""
+    from pythonfmu import FmuBuilder
+
+    script = Path(script).resolve()
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    table = _load_table(script)
+    with tempfile.TemporaryDirectory(prefix="helicosim_build_") as tmp:
+        raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES,
+                                        needsExecutionTool=False))
+        final = dest / raw.name
+        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final.with_suffix(".tmp"), "w",
+                                                           zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if "__pycache__" in item.filename:
+                    continue
+                if item.filename == "modelDescription.xml":
+                    data = complete_model_description(data, table)
+                zout.writestr(item, data)
+        shutil.move(final.with_suffix(".tmp"), final)
+    return final
+
+
+def build_all(dest: Path = DEFAULT_DEST) -> list[Path]:
+    """Build every FMU of the project into ``dest``."""
+    return [build_fmu(script, dest) for script, _ in MODELS]

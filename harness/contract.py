@@ -1,0 +1,219 @@
+"""Contract check: do the components of a system fit together? (before any step)
+
+From the model descriptions alone: every named port exists, outputs feed inputs, types
+match, units match or convert (through each FMU's own unit definitions, e.g. deg <-> rad),
+each input is driven at most once, start values name existing variables. Undriven inputs
+and unused outputs are listed. All problems are collected, each naming component and
+variable, and reported at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fmpy import read_model_description
+
+from .errors import ContractError, SystemFileError
+from .system import System
+
+
+@dataclass
+class Link:
+    """A resolved transfer: dst = gain * src + offset."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    gain: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass
+class Report:
+    problems: list[str] = field(default_factory=list)
+    undriven_inputs: list[str] = field(default_factory=list)
+    unused_outputs: list[str] = field(default_factory=list)
+    links: list[Link] = field(default_factory=list)
+    scenario_links: dict[str, list[Link]] = field(default_factory=dict)
+    descriptions: dict = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)   # "comp.var" -> unit
+    to_base: dict[str, tuple[float, float]] = field(default_factory=dict)  # "comp.var" -> (factor, offset)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def text(self) -> str:
+        lines = []
+        if self.problems:
+            lines.append(f"{len(self.problems)} problem(s):")
+            lines += [f"  - {p}" for p in self.problems]
+        else:
+            lines.append(f"contract OK: {len(self.links)} connection(s), "
+                         f"{sum(len(v) for v in self.scenario_links.values())} scenario input(s)")
+        if self.undriven_inputs:
+            lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
+        if self.unused_outputs:
+            lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
+        return "\n".join(lines)
+
+
+def _unit_info(md, unit_name: str | None):
+    """(exponents, factor, offset) of a unit in a model description, or None."""
+    if not unit_name:
+        return None
+    for u in md.unitDefinitions:
+        if u.name == unit_name:
+            b = u.baseUnit
+            if b is None:
+                return ((), 1.0, 0.0)
+            exps = tuple(getattr(b, k, 0) or 0 for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+            return (exps, float(b.factor or 1.0), float(b.offset or 0.0))
+    return None
+
+
+def _vartype(v) -> str:
+    return v.type
+
+
+def check(system: System) -> Report:
+    """Check the system against its FMUs' model descriptions; never raises for mismatches."""
+    rep = Report()
+    mds = {}
+    for name, comp in system.components.items():
+        if not comp.fmu.is_file():
+            rep.problems.append(f"{name}: FMU file not found: {comp.fmu} (run 'helicosim build'?)")
+            continue
+        try:
+            mds[name] = read_model_description(str(comp.fmu))
+        except Exception as exc:  # noqa: BLE001 - any unreadable FMU is a user-facing problem
+            rep.problems.append(f"{name}: cannot read the model description of {comp.fmu}: {exc}")
+            continue
+        if mds[name].coSimulation is None:
+            rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface")
+    rep.descriptions = mds
+    vars_ = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
+    for c, md in mds.items():
+        for v in md.modelVariables:
+            key = f"{c}.{v.name}"
+            if v.type == "Real":
+                rep.units[key] = v.unit or ""
+                info = _unit_info(md, v.unit)
+                rep.to_base[key] = (info[1], info[2]) if info else (1.0, 0.0)
+
+    def lookup(comp, var, role):
+        if comp not in system.components:
+            rep.problems.append(f"{role}: no component named '{comp}' (components: "
+                                + ", ".join(system.components) + ")")
+            return None
+        if comp not in mds:
+            return None
+        v = vars_[comp].get(var)
+        if v is None:
+            rep.problems.append(f"{role}: {comp} has no variable '{var}' "
+                                f"(model {mds[comp].modelName})")
+        return v
+
+    driven: dict[str, str] = {}
+
+    def drive(comp, var, by):
+        key = f"{comp}.{var}"
+        if key in driven:
+            rep.problems.append(f"{key} is driven twice: by {driven[key]} and by {by}")
+        driven[key] = by
+
+    def conversion(src_c, src_v, dst_c, dst_v, role):
+        if src_v.type != dst_v.type:
+            rep.problems.append(f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
+                                f"but {dst_c}.{dst_v.name} is {dst_v.type}")
+            return None
+        if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
+            return (1.0, 0.0)
+        a = _unit_info(mds[src_c], src_v.unit)
+        b = _unit_info(mds[dst_c], dst_v.unit)
+        if a is None or b is None or a[0] != b[0]:
+            rep.problems.append(f"{role}: unit mismatch, {src_c}.{src_v.name} is "
+                                f"[{src_v.unit or 'no unit'}] but {dst_c}.{dst_v.name} is "
+                                f"[{dst_v.unit or 'no unit'}] and they do not convert")
+            return None
+        # base = f*value + o ; dst = (f_a*src + o_a - o_b)/f_b
+        return (a[1] / b[1], (a[2] - b[2]) / b[1])
+
+    for conn in system.connections:
+        role = f"connection '{conn}'"
+        s = lookup(conn.src, conn.src_var, role)
+        d = lookup(conn.dst, conn.dst_var, role)
+        if s is not None and s.causality != "output":
+            rep.problems.append(f"{role}: {conn.src}.{conn.src_var} is not an output "
+                                f"(causality {s.causality}); connections go output -> input")
+        if d is not None and d.causality != "input":
+            rep.problems.append(f"{role}: {conn.dst}.{conn.dst_var} is not an input "
+                                f"(causality {d.causality}); connections go output -> input")
+        if s is not None and d is not None:
+            conv = conversion(conn.src, s, conn.dst, d, role)
+            if conv:
+                rep.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
+        if d is not None:
+            drive(conn.dst, conn.dst_var, f"connection '{conn}'")
+
+    for col, targets in system.scenario_inputs.items():
+        rep.scenario_links[col] = []
+        for comp, var in targets:
+            role = f"scenario column '{col}' -> {comp}.{var}"
+            d = lookup(comp, var, role)
+            if d is None:
+                continue
+            if d.causality != "input":
+                rep.problems.append(f"{role}: {comp}.{var} is not an input (causality {d.causality})")
+                continue
+            if d.type != "Real":
+                rep.problems.append(f"{role}: {comp}.{var} is {d.type}; scenario columns are Real")
+                continue
+            info = _unit_info(mds[comp], d.unit)
+            f, o = (info[1], info[2]) if info else (1.0, 0.0)
+            # scenario values are in base units: value_in_unit = (base - o)/f
+            rep.scenario_links[col].append(Link("scenario", col, comp, var, 1.0 / f, -o / f))
+            drive(comp, var, f"scenario column '{col}'")
+
+    for comp_name, comp in system.components.items():
+        for var in comp.start:
+            role = f"components.{comp_name}.start"
+            v = lookup(comp_name, var, role)
+            if v is not None and v.causality not in ("parameter", "input") and v.variability != "tunable":
+                rep.problems.append(f"{role}: {comp_name}.{var} has causality {v.causality}; "
+                                    "only parameters and inputs take start values")
+
+    for group, options in system.choices.items():
+        for option, values in options.items():
+            for comp, var in values:
+                lookup(comp, var, f"choices.{group}.{option}")
+
+    for role, column in system.metrics.items():
+        cols = column if isinstance(column, list) else [column]
+        for col in cols:
+            if not isinstance(col, str) or col.startswith("scenario.") or role == "window":
+                continue
+            comp, _, var = col.partition(".")
+            lookup(comp, var, f"metrics.{role}")
+
+    used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
+    for c, md in mds.items():
+        for v in md.modelVariables:
+            key = f"{c}.{v.name}"
+            if v.causality == "input" and key not in driven:
+                rep.undriven_inputs.append(key)
+            if v.causality == "output" and key not in used_outputs:
+                rep.unused_outputs.append(key)
+    return rep
+
+
+def require(system: System) -> Report:
+    """:func:`check` and raise :class:`ContractError` listing every problem."""
+    rep = check(system)
+    if rep.problems:
+        raise ContractError(rep.problems)
+    return rep
+
+
+__all__ = ["Link", "Report", "check", "require", "ContractError", "SystemFileError"]

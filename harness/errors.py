@@ -1,0 +1,34 @@
+"""Exceptions of the harness. Messages are written for the user; the CLI prints them."""
+
+from __future__ import annotations
+
+
+class HelicosimError(Exception):
+    """Base class: an error the user can act on (bad input, failed FMU call...)."""
+
+
+class ScenarioError(HelicosimError):
+    """A scenario CSV is malformed; the message names the file, row and column."""
+
+
+class SystemFileError(HelicosimError):
+    """A system description is malformed; the message names the file and key."""
+
+
+class ContractError(HelicosimError):
+    """The components do not fit together; ``problems`` lists every mismatch."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__(f"{len(self.problems)} contract problem(s):\n  "
+                         + "\n  ".join(self.problems))
+
+
+class SimulationError(HelicosimError):
+    """An FMU call failed during a run; names component, function, time, status, last log."""
+
+    def __init__(self, message: str, component: str = "", function: str = "",
+                 time: float | None = None, status: str = "", log: str = ""):
+        self.component, self.function, self.time = component, function, time
+        self.status, self.log = status, log
+        super().__init__(message)

@@ -1,0 +1,339 @@
+"""The co-simulation master: fixed-step Gauss-Seidel or Jacobi on fmpy's FMU2Slave.
+
+One communication step from t_k = t0 + k h to t_{k+1}:
+
+- Gauss-Seidel (default, order e.g. controller -> plant): for each component in order,
+  set its inputs from the scenario at t_k and from the *latest* outputs of the components
+  it is connected to, call doStep(t_k, h), read its outputs. The controller's command,
+  computed from the plant outputs at t_k, acts on [t_k, t_k + h) as on a sampled rig.
+- Jacobi: set every input from the outputs at t_k, then step every component.
+
+Row k of the record holds the outputs at t_k (row 0 right after initialization) and the
+scenario columns at t_k. Value references are resolved once by name; values move through
+prebuilt ctypes arrays.
+
+Status policy: Warning is logged and the run goes on; Discard asks the FMU whether it
+terminated and stops with the partial record marked incomplete; Error or Fatal stops with
+a :class:`SimulationError` naming the component, FMI function, time, status and the
+FMU's last log message. Instances are terminated and freed, and unzipped folders
+removed, on every path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import calloc, extract, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
+                       fmi2ValueReference)
+from fmpy.logging import addLoggerProxy
+
+from .contract import Report
+from .errors import SimulationError
+from .scenario import Scenario
+from .system import System
+
+log = logging.getLogger("helicosim")
+
+STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+FMI2_TERMINATED = 2  # fmi2StatusKind fmi2Terminated
+
+
+@dataclass
+class RunRecord:
+    """What a run recorded: ``data[k]`` is the row at ``data[k, 0]`` (time)."""
+
+    columns: list[str]
+    data: np.ndarray
+    status: str = "complete"        # complete | incomplete | failed
+    message: str = ""
+    warnings: list[str] = field(default_factory=list)
+    log: dict[str, list[str]] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+
+
+class Instance:
+    """One FMU instance with its resolved variables; a context manager that always cleans up."""
+
+    def __init__(self, name: str, fmu_path: Path, md, logging_on: bool = True):
+        self.name = name
+        self.md = md
+        self.messages: list[tuple[int, str]] = []
+        self.fmu = None
+        self.unzipdir = extract(str(fmu_path))
+        self.initialized = False
+        self._vars = {v.name: v for v in md.modelVariables}
+        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.output_names = [v.name for v in outputs]
+        self.out_vr = (fmi2ValueReference * len(outputs))(*[v.valueReference for v in outputs])
+        self.out_val = (fmi2Real * len(outputs))()
+        self.out_view = np.ctypeslib.as_array(self.out_val) if outputs else np.empty(0)
+        self.in_names: list[str] = []
+        self.in_vr = None
+        self.in_val = None
+        self.sources: list[tuple] = []
+        try:
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=name)
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(self._callbacks))
+            self.call("fmi2Instantiate", None, self.fmu.instantiate,
+                      callbacks=self._callbacks, loggingOn=logging_on)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- logging ---------------------------------------------------------------------
+    def _logger(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.messages.append((status, text))
+        if status >= 1:
+            log.warning("%s [%s]: %s", self.name, STATUS.get(status, status), text)
+
+    def last_message(self) -> str:
+        for status, text in reversed(self.messages):
+            if status >= 1:
+                return text
+        return self.messages[-1][1] if self.messages else ""
+
+    # -- calls -------------------------------------------------------------------------
+    def call(self, function: str, t: float | None, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except FMICallException as exc:
+            raise self._error(function, t, STATUS.get(exc.status, str(exc.status))) from None
+        except Exception as exc:  # fmpy raises plain Exception when instantiation fails
+            raise self._error(function, t, f"failed ({exc})") from None
+
+    def _error(self, function: str, t: float | None, status: str) -> SimulationError:
+        last = self.last_message()
+        when = f" at t = {t:.6g} s" if t is not None else ""
+        msg = f"{self.name}: {function}{when} returned {status}"
+        if last:
+            msg += f"; last FMU message: {last.splitlines()[0]}"
+        return SimulationError(msg, component=self.name, function=function, time=t,
+                               status=status, log=last)
+
+    def set_start(self, name: str, value) -> None:
+        v = self._vars[name]
+        vr = [v.valueReference]
+        try:
+            if v.type == "Real":
+                self.call("fmi2SetReal", None, self.fmu.setReal, vr, [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                if float(value) != int(value):
+                    raise ValueError
+                self.call("fmi2SetInteger", None, self.fmu.setInteger, vr, [int(value)])
+            elif v.type == "Boolean":
+                self.call("fmi2SetBoolean", None, self.fmu.setBoolean, vr, [bool(value)])
+            elif v.type == "String":
+                self.call("fmi2SetString", None, self.fmu.setString, vr, [str(value)])
+        except (TypeError, ValueError):
+            raise SimulationError(f"{self.name}.{name}: start value {value!r} is not a valid "
+                                  f"{v.type}", component=self.name, function="fmi2Set") from None
+
+    def bind_inputs(self, names: list[str], sources: list[tuple]) -> None:
+        self.in_names = names
+        self.in_vr = (fmi2ValueReference * len(names))(*[self._vars[n].valueReference for n in names])
+        self.in_val = (fmi2Real * len(names))()
+        self.sources = sources
+
+    def push_inputs(self, scen_row: np.ndarray, t: float) -> None:
+        if not self.in_names:
+            return
+        val = self.in_val
+        for i, (kind, src, idx, gain, offset) in enumerate(self.sources):
+            x = scen_row[idx] if kind == 0 else src.out_val[idx]
+            val[i] = gain * x + offset
+        self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, self.in_vr,
+                  len(self.in_names), val)
+
+    def pull_outputs(self, t: float) -> None:
+        if self.output_names:
+            self.call("fmi2GetReal", t, self.fmu.fmi2GetReal, self.fmu.component, self.out_vr,
+                      len(self.output_names), self.out_val)
+
+    def do_step(self, t: float, h: float) -> int:
+        """doStep; returns the FMI status (0 OK, 1 Warning, 2 Discard); raises on Error/Fatal."""
+        try:
+            return self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+        except FMICallException as exc:
+            if exc.status == 2:
+                return 2
+            raise self._error("fmi2DoStep", t, STATUS.get(exc.status, str(exc.status))) from None
+
+    def terminated(self) -> bool:
+        try:
+            value = ctypes.c_int(0)
+            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(value))
+            return bool(value.value)
+        except Exception:  # noqa: BLE001 - an FMU may not answer; then it did not say it terminated
+            return False
+
+    # -- life cycle --------------------------------------------------------------------
+    def close(self, terminate: bool = True) -> None:
+        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
+            if terminate and self.initialized:
+                try:
+                    self.fmu.terminate()
+                except Exception as exc:  # noqa: BLE001 - cleanup must go on
+                    log.warning("%s: fmi2Terminate failed during cleanup: %s", self.name, exc)
+            try:
+                self.fmu.freeInstance()
+            except Exception as exc:  # noqa: BLE001
+                log.warning("%s: fmi2FreeInstance failed during cleanup: %s", self.name, exc)
+            self.fmu.component = None
+        if self.unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            self.unzipdir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: float,
+             start_values: dict[tuple[str, str], object], progress: bool = False) -> RunRecord:
+    """Run the system from ``system.start_time`` to ``t_stop``; never raises for FMU failures.
+
+    A failure is returned as a record with ``status = 'failed'`` and the message; the rows
+    recorded before it are kept.
+    """
+    h = system.step
+    t0 = system.start_time
+    n = int(round((t_stop - t0) / h))
+    if n < 1 or abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        raise SimulationError(f"the run [{t0}, {t_stop}] s is not a whole number of steps of {h} s")
+    grid = t0 + np.arange(n + 1) * h
+    scen_cols = scenario.columns if scenario is not None else []
+    scen = scenario.sample(grid) if scenario is not None else np.zeros((n + 1, 0))
+
+    instances: dict[str, Instance] = {}
+    columns = ["time"]
+    record = None
+    warnings: list[str] = []
+    status, message = "complete", ""
+    k_done = 0
+    try:
+        for name, comp in system.components.items():
+            instances[name] = Instance(name, comp.fmu, report.descriptions[name])
+        slices = {}
+        for name, inst in instances.items():
+            start = len(columns)
+            columns += [f"{name}.{v}" for v in inst.output_names]
+            slices[name] = slice(start, len(columns))
+        scen_slice = slice(len(columns), len(columns) + len(scen_cols))
+        columns += [f"scenario.{c}" for c in scen_cols]
+        record = np.full((n + 1, len(columns)), np.nan)
+        record[:, 0] = grid
+        record[:, scen_slice] = scen
+
+        # inputs of each component: scenario columns and connections
+        col_index = {c: i for i, c in enumerate(scen_cols)}
+        per_comp: dict[str, tuple[list, list]] = {name: ([], []) for name in instances}
+        for col, links in report.scenario_links.items():
+            if col not in col_index:
+                continue
+            for ln in links:
+                per_comp[ln.dst][0].append(ln.dst_var)
+                per_comp[ln.dst][1].append((0, None, col_index[col], ln.gain, ln.offset))
+        for ln in report.links:
+            src = instances[ln.src]
+            per_comp[ln.dst][0].append(ln.dst_var)
+            per_comp[ln.dst][1].append((1, src, src.output_names.index(ln.src_var), ln.gain, ln.offset))
+        for name, (names, sources) in per_comp.items():
+            instances[name].bind_inputs(names, sources)
+
+        for name, inst in instances.items():
+            for (comp, var), value in start_values.items():
+                if comp == name:
+                    inst.set_start(var, value)
+            inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment,
+                      startTime=t0, stopTime=t_stop)
+            inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
+            inst.initialized = True
+        # exit initialization in reverse order: each after its inputs are set from the
+        # outputs of the components initialized before it (the plant before the controller)
+        for name in reversed(system.order):
+            inst = instances[name]
+            inst.push_inputs(scen[0], t0)
+            inst.call("fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
+            inst.pull_outputs(t0)
+        for name, inst in instances.items():
+            record[0, slices[name]] = inst.out_view
+
+        order = [instances[name] for name in system.order]
+        jacobi = system.coupling == "jacobi"
+        bar = _progress(n, progress)
+        for k in range(n):
+            t = t0 + k * h
+            row = scen[k]
+            if jacobi:
+                for inst in order:
+                    inst.push_inputs(row, t)
+            stop = None
+            for inst in order:
+                if not jacobi:
+                    inst.push_inputs(row, t)
+                st = inst.do_step(t, h)
+                if st == 1:
+                    warnings.append(f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: "
+                                    f"{inst.last_message()}")
+                elif st == 2:
+                    term = inst.terminated()
+                    stop = (f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard "
+                            f"({'the FMU terminated' if term else 'the FMU did not terminate'})"
+                            + (f"; last FMU message: {inst.last_message()}" if inst.last_message() else ""))
+                    break
+                if not jacobi:
+                    inst.pull_outputs(t)
+            if stop:
+                status, message = "incomplete", stop
+                break
+            if jacobi:
+                for inst in order:
+                    inst.pull_outputs(t)
+            for name, inst in instances.items():
+                record[k + 1, slices[name]] = inst.out_view
+            k_done = k + 1
+            if bar is not None and (k & 63) == 0:
+                bar.update(min(64, n - bar.n))
+        if bar is not None:
+            bar.update(n - bar.n)
+            bar.close()
+    except SimulationError as exc:
+        status, message = "failed", str(exc)
+    finally:
+        for inst in instances.values():
+            inst.close(terminate=status != "failed")
+    logs = {name: [m for _, m in inst.messages] for name, inst in instances.items()}
+    if record is None:
+        return RunRecord(columns=columns, data=np.empty((0, len(columns))), status=status,
+                         message=message, warnings=warnings, log=logs)
+    return RunRecord(columns=columns, data=record[:k_done + 1], status=status, message=message,
+                     warnings=warnings, log=logs,
+                     units={c: report.units.get(c, "") for c in columns[1:]})
+
+
+def _progress(n: int, enabled: bool):
+    if not enabled or not sys.stderr.isatty():
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=n, unit="step", desc="simulating", leave=False)

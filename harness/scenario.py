@@ -1,0 +1,159 @@
+"""Scenario CSV files: reading, validation and interpolation on the communication grid.
+
+Format (FMI cross-check CSV): a header row whose first column is ``time`` [s], then one
+row per sample. Values are linearly interpolated between rows; a repeated time marks a
+jump (the later row holds from that instant on). Columns carry SI base units (rad, rad/s,
+N.m ...); the harness converts them to the unit each input declares.
+
+Every rejection names the file, the row (file line number) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ScenarioError
+
+
+@dataclass
+class Scenario:
+    path: Path
+    columns: list[str]          # data columns, without time
+    time: np.ndarray            # [s], non-decreasing
+    values: np.ndarray          # shape (n_rows, n_columns)
+    sha256: str
+
+    def sample(self, grid: np.ndarray) -> np.ndarray:
+        """Values at each grid time, shape (len(grid), n_columns); jumps take the later row."""
+        t = self.time
+        out = np.empty((len(grid), len(self.columns)))
+        # index of the last row with time <= g (right side: at a jump, the later row)
+        hi = np.searchsorted(t, grid, side="right")
+        hi = np.clip(hi, 1, len(t) - 1)
+        lo = hi - 1
+        t0, t1 = t[lo], t[hi]
+        dt = t1 - t0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = np.where(dt > 0, (grid - t0) / np.where(dt > 0, dt, 1.0), 1.0)
+        w = np.clip(w, 0.0, 1.0)
+        exact_hi = grid >= t[-1]
+        for j in range(len(self.columns)):
+            v = self.values[:, j]
+            col = v[lo] + w * (v[hi] - v[lo])
+            col[exact_hi] = v[-1]
+            out[:, j] = col
+        return out
+
+
+def _fail(path: Path, row: int | None, column: str | None, message: str):
+    where = f"{path}"
+    if row is not None:
+        where += f", row {row}"
+    if column is not None:
+        where += f", column '{column}'"
+    raise ScenarioError(f"{where}: {message}")
+
+
+def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
+                  optional: list[str] | tuple[str, ...] = (),
+                  t_start: float | None = None, t_stop: float | None = None) -> Scenario:
+    """Read and validate a scenario CSV.
+
+    ``required`` columns must be present, ``optional`` ones may be; any other column is
+    rejected. If ``t_start``/``t_stop`` are given, the table must cover [t_start, t_stop].
+    Rows are numbered as lines of the file (the header is row 1).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    rows = list(csv.reader(text.splitlines()))
+    while rows and not any(cell.strip() for cell in rows[-1]):
+        rows.pop()
+    if not rows:
+        _fail(path, None, None, "the file is empty")
+    header = [h.strip().strip('"') for h in rows[0]]
+    if header[0] != "time":
+        _fail(path, 1, header[0] if header else None, "the first column must be 'time'")
+    seen = set()
+    for name in header:
+        if not name:
+            _fail(path, 1, None, "a column has an empty name")
+        if name in seen:
+            _fail(path, 1, name, "the column appears twice")
+        seen.add(name)
+    columns = header[1:]
+    allowed = set(required) | set(optional)
+    unknown = [c for c in columns if c not in allowed]
+    if unknown:
+        _fail(path, 1, unknown[0], "unknown column; the system's scenario inputs are: "
+              + ", ".join(sorted(allowed)))
+    missing = [c for c in required if c not in columns]
+    if missing:
+        _fail(path, 1, missing[0], "required column is missing")
+    if len(rows) < 2:
+        _fail(path, None, None, "the table has no data rows")
+    data = np.empty((len(rows) - 1, len(header)))
+    for i, row in enumerate(rows[1:]):
+        line = i + 2
+        if len(row) != len(header):
+            _fail(path, line, None, f"{len(row)} cells, expected {len(header)}")
+        for j, cell in enumerate(row):
+            cell = cell.strip()
+            if cell == "":
+                _fail(path, line, header[j], "empty cell")
+            try:
+                value = float(cell)
+            except ValueError:
+                if i == 0 and not _is_number(row[0]):
+                    _fail(path, line, header[j], f"non-numeric value {cell!r}: a units row is "
+                          "not part of the format (units are SI base units)")
+                _fail(path, line, header[j], f"non-numeric value {cell!r}")
+            if not math.isfinite(value):
+                _fail(path, line, header[j], f"value {cell!r} is not finite")
+            data[i, j] = value
+    time = data[:, 0]
+    for i in range(1, len(time)):
+        if time[i] < time[i - 1]:
+            _fail(path, i + 2, "time", f"time decreases ({time[i]!r} after {time[i - 1]!r})")
+        if i >= 2 and time[i] == time[i - 1] == time[i - 2]:
+            _fail(path, i + 2, "time", f"time {time[i]!r} appears three times (a jump is two rows)")
+    if t_start is not None and time[0] > t_start + 1e-12:
+        _fail(path, 2, "time", f"the table starts at {time[0]!r} s, after the run start {t_start!r} s")
+    if t_stop is not None and time[-1] < t_stop - 1e-12:
+        _fail(path, len(rows), "time", f"the table ends at {time[-1]!r} s, before the run end {t_stop!r} s")
+    if len(time) < 2:
+        # a single row holds its values forever
+        time = np.array([time[0], max(time[0], t_stop or time[0]) + 1.0])
+        data = np.vstack([data, data])
+    return Scenario(path=path, columns=columns, time=time, values=data[:, 1:],
+                    sha256=hashlib.sha256(raw).hexdigest())
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+        return True
+    except ValueError:
+        return False
+
+
+def write_scenario(path: str | Path, columns: dict[str, np.ndarray]) -> None:
+    """Write a scenario CSV (``time`` first) with values that read back bit for bit."""
+    names = ["time"] + [c for c in columns if c != "time"]
+    n = len(columns["time"])
+    with open(path, "w", newline="") as f:
+        f.write(",".join(names) + "\n")
+        cols = [np.asarray(columns[c], dtype=float) for c in names]
+        for i in range(n):
+            f.write(",".join(repr(float(c[i])) for c in cols) + "\n")

@@ -1,0 +1,1 @@
+"""Scenario definitions of SPEC §5 and their CSV files."""

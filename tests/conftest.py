@@ -1,0 +1,134 @@
+"""Shared fixtures: the built FMUs (built once if missing) and FMU-running helpers."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "fmu_src"))
+FMU_DIR = ROOT / "build" / "fmus"
+
+
+@pytest.fixture(scope="session")
+def fmus() -> dict[str, Path]:
+    """Paths of Heli3Dof.fmu and Heli3DofController.fmu, building them if absent."""
+    plant, ctrl = FMU_DIR / "Heli3Dof.fmu", FMU_DIR / "Heli3DofController.fmu"
+    if not (plant.is_file() and ctrl.is_file()):
+        from harness.build import build_all
+        build_all(FMU_DIR)
+    return {"plant": plant, "controller": ctrl}
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(fmus) -> Path:
+    return fmus["plant"]
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(fmus) -> Path:
+    return fmus["controller"]
+
+
+class Slave:
+    """A minimal fmpy driver for one FMU in tests: start values, steps, outputs by name."""
+
+    def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v for v in self.md.modelVariables}
+        self.dir = extract(str(path))
+        self.messages: list[tuple[int, str]] = []
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
+            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy import calloc, free
+        from fmpy.logging import addLoggerProxy
+        import ctypes
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(cb))
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.start = dict(start or {})
+        self.t_stop = t_stop
+        self.initialize()
+
+    def _log(self, env, inst, status, cat, msg):
+        self.messages.append((status, msg.decode() if isinstance(msg, bytes) else str(msg)))
+
+    def initialize(self):
+        for k, v in self.start.items():
+            self.set(k, v)
+        self.fmu.setupExperiment(startTime=0.0, stopTime=self.t_stop)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+        self.k = 0
+
+    def set(self, name, value):
+        v = self.vr[name]
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        else:
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+
+    def get(self, *names):
+        vals = self.fmu.getReal([self.vr[n].valueReference for n in names])
+        return vals[0] if len(names) == 1 else vals
+
+    def step(self, h=0.01):
+        """One doStep at t = k h; returns the FMI status (raises FMICallException on Error)."""
+        st = self.fmu.fmi2DoStep(self.fmu.component, self.k * h, h, 1)
+        self.k += 1
+        return st
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+@pytest.fixture
+def slave_factory():
+    made = []
+
+    def make(path, start=None, name="inst", t_stop=None):
+        s = Slave(path, start, name, t_stop)
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.close()
+
+
+def load_params(name: str) -> dict:
+    """The plant values of a parameter-set file of systems/params."""
+    import tomllib
+    return tomllib.loads((ROOT / "systems" / "params" / f"{name}.toml").read_text())["plant"]
+
+
+def scenario_function(csv: Path):
+    """scenario(t) -> dict from a scenario CSV through the harness's interpolation."""
+    from harness.scenario import read_scenario
+    scen = read_scenario(csv, optional=["eps_ref", "eps_ref_dot", "eps_ref_ddot", "psi_ref",
+                                         "psi_ref_dot", "psi_ref_ddot", "F_eps", "F_theta", "F_psi"])
+
+    def f(t):
+        row = scen.sample(np.array([t]))[0]
+        return dict(zip(scen.columns, row.tolist()))
+    return f
