@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -110,7 +111,21 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
 
 
 def build_fmu(script: Path, dest: Path = DEFAULT_DEST) -> Path:
-    """Build one FMU from a facade script into ``dest`` and return its path."""
+    """Build one FMU from a facade script into ``dest`` and return its path.
+
+    The build runs in a fresh interpreter: a process that has run pythonfmu FMUs holds
+    their embedded copies of ``pythonfmu`` and of the model modules in ``sys.modules``,
+    and pythonfmu's builder would pick those up instead of the installed package.
+    """
+    proc = subprocess.run([sys.executable, "-m", "harness.build", str(script), str(dest)],
+                          capture_output=True, text=True, cwd=str(ROOT))
+    if proc.returncode != 0:
+        detail = (proc.stderr or proc.stdout).strip().splitlines()
+        raise HelicosimError(f"building {script} failed: {detail[-1] if detail else 'no output'}")
+    return Path(proc.stdout.strip().splitlines()[-1])
+
+
+def _build_in_process(script: Path, dest: Path) -> Path:
     from pythonfmu import FmuBuilder
 
     script = Path(script).resolve()
@@ -137,3 +152,7 @@ def build_fmu(script: Path, dest: Path = DEFAULT_DEST) -> Path:
 def build_all(dest: Path = DEFAULT_DEST) -> list[Path]:
     """Build every FMU of the project into ``dest``."""
     return [build_fmu(script, dest) for script, _ in MODELS]
+
+
+if __name__ == "__main__":
+    print(_build_in_process(Path(sys.argv[1]), Path(sys.argv[2])))

@@ -174,13 +174,16 @@ class Instance:
                 return 2
             raise self._error("fmi2DoStep", t, STATUS.get(exc.status, str(exc.status))) from None
 
-    def terminated(self) -> bool:
+    def terminated(self) -> bool | None:
+        """fmi2GetBooleanStatus(fmi2Terminated); None if the FMU does not answer."""
+        n = len(self.messages)
         try:
             value = ctypes.c_int(0)
             self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(value))
             return bool(value.value)
-        except Exception:  # noqa: BLE001 - an FMU may not answer; then it did not say it terminated
-            return False
+        except Exception:  # noqa: BLE001 - optional in FMI 2.0: an FMU may not support it
+            del self.messages[n:]
+            return None
 
     # -- life cycle --------------------------------------------------------------------
     def close(self, terminate: bool = True) -> None:
@@ -294,10 +297,12 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
                     warnings.append(f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: "
                                     f"{inst.last_message()}")
                 elif st == 2:
+                    last = inst.last_message()
                     term = inst.terminated()
-                    stop = (f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard "
-                            f"({'the FMU terminated' if term else 'the FMU did not terminate'})"
-                            + (f"; last FMU message: {inst.last_message()}" if inst.last_message() else ""))
+                    said = {True: "the FMU says it terminated", False: "the FMU did not terminate",
+                            None: "the FMU cannot say whether it terminated"}[term]
+                    stop = (f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})"
+                            + (f"; last FMU message: {last.splitlines()[0]}" if last else ""))
                     break
                 if not jacobi:
                     inst.pull_outputs(t)

@@ -1,0 +1,287 @@
+"""Harness tier: system files, contract check, master loop, scenarios, results."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import harness
+from harness.errors import ContractError, ScenarioError, SimulationError
+from harness.metrics import compute_metrics
+from harness.scenario import read_scenario
+from helicosim_core.autopilot import ControllerParams
+from helicosim_core.closed_loop import simulate as simulate_math
+from helicosim_core.plant import PlantParams
+
+from conftest import ROOT, load_params
+
+SYSTEM = ROOT / "systems" / "closed_loop.toml"
+SCEN = ROOT / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def heli_deg_fmu(fmus, tmp_path_factory):
+    from harness.build import build_fmu
+    return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
+
+
+def _write_system(tmp: Path, text: str, name="system.toml") -> Path:
+    p = tmp / name
+    p.write_text(text.replace("@FMUS@", str(ROOT / "build" / "fmus")))
+    return p
+
+
+def _short_csv(tmp: Path, t_end=5.0, name="short.csv", **consts) -> Path:
+    lines = ["time,eps_ref,psi_ref"]
+    lines += [f"{t},{consts.get('eps_ref', 0.0)},{consts.get('psi_ref', 0.0)}" for t in (0.0, t_end)]
+    p = tmp / name
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+# -- the default closed loop against the FMU-free loop -----------------------------------
+@pytest.mark.parametrize("controller, mode", [("astw", 1), ("pid", 2)])
+def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
+    csv = SCEN / "tracking_gust.csv"
+    result = harness.run(csv, controller=controller, params="paper", out=tmp_path)
+    assert result.ok and result.data[-1, 0] == pytest.approx(200.0)
+    scen = read_scenario(csv, optional=csv.open().readline().strip().split(",")[1:])
+    grid = result.data[:, 0]
+    rows = scen.sample(grid)
+    lookup = {round(t, 9): dict(zip(scen.columns, r)) for t, r in zip(grid, rows.tolist())}
+    cols = simulate_math(lambda t: lookup[round(t, 9)], 200.0,
+                         plant_params=PlantParams.from_mapping(load_params("paper")),
+                         controller_params=ControllerParams(mode=mode))
+    names = list(cols)
+    data = np.column_stack([np.array(cols[c]) for c in names] + [rows[:, scen.columns.index(c)]
+                                                                    for c in ("eps_ref", "psi_ref")])
+    names += ["scenario.eps_ref", "scenario.psi_ref"]
+    ref = compute_metrics(names, data, harness.api.load_system(SYSTEM).metrics)
+    got = result.metrics
+    for key, value in ref.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, abs=1e-6), key
+    assert got["mean_abs_e_psi_deg"] > 0  # the comparison is not vacuous
+    # and the recorded trajectories themselves agree
+    df = result.df
+    assert np.max(np.abs(df["plant.psi"].to_numpy() - np.array(cols["plant.psi"]))) < 1e-9
+
+
+def test_results_are_readable_and_reproducible(fmus, tmp_path):
+    from fmpy.util import read_csv
+    csv = _short_csv(tmp_path, 5.0)
+    a = harness.run(csv, out=tmp_path / "a", window=(0.0, 5.0))
+    b = harness.run(csv, out=tmp_path / "b", window=(0.0, 5.0))
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+    traj = read_csv(tmp_path / "a" / "results.csv")
+    assert "plant.eps" in traj.dtype.names and len(traj) == 501
+    assert np.array_equal(traj["plant.eps"], a.df["plant.eps"].to_numpy())
+    man = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert man["status"] == "complete"
+    assert len(man["components"]["plant"]["sha256"]) == 64 and man["components"]["plant"]["guid"]
+    assert man["scenario"]["sha256"] and man["versions"]["fmpy"]
+    assert "mean_abs_e_eps_deg" in json.loads((tmp_path / "a" / "metrics.json").read_text())
+
+
+# -- swapping a component by editing only a system file -----------------------------------
+SWAP = """
+step = 0.01
+order = ["controller", "plant"]
+connections = [
+  "plant.elev_deg -> controller.eps_meas",
+  "plant.pitch_deg -> controller.theta_meas",
+  "plant.travel_deg -> controller.psi_meas",
+  "controller.Vf -> plant.u_front",
+  "controller.Vb -> plant.u_back",
+]
+optional_columns = ["psi_ref"]
+[components.controller]
+fmu = "@FMUS@/Heli3DofController.fmu"
+[components.plant]
+fmu = "@PLANT@"
+start = { start_elev_deg = -27.5 }
+[scenario]
+eps_ref = ["controller.eps_ref"]
+psi_ref = ["controller.psi_ref"]
+[metrics]
+window = [20.0, 30.0]
+eps = "plant.elev_deg"
+eps_ref = "scenario.eps_ref"
+"""
+
+
+def test_swap_plant_by_editing_the_system_file(heli_deg_fmu, tmp_path):
+    sys_path = _write_system(tmp_path, SWAP.replace("@PLANT@", str(heli_deg_fmu)))
+    rep = harness.check_system(sys_path)
+    assert rep.ok, rep.text()
+    csv = _short_csv(tmp_path, 30.0)
+    swapped = harness.run(csv, system=sys_path)
+    ours = harness.run(csv)   # the default system with Heli3Dof, same physics in radians
+    assert swapped.ok
+    deg = swapped.df["plant.elev_deg"].to_numpy()
+    assert np.max(np.abs(np.radians(deg) - ours.df["plant.eps"].to_numpy())) < 1e-9
+    assert swapped.metrics["mean_abs_e_eps_deg"] == pytest.approx(
+        np.degrees(np.abs(ours.df["plant.eps"].to_numpy()[2000:3001])).mean(), abs=1e-9)
+
+
+def test_contract_check_reports_every_problem_at_once(heli_deg_fmu, tmp_path):
+    bad = SWAP.replace("@PLANT@", str(heli_deg_fmu))
+    bad = bad.replace('"plant.elev_deg -> controller.eps_meas"', '"plant.elevation -> controller.eps_meas"')
+    bad = bad.replace('"controller.Vb -> plant.u_back"', '"plant.u_back -> controller.Vb"')
+    bad = bad.replace('"plant.travel_deg -> controller.psi_meas"', '"plant.travel_rate -> controller.psi_meas"')
+    sys_path = _write_system(tmp_path, bad)
+    rep = harness.check_system(sys_path)
+    text = "\n".join(rep.problems)
+    assert "plant has no variable 'elevation'" in text
+    assert "plant.u_back is not an output" in text and "controller.Vb is not an input" in text
+    assert "unit mismatch" in text and "travel_rate" in text and "deg/s" in text
+    with pytest.raises(ContractError):
+        harness.run(_short_csv(tmp_path), system=sys_path)
+
+
+def test_check_lists_undriven_inputs_and_unused_outputs(fmus):
+    rep = harness.check_system(SYSTEM)
+    assert rep.ok
+    assert "controller.theta_d" in rep.unused_outputs
+    assert rep.undriven_inputs == []
+
+
+def test_input_driven_twice_is_a_problem(fmus, tmp_path):
+    text = SYSTEM.read_text().replace('F_psi = ["plant.F_psi"]', 'F_psi = ["plant.F_psi", "plant.Vf"]')
+    p = tmp_path / "closed_loop.toml"
+    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
+    rep = harness.check_system(p)
+    assert any("plant.Vf is driven twice" in x for x in rep.problems)
+
+
+# -- Jacobi against libcosim ---------------------------------------------------------------
+@pytest.mark.parametrize("controller, step", [("pid", 0.01), ("astw", 0.0078125)])
+def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller, step):
+    """Jacobi coupling vs libcosim's fixed-step algorithm on the same FMUs and connections.
+
+    libcosim keeps time in integer nanoseconds, so the step it hands the FMUs differs from
+    the harness's 0.01 s in the last bits; PID is continuous and stays within 1e-12, but
+    the ASTW gain switch sgn(|sigma| - mu) turns such bits into a different gain sample
+    after ~1 s. ASTW is therefore compared at a dyadic step (2^-7 s), exact in both.
+    """
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.ERROR)
+    text = SYSTEM.read_text().replace('coupling = "gauss-seidel"', 'coupling = "jacobi"')
+    text = text.replace("step = 0.01 ", f"step = {step!r} ")
+    p = tmp_path / "jacobi.toml"
+    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
+    n = 1000
+    csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
+    res = harness.run(csv, system=p, controller=controller)
+    rep = harness.check_system(p)
+
+    ex = CosimExecution.from_step_size(step_size=int(round(step * 1e9)))
+    idx = {}
+    for name in ("controller", "plant"):
+        idx[name] = ex.add_local_slave(local_slave=CosimLocalSlave(
+            fmu_path=os.fspath(fmus[name]), instance_name=name))
+    vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.descriptions.items()}
+    for ln in rep.links:
+        ex.connect_real_variables(idx[ln.src], vr[ln.src][ln.src_var], idx[ln.dst], vr[ln.dst][ln.dst_var])
+    ex.integer_initial_value(idx["controller"], vr["controller"]["mode"], 2 if controller == "pid" else 1)
+    ex.real_initial_value(idx["controller"], vr["controller"]["eps_ref"], 0.05)
+    ex.real_initial_value(idx["controller"], vr["controller"]["psi_ref"], 0.1)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    cols = [c for c in res.columns if c.split(".")[0] in idx]
+    worst = 0.0
+    for k in range(1, n + 1):
+        ex.step()
+        row = []
+        for c in cols:
+            comp, var = c.split(".")
+            row.append(obs.last_real_values(idx[comp], [vr[comp][var]])[0])
+        worst = max(worst, float(np.max(np.abs(np.array(row) - res.data[k, [res.columns.index(c) for c in cols]]))))
+    assert abs(res.df["plant.psi"].iloc[-1]) > 0.01, "the loop moved"
+    assert worst < 1e-6, f"largest deviation {worst:.3g}"
+
+
+# -- bad scenario CSVs -------------------------------------------------------------------
+BAD_CSV = [
+    ("decreasing", "time,eps_ref,psi_ref\n0,0,0\n2,0,0\n1,0,0\n", "row 4, column 'time'", "decreases"),
+    ("nan", "time,eps_ref,psi_ref\n0,0,0\n5,nan,0\n", "row 3, column 'eps_ref'", "not finite"),
+    ("inf", "time,eps_ref,psi_ref\n0,0,inf\n5,0,0\n", "row 2, column 'psi_ref'", "not finite"),
+    ("empty", "time,eps_ref,psi_ref\n0,0,\n5,0,0\n", "row 2, column 'psi_ref'", "empty cell"),
+    ("unknown", "time,eps_ref,psi_ref,wind\n0,0,0,0\n5,0,0,0\n", "row 1, column 'wind'", "unknown column"),
+    ("missing", "time,psi_ref\n0,0\n5,0\n", "row 1, column 'eps_ref'", "missing"),
+    ("text", "time,eps_ref,psi_ref\n0,0,0\n5,abc,0\n", "row 3, column 'eps_ref'", "non-numeric"),
+    ("units", "time,eps_ref,psi_ref\ns,rad,rad\n0,0,0\n5,0,0\n", "row 2, column 'time'", "units row"),
+    ("short", "time,eps_ref,psi_ref\n0,0,0\n3,0,0\n", "column 'time'", "before the run end"),
+    ("late", "time,eps_ref,psi_ref\n1,0,0\n5,0,0\n", "row 2, column 'time'", "after the run start"),
+]
+
+
+@pytest.mark.parametrize("name, text, where, what", BAD_CSV, ids=[c[0] for c in BAD_CSV])
+def test_bad_scenario_is_rejected_before_simulating(fmus, tmp_path, name, text, where, what):
+    csv = tmp_path / f"{name}.csv"
+    csv.write_text(text)
+    stop = 5.0 if name in ("short",) else None
+    with pytest.raises(ScenarioError) as exc:
+        harness.run(csv, out=tmp_path / "out", stop_time=stop)
+    msg = str(exc.value)
+    assert str(csv) in msg and where in msg and what in msg, msg
+    assert not (tmp_path / "out").exists(), "nothing is simulated or written on a rejected input"
+
+
+# -- FMU failures mid-run ----------------------------------------------------------------
+def test_discard_mid_run_keeps_partial_results(heli_deg_fmu, tmp_path):
+    sys_path = _write_system(tmp_path, SWAP.replace("@PLANT@", str(heli_deg_fmu)))
+    csv = _short_csv(tmp_path, 5.0)
+    res = harness.run(csv, system=sys_path, set_values=["plant.fail_at=2.0"], out=tmp_path / "out")
+    assert res.status == "incomplete"
+    assert "plant: fmi2DoStep at t = 2 s returned Discard" in res.message
+    assert "sensor fault injected" in res.message
+    assert res.data[-1, 0] == pytest.approx(2.0) and len(res.data) == 201
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert man["status"] == "incomplete" and man["recorded_until"] == pytest.approx(2.0)
+    again = harness.run(csv, system=sys_path)   # no leaked instance: the next run works
+    assert again.ok
+
+
+def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch):
+    from fmpy.fmi1 import FMICallException, _FMU
+    original = _FMU._call
+
+    def faulty(self, fname, *args):
+        # the plant's native doStep answers fmi2Error from t = 1.5 s on
+        if fname == "fmi2DoStep" and self.instanceName == "plant" and args[1] >= 1.5 - 1e-9:
+            raise FMICallException(function=fname, status=3)
+        return original(self, fname, *args)
+
+    monkeypatch.setattr(_FMU, "_call", faulty)
+    csv = _short_csv(tmp_path, 5.0)
+    with pytest.raises(SimulationError) as exc:
+        harness.run(csv, out=tmp_path / "out")
+    assert "plant: fmi2DoStep at t = 1.5 s returned Error" in str(exc.value)
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert man["status"] == "failed"
+    lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    assert len(lines) == 1 + 151   # header, t = 0 ... 1.5 s
+    monkeypatch.setattr(_FMU, "_call", original)
+    assert harness.run(csv).ok
+
+
+def test_no_temporary_folders_left_behind(fmus, tmp_path, monkeypatch):
+    import tempfile
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    tempfile.tempdir = None
+    try:
+        harness.run(_short_csv(tmp_path, 1.0))
+        leftovers = [p for p in tmp_path.iterdir() if p.is_dir()]
+        assert leftovers == []
+    finally:
+        tempfile.tempdir = None
