@@ -38,8 +38,16 @@ def compute_metrics(columns: list[str], data: np.ndarray, roles: dict,
         f, o = to_base.get(name, (1.0, 0.0))
         return data[sel, idx[name]] * f + o
 
+    threshold = float(roles.get("settle_threshold_deg", 1.0))
     for axis, ref in AXES:
         if axis in roles and ref in roles and roles[axis] in idx and roles[ref] in idx:
+            # settling over the whole run: the time after which |e| stays within the threshold
+            fa, oa = to_base.get(roles[axis], (1.0, 0.0))
+            fr, orr = to_base.get(roles[ref], (1.0, 0.0))
+            e_all = np.degrees(np.abs(data[:, idx[roles[axis]]] * fa + oa - data[:, idx[roles[ref]]] * fr - orr))
+            out_idx = np.nonzero(e_all > threshold)[0]
+            settled = t[0] if len(out_idx) == 0 else (t[out_idx[-1] + 1] if out_idx[-1] + 1 < len(t) else math.inf)
+            out[f"settling_time_{axis}_s"] = float(settled) if math.isfinite(settled) else None
             e = np.degrees(np.abs(col(roles[axis]) - col(roles[ref])))
             out[f"mean_abs_e_{axis}_deg"] = float(e.mean())
             out[f"std_abs_e_{axis}_deg"] = float(e.std())
