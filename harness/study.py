@@ -48,9 +48,9 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
     """The paper's four findings, per scenario: do they hold in the paper and in simulation?"""
     out = []
     findings = [
-        ("ASTW lower elevation error (mean |e_eps|)", "mean_abs_e_eps_deg", "astw"),
-        ("ASTW lower travel error (mean |e_psi|)", "mean_abs_e_psi_deg", "astw"),
-        ("PID lower pitch error (mean |e_theta|)", "mean_abs_e_theta_deg", "pid"),
+        ("ASTW lower elevation error (mean abs e_eps)", "mean_abs_e_eps_deg", "astw"),
+        ("ASTW lower travel error (mean abs e_psi)", "mean_abs_e_psi_deg", "astw"),
+        ("PID lower pitch error (mean abs e_theta)", "mean_abs_e_theta_deg", "pid"),
         ("ASTW lower voltage spread (std V_f)", "std_Vf", "astw"),
         ("ASTW lower voltage spread (std V_b)", "std_Vb", "astw"),
     ]
@@ -195,9 +195,9 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None,
              "(`harness/data/paper_tables.csv`).", ""]
     for p in param_sets:
         lines += [f"## Parameter set `{p}`", ""]
-        lines += ["### Table IV - mean of |e| [deg]", "",
+        lines += ["### Table IV - mean of abs(e) [deg]", "",
                   _md_table(_side_by_side(sim, paper, p, METRIC_COLS[0:3], ("eps", "theta", "psi"))), ""]
-        lines += ["### Table V - std of |e| [deg]", "",
+        lines += ["### Table V - std of abs(e) [deg]", "",
                   _md_table(_side_by_side(sim, paper, p, METRIC_COLS[3:6], ("eps", "theta", "psi"))), ""]
         lines += ["### Table VI - voltages [V]", "",
                   _md_table(_side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")), ".2f"), ""]
