@@ -132,3 +132,15 @@ def scenario_function(csv: Path):
         row = scen.sample(np.array([t]))[0]
         return dict(zip(scen.columns, row.tolist()))
     return f
+
+
+def run_libcosim(tmp_path, spec: dict) -> list[list[float]]:
+    """Run a libcosim execution in a child process (see tests/libcosim_runner.py)."""
+    import json
+    import subprocess
+    p = tmp_path / "libcosim_spec.json"
+    p.write_text(json.dumps(spec, default=str))
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "libcosim_runner.py"), str(p)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])

@@ -77,26 +77,19 @@ def test_non_finite_input_fails_the_step(slave_factory, controller_fmu, bad):
     assert any("psi_meas" in m for _, m in s.messages)
 
 
-def test_plant_and_controller_in_one_process_and_in_libcosimpy(fmus):
+def test_plant_and_controller_in_one_process_and_in_libcosimpy(fmus, tmp_path):
     """Both pythonfmu FMUs (distinct module names) in one libcosim execution, connected."""
     from fmpy import read_model_description
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-    log_output_level(CosimLogLevel.ERROR)
+    from conftest import run_libcosim
     vr = {k: {v.name: v.valueReference for v in read_model_description(str(p)).modelVariables}
           for k, p in fmus.items()}
-    ex = CosimExecution.from_step_size(step_size=int(1e7))
-    ip = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=os.fspath(fmus["plant"]), instance_name="plant"))
-    ic = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=os.fspath(fmus["controller"]), instance_name="controller"))
-    for a, b in (("eps_meas", "eps_meas"), ("theta_meas", "theta_meas"), ("psi_meas", "psi_meas")):
-        ex.connect_real_variables(ip, vr["plant"][a], ic, vr["controller"][b])
-    for a in ("Vf", "Vb"):
-        ex.connect_real_variables(ic, vr["controller"][a], ip, vr["plant"][a])
-    ex.real_initial_value(ic, vr["controller"]["eps_ref"], 0.0)
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(observer=obs)
-    assert ex.simulate_until(target_time=int(30e9))
-    eps, psi = obs.last_real_values(ip, [vr["plant"]["eps"], vr["plant"]["psi"]])
+    conns = [["plant", vr["plant"][a], "controller", vr["controller"][a]]
+             for a in ("eps_meas", "theta_meas", "psi_meas")]
+    conns += [["controller", vr["controller"][a], "plant", vr["plant"][a]] for a in ("Vf", "Vb")]
+    rows = run_libcosim(tmp_path, {
+        "step": 0.01, "steps": 3000,
+        "slaves": {"plant": str(fmus["plant"].resolve()), "controller": str(fmus["controller"].resolve())},
+        "connections": conns, "real": [["controller", vr["controller"]["eps_ref"], 0.0]],
+        "observe": [["plant", vr["plant"]["eps"]], ["plant", vr["plant"]["psi"]]]})
+    eps, psi = rows[-1]
     assert abs(eps) < 1.0 * DEG and abs(psi) < 1.0 * DEG

@@ -204,27 +204,17 @@ def test_reset_then_rerun_reproduces_bit_for_bit(slave_factory, plant_fmu):
     assert run() == first
 
 
-def test_libcosimpy_matches_fmpy(slave_factory, plant_fmu):
+def test_libcosimpy_matches_fmpy(slave_factory, plant_fmu, tmp_path):
     """A second importer (libcosim) with inputs as start values: same 10 s run to 1e-9."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-    log_output_level(CosimLogLevel.ERROR)
+    from conftest import run_libcosim
     start = {"Vf": 7.0, "Vb": 6.5, "F_psi": 0.01}
     s = slave_factory(plant_fmu, start)
     for _ in range(1000):
         s.step()
     names = ("eps", "theta", "psi", "eps_dot", "theta_dot", "psi_dot")
     ref = s.get(*names)
-
-    ex = CosimExecution.from_step_size(step_size=int(H * 1e9))
-    idx = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=os.fspath(plant_fmu.resolve()),
-                                                         instance_name="plant"))
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(observer=obs)
-    for name, v in start.items():
-        ex.real_initial_value(slave_index=idx, variable_reference=s.vr[name].valueReference, value=v)
-    assert ex.simulate_until(target_time=int(10 * 1e9))
-    got = obs.last_real_values(slave_index=idx, variable_references=[s.vr[n].valueReference for n in names])
-    assert np.max(np.abs(np.array(got) - ref)) < 1e-9
+    rows = run_libcosim(tmp_path, {
+        "step": H, "steps": 1000, "slaves": {"plant": str(plant_fmu.resolve())},
+        "real": [["plant", s.vr[n].valueReference, v] for n, v in start.items()],
+        "observe": [["plant", s.vr[n].valueReference] for n in names]})
+    assert np.max(np.abs(np.array(rows[-1]) - ref)) < 1e-9

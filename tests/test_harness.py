@@ -170,11 +170,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller, step):
     the ASTW gain switch sgn(|sigma| - mu) turns such bits into a different gain sample
     after ~1 s. ASTW is therefore compared at a dyadic step (2^-7 s), exact in both.
     """
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-    log_output_level(CosimLogLevel.ERROR)
+    from conftest import run_libcosim
     text = SYSTEM.read_text().replace('coupling = "gauss-seidel"', 'coupling = "jacobi"')
     text = text.replace("step = 0.01 ", f"step = {step!r} ")
     p = tmp_path / "jacobi.toml"
@@ -183,29 +179,17 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller, step):
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
     res = harness.run(csv, system=p, controller=controller)
     rep = harness.check_system(p)
-
-    ex = CosimExecution.from_step_size(step_size=int(round(step * 1e9)))
-    idx = {}
-    for name in ("controller", "plant"):
-        idx[name] = ex.add_local_slave(local_slave=CosimLocalSlave(
-            fmu_path=os.fspath(fmus[name]), instance_name=name))
     vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.descriptions.items()}
-    for ln in rep.links:
-        ex.connect_real_variables(idx[ln.src], vr[ln.src][ln.src_var], idx[ln.dst], vr[ln.dst][ln.dst_var])
-    ex.integer_initial_value(idx["controller"], vr["controller"]["mode"], 2 if controller == "pid" else 1)
-    ex.real_initial_value(idx["controller"], vr["controller"]["eps_ref"], 0.05)
-    ex.real_initial_value(idx["controller"], vr["controller"]["psi_ref"], 0.1)
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(observer=obs)
-    cols = [c for c in res.columns if c.split(".")[0] in idx]
-    worst = 0.0
-    for k in range(1, n + 1):
-        ex.step()
-        row = []
-        for c in cols:
-            comp, var = c.split(".")
-            row.append(obs.last_real_values(idx[comp], [vr[comp][var]])[0])
-        worst = max(worst, float(np.max(np.abs(np.array(row) - res.data[k, [res.columns.index(c) for c in cols]]))))
+    cols = [c for c in res.columns if c.split(".")[0] in vr]
+    rows = run_libcosim(tmp_path, {
+        "step": step, "steps": n, "every": 1,
+        "slaves": {name: str(fmus[name].resolve()) for name in ("controller", "plant")},
+        "connections": [[ln.src, vr[ln.src][ln.src_var], ln.dst, vr[ln.dst][ln.dst_var]] for ln in rep.links],
+        "real": [["controller", vr["controller"]["eps_ref"], 0.05], ["controller", vr["controller"]["psi_ref"], 0.1]],
+        "integer": [["controller", vr["controller"]["mode"], 2 if controller == "pid" else 1]],
+        "observe": [[c.split(".")[0], vr[c.split(".")[0]][c.split(".")[1]]] for c in cols]})
+    mine = res.data[1:, [res.columns.index(c) for c in cols]]
+    worst = float(np.max(np.abs(np.array(rows) - mine)))
     assert abs(res.df["plant.psi"].iloc[-1]) > 0.01, "the loop moved"
     assert worst < 1e-6, f"largest deviation {worst:.3g}"
 
