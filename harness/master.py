@@ -22,6 +22,7 @@ removed, on every path.
 from __future__ import annotations
 
 import ctypes
+import gc
 import logging
 import shutil
 import sys
@@ -60,6 +61,25 @@ class RunRecord:
     units: dict[str, str] = field(default_factory=dict)
 
 
+# fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
+# whole process, so every instance's messages arrive at one function: it routes them by
+# instance name to the live Instance of that name.
+_LIVE: dict[str, "Instance"] = {}
+
+
+def _route_log(env, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else str(instance)
+    text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+    target = _LIVE.get(name)
+    if target is not None:
+        target.messages.append((status, text))
+    if status >= 1:
+        log.warning("%s [%s]: %s", name, STATUS.get(status, status), text)
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_route_log)
+
+
 class Instance:
     """One FMU instance with its resolved variables; a context manager that always cleans up."""
 
@@ -70,6 +90,7 @@ class Instance:
         self.fmu = None
         self.unzipdir = extract(str(fmu_path))
         self.initialized = False
+        self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
         outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
         self.output_names = [v.name for v in outputs]
@@ -84,8 +105,9 @@ class Instance:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=name)
+            _LIVE[name] = self
             self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+            self._callbacks.logger = _LOGGER
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(ctypes.byref(self._callbacks))
@@ -96,17 +118,12 @@ class Instance:
             raise
 
     # -- logging ---------------------------------------------------------------------
-    def _logger(self, env, instance, status, category, message):
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        self.messages.append((status, text))
-        if status >= 1:
-            log.warning("%s [%s]: %s", self.name, STATUS.get(status, status), text)
-
-    def last_message(self) -> str:
-        for status, text in reversed(self.messages):
-            if status >= 1:
-                return text
-        return self.messages[-1][1] if self.messages else ""
+    def last_message(self, n: int = 2) -> str:
+        """First lines of the last n non-OK log messages (or the last message), oldest first."""
+        bad = [text for status, text in self.messages if status >= 1][-n:]
+        if not bad and self.messages:
+            bad = [self.messages[-1][1]]
+        return " | ".join(t.splitlines()[0] for t in bad if t.strip())
 
     # -- calls -------------------------------------------------------------------------
     def call(self, function: str, t: float | None, fn, *args, **kwargs):
@@ -118,15 +135,18 @@ class Instance:
             raise self._error(function, t, f"failed ({exc})") from None
 
     def _error(self, function: str, t: float | None, status: str) -> SimulationError:
+        if status == "Fatal":
+            self.fatal = True
         last = self.last_message()
         when = f" at t = {t:.6g} s" if t is not None else ""
         msg = f"{self.name}: {function}{when} returned {status}"
         if last:
-            msg += f"; last FMU message: {last.splitlines()[0]}"
+            msg += f"; last FMU message: {last}"
         return SimulationError(msg, component=self.name, function=function, time=t,
                                status=status, log=last)
 
-    def set_start(self, name: str, value) -> None:
+    def set_value(self, name: str, value) -> None:
+        """Set one variable by name (start values before initialization, or inputs)."""
         v = self._vars[name]
         vr = [v.valueReference]
         try:
@@ -187,17 +207,28 @@ class Instance:
 
     # -- life cycle --------------------------------------------------------------------
     def close(self, terminate: bool = True) -> None:
-        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
+        if self.fatal:
+            # after fmi2Fatal the FMU's state is corrupt (FMI 2.0): no further call,
+            # not even fmi2FreeInstance; the instance and its library stay in memory
+            log.warning("%s: returned Fatal; its instance is left loaded and not freed", self.name)
+        elif self.fmu is not None and getattr(self.fmu, "component", None) is not None:
             if terminate and self.initialized:
                 try:
                     self.fmu.terminate()
                 except Exception as exc:  # noqa: BLE001 - cleanup must go on
                     log.warning("%s: fmi2Terminate failed during cleanup: %s", self.name, exc)
             try:
-                self.fmu.freeInstance()
+                self.fmu.fmi2FreeInstance(self.fmu.component)
             except Exception as exc:  # noqa: BLE001
                 log.warning("%s: fmi2FreeInstance failed during cleanup: %s", self.name, exc)
             self.fmu.component = None
+            # An FMU that embeds Python (pythonfmu) leaves its freed model objects in
+            # reference cycles; collect them while its library is still loaded; a later
+            # collection would run code of the unloaded library and crash the process.
+            gc.collect()
+            self.fmu.freeLibrary()
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
         if self.unzipdir:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
             self.unzipdir = None
@@ -264,7 +295,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
         for name, inst in instances.items():
             for (comp, var), value in start_values.items():
                 if comp == name:
-                    inst.set_start(var, value)
+                    inst.set_value(var, value)
             inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment,
                       startTime=t0, stopTime=t_stop)
             inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
@@ -302,7 +333,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
                     said = {True: "the FMU says it terminated", False: "the FMU did not terminate",
                             None: "the FMU cannot say whether it terminated"}[term]
                     stop = (f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})"
-                            + (f"; last FMU message: {last.splitlines()[0]}" if last else ""))
+                            + (f"; last FMU message: {last}" if last else ""))
                     break
                 if not jacobi:
                     inst.pull_outputs(t)

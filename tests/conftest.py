@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 
@@ -35,53 +34,34 @@ def controller_fmu(fmus) -> Path:
 
 
 class Slave:
-    """A minimal fmpy driver for one FMU in tests: start values, steps, outputs by name."""
+    """A minimal test driver for one FMU: start values, steps, outputs by name.
+
+    Instantiation, log capture and cleanup are the harness's :class:`harness.master.Instance`.
+    """
 
     def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
+        from fmpy import read_model_description
+        from harness.master import Instance
         self.md = read_model_description(str(path))
         self.vr = {v.name: v for v in self.md.modelVariables}
-        self.dir = extract(str(path))
-        self.messages: list[tuple[int, str]] = []
-        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
-            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
-        import ctypes
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        self._cb = cb
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.instance = Instance(name, path, self.md)
+        self.fmu = self.instance.fmu
+        self.messages = self.instance.messages
         self.start = dict(start or {})
         self.t_stop = t_stop
         self.initialize()
 
-    def _log(self, env, inst, status, cat, msg):
-        self.messages.append((status, msg.decode() if isinstance(msg, bytes) else str(msg)))
-
     def initialize(self):
         for k, v in self.start.items():
-            self.set(k, v)
+            self.instance.set_value(k, v)
         self.fmu.setupExperiment(startTime=0.0, stopTime=self.t_stop)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
-        self.t = 0.0
+        self.instance.initialized = True
         self.k = 0
 
     def set(self, name, value):
-        v = self.vr[name]
-        if v.type == "Real":
-            self.fmu.setReal([v.valueReference], [float(value)])
-        elif v.type == "Integer":
-            self.fmu.setInteger([v.valueReference], [int(value)])
-        else:
-            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        self.instance.set_value(name, value)
 
     def get(self, *names):
         vals = self.fmu.getReal([self.vr[n].valueReference for n in names])
@@ -94,12 +74,7 @@ class Slave:
         return st
 
     def close(self):
-        try:
-            self.fmu.terminate()
-        except Exception:
-            pass
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
+        self.instance.close()
 
 
 @pytest.fixture
