@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
 from .errors import HelicosimError, SystemFileError
+from .system import read_toml
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MANIFEST = ROOT / "scenarios" / "suite.toml"
@@ -40,12 +40,7 @@ class Entry:
 
 def load_manifest(path: str | Path | None = None) -> list[Entry]:
     path = Path(path or DEFAULT_MANIFEST)
-    if not path.is_file():
-        raise SystemFileError(f"{path}: no such suite manifest")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SystemFileError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, "suite manifest")
     defaults = doc.get("defaults", {})
     entries, seen = [], set()
     for i, raw in enumerate(doc.get("entry", [])):

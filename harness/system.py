@@ -83,6 +83,16 @@ class System:
         return [c for c in self.scenario_inputs if c not in self.optional_columns]
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """Parse a TOML file; a missing or malformed file raises :class:`SystemFileError`."""
+    if not path.is_file():
+        raise SystemFileError(f"{path}: no such {what}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SystemFileError(f"{path}: not valid TOML: {exc}") from None
+
+
 def _split_target(path: Path, key: str, text: str) -> tuple[str, str]:
     if not isinstance(text, str) or "." not in text:
         raise SystemFileError(f"{path}: {key}: {text!r} is not of the form component.variable")
@@ -93,12 +103,7 @@ def _split_target(path: Path, key: str, text: str) -> tuple[str, str]:
 def load_system(path: str | Path) -> System:
     """Parse a system TOML file; raise :class:`SystemFileError` naming file and key."""
     path = Path(path)
-    if not path.is_file():
-        raise SystemFileError(f"{path}: no such system file")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SystemFileError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, "system file")
     base = path.parent
     unknown = sorted(set(doc) - _KNOWN_TOP)
     if unknown:
@@ -177,13 +182,7 @@ def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], objec
     if name not in system.parameter_sets:
         known = ", ".join(sorted(system.parameter_sets)) or "none"
         raise SystemFileError(f"{system.path}: parameter set {name!r} is not defined (known: {known})")
-    p = system.parameter_sets[name]
-    if not p.is_file():
-        raise SystemFileError(f"{system.path}: parameter set {name!r}: no such file {p}")
-    try:
-        doc = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SystemFileError(f"{p}: not valid TOML: {exc}") from None
+    doc = read_toml(system.parameter_sets[name], f"parameter set file ({name!r} in {system.path})")
     out = {}
     for comp, values in doc.items():
         if not isinstance(values, dict):
