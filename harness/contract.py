@@ -73,10 +73,6 @@ def _unit_info(md, unit_name: str | None):
     return None
 
 
-def _vartype(v) -> str:
-    return v.type
-
-
 def check(system: System) -> Report:
     """Check the system against its FMUs' model descriptions; never raises for mismatches."""
     rep = Report()

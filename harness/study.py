@@ -105,6 +105,12 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     def mark(ax):
         ax.axvline(T_GUST, color="tab:red", ls=":", lw=1.0)
 
+    def save(fig, name, caption):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=100)
+        plt.close(fig)
+        made.append((name, caption))
+
     # Figure 5: the figure-8 in the (psi, eps) plane
     fig, ax = plt.subplots(figsize=(6, 4.5))
     any_df = dfs[f"astw-{params}-tracking"]
@@ -119,11 +125,8 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     ax.set_title(f"Figure 5 ({params}): figure-8 tracking, t >= 30 s")
     ax.legend()
     ax.grid(alpha=0.3)
-    name = f"fig5_{params}.png"
-    fig.tight_layout()
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    made.append((name, f"Figure 5, `{params}` set: the (psi, eps) figure-8, reference (dashed) and achieved by ASTW and PID."))
+    save(fig, f"fig5_{params}.png",
+         f"Figure 5, `{params}` set: the (psi, eps) figure-8, reference (dashed) and achieved by ASTW and PID.")
 
     numbers = {("astw", "tracking"): 6, ("pid", "tracking"): 7, ("astw", "stabilization"): 9, ("pid", "stabilization"): 10}
     for (c, s), num in numbers.items():
@@ -145,27 +148,21 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
             mark(ax)
         axes[-1].set_xlabel("time [s]")
         fig.suptitle(f"Figure {num} ({params}): {c.upper()}, {s}; gust from {T_GUST:.0f} s (red)")
-        fig.tight_layout()
-        name = f"fig{num}_{params}.png"
-        fig.savefig(out / name, dpi=100)
-        plt.close(fig)
-        made.append((name, f"Figure {num}, `{params}` set: {c.upper()} {s} - angles against references "
-                           f"and motor voltages; the dotted red line marks the gust at {T_GUST:.0f} s."))
+        save(fig, f"fig{num}_{params}.png",
+             f"Figure {num}, `{params}` set: {c.upper()} {s} - angles against references "
+             f"and motor voltages; the dotted red line marks the gust at {T_GUST:.0f} s.")
 
     d = dfs[f"astw-{params}-tracking"]
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
-    for ax, a, lab in zip(axes, ("alpha_psi", "alpha_eps", "alpha_theta"), ("alpha_psi", "alpha_eps", "alpha_theta")):
-        ax.plot(d["time"], d[f"controller.{a}"], lw=0.8)
-        ax.set_ylabel(lab)
+    for ax, gain in zip(axes, ("alpha_psi", "alpha_eps", "alpha_theta")):
+        ax.plot(d["time"], d[f"controller.{gain}"], lw=0.8)
+        ax.set_ylabel(gain)
         ax.grid(alpha=0.3)
         mark(ax)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"Figure 8 ({params}): ASTW gains during tracking; gust at {T_GUST:.0f} s (red)")
-    fig.tight_layout()
-    name = f"fig8_{params}.png"
-    fig.savefig(out / name, dpi=100)
-    plt.close(fig)
-    made.append((name, f"Figure 8, `{params}` set: adaptive gains alpha_psi, alpha_eps, alpha_theta (ASTW, tracking)."))
+    save(fig, f"fig8_{params}.png",
+         f"Figure 8, `{params}` set: adaptive gains alpha_psi, alpha_eps, alpha_theta (ASTW, tracking).")
     return made
 
 

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import math
-import os
 import zipfile
 from xml.etree import ElementTree as ET
 
-import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
-import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +31,17 @@ def heli_deg_fmu(fmus, tmp_path_factory):
 def _write_system(tmp: Path, text: str, name="system.toml") -> Path:
     p = tmp / name
     p.write_text(text.replace("@FMUS@", str(ROOT / "build" / "fmus")))
+    return p
+
+
+def _system_copy(tmp: Path, name: str, *replacements: tuple[str, str]) -> Path:
+    """A copy of the default system file with text replaced and paths made absolute."""
+    text = SYSTEM.read_text()
+    for old, new in replacements:
+        assert old in text, old
+        text = text.replace(old, new)
+    p = tmp / name
+    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
     return p
 
 
@@ -77,7 +85,7 @@ def test_results_are_readable_and_reproducible(fmus, tmp_path):
     from fmpy.util import read_csv
     csv = _short_csv(tmp_path, 5.0)
     a = harness.run(csv, out=tmp_path / "a", window=(0.0, 5.0))
-    b = harness.run(csv, out=tmp_path / "b", window=(0.0, 5.0))
+    harness.run(csv, out=tmp_path / "b", window=(0.0, 5.0))
     assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
     traj = read_csv(tmp_path / "a" / "results.csv")
     assert "plant.eps" in traj.dtype.names and len(traj) == 501
@@ -153,9 +161,8 @@ def test_check_lists_undriven_inputs_and_unused_outputs(fmus):
 
 
 def test_input_driven_twice_is_a_problem(fmus, tmp_path):
-    text = SYSTEM.read_text().replace('F_psi = ["plant.F_psi"]', 'F_psi = ["plant.F_psi", "plant.Vf"]')
-    p = tmp_path / "closed_loop.toml"
-    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
+    p = _system_copy(tmp_path, "closed_loop.toml",
+                     ('F_psi = ["plant.F_psi"]', 'F_psi = ["plant.F_psi", "plant.Vf"]'))
     rep = harness.check_system(p)
     assert any("plant.Vf is driven twice" in x for x in rep.problems)
 
@@ -171,10 +178,8 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller, step):
     after ~1 s. ASTW is therefore compared at a dyadic step (2^-7 s), exact in both.
     """
     from conftest import run_libcosim
-    text = SYSTEM.read_text().replace('coupling = "gauss-seidel"', 'coupling = "jacobi"')
-    text = text.replace("step = 0.01 ", f"step = {step!r} ")
-    p = tmp_path / "jacobi.toml"
-    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
+    p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'),
+                     ("step = 0.01 ", f"step = {step!r} "))
     n = 1000
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
     res = harness.run(csv, system=p, controller=controller)

@@ -147,7 +147,7 @@ class HeliPlant:
     def accelerations(self, x: list[float], Vf: float, Vb: float) -> tuple[float, float, float]:
         """(eps'', theta'', psi'') [rad/s2] of (2)-(4) for state x and motor voltages [V]."""
         p = self.p
-        eps, deps, th, dth, _psi, dpsi = x[0], x[1], x[2], x[3], x[4], x[5]
+        eps, deps, th, dth, dpsi = x[0], x[1], x[2], x[3], x[5]
         Ff = thrust(p, Vf)
         Fb = p.thrust_ratio_b * thrust(p, Vb)
         u1 = Ff + Fb                                   # (5)
