@@ -5,8 +5,8 @@
 SPEC: {"step": s, "steps": n, "slaves": {name: fmu}, "connections": [[src, vr, dst, vr]],
 "real": [[name, vr, value]], "integer": [[name, vr, value]], "observe": [[name, vr]],
 "every": k}. Prints a JSON list of rows (observed values after every k-th step).
-libcosim runs in its own process: its objects are destroyed by Python's garbage collector,
-and a pythonfmu instance freed from inside a collection can crash the interpreter.
+libcosim runs in its own process, so its FMU instances (freed whenever Python's garbage
+collector reaches the libcosimpy objects) never share the test process with fmpy's.
 """
 
 import json
