@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .contract import Report, require
-from .errors import HelicosimError, SimulationError, SystemFileError
+from .contract import Report, require, start_value_problems
+from .errors import ContractError, HelicosimError, SimulationError, SystemFileError
 from .master import RunRecord, simulate
 from .metrics import compute_metrics
 from .scenario import read_scenario
@@ -131,12 +131,9 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
         set_values = dict(parse_assignment(s) for s in set_values)
     values = start_values(sys_, controller, params, set_values)
     report = require(sys_)
-    for (comp, var) in values:
-        if comp not in report.descriptions:
-            raise SystemFileError(f"start value for {comp}.{var}: no component named '{comp}'")
-        names = {v.name for v in report.descriptions[comp].modelVariables}
-        if var not in names:
-            raise SystemFileError(f"start value for {comp}.{var}: {comp} has no variable '{var}'")
+    problems = start_value_problems(report, sys_, values)
+    if problems:
+        raise ContractError(problems)
     scen = None
     t0 = sys_.start_time
     if scenario is not None:

@@ -173,17 +173,11 @@ def check(system: System) -> Report:
             drive(comp, var, f"scenario column '{col}'")
 
     for comp_name, comp in system.components.items():
-        for var in comp.start:
-            role = f"components.{comp_name}.start"
-            v = lookup(comp_name, var, role)
-            if v is not None and v.causality not in ("parameter", "input") and v.variability != "tunable":
-                rep.problems.append(f"{role}: {comp_name}.{var} has causality {v.causality}; "
-                                    "only parameters and inputs take start values")
-
+        rep.problems += start_value_problems(rep, system, {(comp_name, var): None for var in comp.start},
+                                             f"components.{comp_name}.start")
     for group, options in system.choices.items():
         for option, values in options.items():
-            for comp, var in values:
-                lookup(comp, var, f"choices.{group}.{option}")
+            rep.problems += start_value_problems(rep, system, values, f"choices.{group}.{option}")
 
     for role, column in system.metrics.items():
         cols = column if isinstance(column, list) else [column]
@@ -202,6 +196,26 @@ def check(system: System) -> Report:
             if v.causality == "output" and key not in used_outputs:
                 rep.unused_outputs.append(key)
     return rep
+
+
+def start_value_problems(rep: Report, system: System, values, role: str = "start value") -> list[str]:
+    """Problems of start values {(component, variable): value}: unknown names, wrong causality."""
+    problems = []
+    for comp, var in values:
+        if comp not in system.components:
+            problems.append(f"{role}: {comp}.{var}: no component named '{comp}' (components: "
+                            + ", ".join(system.components) + ")")
+            continue
+        md = rep.descriptions.get(comp)
+        if md is None:
+            continue
+        v = next((x for x in md.modelVariables if x.name == var), None)
+        if v is None:
+            problems.append(f"{role}: {comp} has no variable '{var}' (model {md.modelName})")
+        elif v.causality not in ("parameter", "input"):
+            problems.append(f"{role}: {comp}.{var} has causality {v.causality}; "
+                            "only parameters and inputs take start values")
+    return problems
 
 
 def require(system: System) -> Report:

@@ -132,10 +132,8 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
         _fail(path, 2, "time", f"the table starts at {time[0]!r} s, after the run start {t_start!r} s")
     if t_stop is not None and time[-1] < t_stop - 1e-12:
         _fail(path, len(rows), "time", f"the table ends at {time[-1]!r} s, before the run end {t_stop!r} s")
-    if len(time) < 2:
-        # a single row holds its values forever
-        time = np.array([time[0], max(time[0], t_stop or time[0]) + 1.0])
-        data = np.vstack([data, data])
+    if not time[-1] > time[0]:
+        _fail(path, len(rows), "time", "the table spans no time: it needs rows at two different times")
     return Scenario(path=path, columns=columns, time=time, values=data[:, 1:],
                     sha256=hashlib.sha256(raw).hexdigest())
 

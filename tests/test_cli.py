@@ -30,6 +30,7 @@ CASES = [
     (lambda c, t: ["run", str(c), "--params", "moon"], 2, "parameter set 'moon' is not defined"),
     (lambda c, t: ["run", str(c), "--set", "plant.nothing=1"], 2, "plant has no variable 'nothing'"),
     (lambda c, t: ["run", str(c), "--set", "garbage"], 2, "expected component.variable=value"),
+    (lambda c, t: ["run", str(c), "--set", "plant.eps=1"], 2, "plant.eps has causality output"),
     (lambda c, t: ["run", str(t / "missing.csv")], 2, "no such scenario file"),
     (lambda c, t: ["run", str(c), "--system", str(t / "none.toml")], 2, "no such system file"),
     (lambda c, t: ["check", str(t / "none.toml")], 2, "no such system file"),

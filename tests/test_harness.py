@@ -211,6 +211,7 @@ BAD_CSV = [
     ("units", "time,eps_ref,psi_ref\ns,rad,rad\n0,0,0\n5,0,0\n", "row 2, column 'time'", "units row"),
     ("short", "time,eps_ref,psi_ref\n0,0,0\n3,0,0\n", "column 'time'", "before the run end"),
     ("late", "time,eps_ref,psi_ref\n1,0,0\n5,0,0\n", "row 2, column 'time'", "after the run start"),
+    ("one-row", "time,eps_ref,psi_ref\n0,0,0\n", "row 2, column 'time'", "spans no time"),
 ]
 
 
