@@ -84,9 +84,12 @@ def main(argv=None) -> int:
     assert res.ok
     print(f"simulated {a.seconds:g} s = {n} steps of 10 ms, two pythonfmu FMUs")
     print(f"minimal raw fmpy loop : {t_raw * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_raw:6.1f}")
-    print(f"harness (run, all I/O): {t_h * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_h:6.1f}")
-    print(f"ratio harness / minimal: {t_h / t_raw:.3f}  (aim <= 1.2; includes loading, "
-          "initialization and the contract check)")
+    t_loop = res.manifest["loop_wall_time_s"]
+    print(f"harness stepping loop : {t_loop * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_loop:6.1f}")
+    print(f"harness whole run     : {t_h * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_h:6.1f}"
+          "  (loading, contract check, initialization, metrics)")
+    print(f"ratio harness loop / minimal loop: {t_loop / t_raw:.3f}   (aim <= 1.2)")
+    print(f"ratio harness run  / minimal loop: {t_h / t_raw:.3f}")
     return 0
 
 

@@ -171,6 +171,7 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
         "versions": _versions(),
         "warnings": rec.warnings,
         "wall_time_s": None,
+        "loop_wall_time_s": round(rec.loop_seconds, 3),
     }
     result = RunResult(columns=rec.columns, data=rec.data, metrics=metrics, manifest=manifest,
                        status=rec.status, message=rec.message, warnings=rec.warnings)

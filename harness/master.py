@@ -26,6 +26,7 @@ import gc
 import logging
 import shutil
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,6 +60,7 @@ class RunRecord:
     warnings: list[str] = field(default_factory=list)
     log: dict[str, list[str]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
+    loop_seconds: float = 0.0       # wall time of the stepping loop alone
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -262,6 +264,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
     warnings: list[str] = []
     status, message = "complete", ""
     k_done = 0
+    loop_seconds = 0.0
     try:
         for name, comp in system.components.items():
             instances[name] = Instance(name, comp.fmu, report.descriptions[name])
@@ -313,6 +316,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
         order = [instances[name] for name in system.order]
         jacobi = system.coupling == "jacobi"
         bar = _progress(n, progress)
+        loop_start = time.perf_counter()
         for k in range(n):
             t = t0 + k * h
             row = scen[k]
@@ -348,6 +352,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
             k_done = k + 1
             if bar is not None and (k & 63) == 0:
                 bar.update(min(64, n - bar.n))
+        loop_seconds = time.perf_counter() - loop_start
         if bar is not None:
             bar.update(n - bar.n)
             bar.close()
@@ -361,7 +366,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
         return RunRecord(columns=columns, data=np.empty((0, len(columns))), status=status,
                          message=message, warnings=warnings, log=logs)
     return RunRecord(columns=columns, data=record[:k_done + 1], status=status, message=message,
-                     warnings=warnings, log=logs,
+                     warnings=warnings, log=logs, loop_seconds=loop_seconds,
                      units={c: report.units.get(c, "") for c in columns[1:]})
 
 
