@@ -176,6 +176,26 @@ def test_exception_inside_model_is_logged_with_reason(slave_factory, plant_fmu):
     assert any("step size" in m for _, m in s.messages), s.messages
 
 
+@pytest.mark.parametrize("which", ["plant", "controller"])
+def test_communication_point_must_continue_the_previous_step(fmus, which):
+    """FMI 2.0: a doStep starts where the previous one ended (from setupExperiment's start)."""
+    from fmpy import read_model_description
+    from fmpy.fmi1 import FMICallException
+    from harness.master import Instance
+    md = read_model_description(str(fmus[which]))
+    with Instance("inst", fmus[which], md) as inst:
+        fmu = inst.fmu
+        fmu.setupExperiment(startTime=5.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        inst.initialized = True
+        for k in range(3):
+            fmu.doStep(5.0 + k * 0.01, 0.01)
+        with pytest.raises(FMICallException):
+            fmu.doStep(5.05, 0.01)       # skips [5.03, 5.05)
+        assert any("communication point must be 5.03" in m for _, m in inst.messages), inst.messages
+
+
 def test_two_instances_are_independent(slave_factory, plant_fmu):
     a = slave_factory(plant_fmu, {"Vf": 10.0, "Vb": 10.0}, name="a")
     b = slave_factory(plant_fmu, {"Vf": 0.0, "Vb": 0.0}, name="b")

@@ -73,6 +73,11 @@ class TableSlave(Fmi2Slave):
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self.model = None
         self.failed = False
+        self._start_time = 0.0
+        self._next_time = None   # [s] where the next doStep must start
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._start_time = float(start_time)
 
     # -- to implement by the facade ---------------------------------------------------
     def make_model(self):
@@ -113,6 +118,7 @@ class TableSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         # pythonfmu turns an exception raised here into fmi2Fatal: invalid parameters are
         # fatal (the instance is unusable); a bad input only fails the next doStep.
+        self._next_time = self._start_time
         try:
             self._check_parameters()
             self.model = self.make_model()
@@ -143,6 +149,11 @@ class TableSlave(Fmi2Slave):
             return self._fail("doStep called before initialization")
         if not (step_size > 0.0 and math.isfinite(step_size)):
             return self._fail(f"step size {step_size!r} must be finite and > 0")
+        # FMI 2.0 §4.2.2: a step starts where the previous one ended (no rollback here).
+        expected = self._next_time
+        if not math.isclose(current_time, expected, rel_tol=1e-9, abs_tol=1e-9 * step_size):
+            return self._fail(f"doStep at t = {current_time:.9g} s: the communication point "
+                              f"must be {expected:.9g} s, where the previous step ended")
         try:
             self._check_inputs()
         except ValueError as exc:
@@ -150,6 +161,7 @@ class TableSlave(Fmi2Slave):
         try:
             self.model_step(current_time, step_size)
             self._publish(initial=False)
+            self._next_time = current_time + step_size
         except Exception as exc:  # noqa: BLE001 - reported to the importer through the log
             return self._fail(f"doStep at t = {current_time:.6g} s failed", exc)
         return True
