@@ -10,7 +10,7 @@ import pytest
 
 from helicosim_core.autopilot import Autopilot, ControllerParams, Inputs, decouple, voltages
 from helicosim_core.filters import SecondOrderFilter
-from helicosim_core.laws import ASTW, PID
+from helicosim_core.laws import ALPHA_ROUNDOFF, ASTW, PID
 
 T_E = 0.01
 
@@ -54,9 +54,10 @@ def test_astw_reaches_band_and_adapts():
     assert np.all(r["beta"] == pytest.approx(0.2 * r["alpha"], rel=1e-15))
     da = np.diff(r["alpha"])
     outside = np.abs(r["sigma"][:-1]) > mu
-    up = outside & (r["alpha"][:-1] > alpha_m)
+    above = r["alpha"][:-1] > alpha_m * (1 + ALPHA_ROUNDOFF)
+    up = outside & above
     assert np.all(da[up] > 0), "alpha rises while |sigma| > mu"
-    down = (~outside) & (r["alpha"][:-1] > alpha_m)
+    down = (~outside) & above
     assert np.allclose(da[down], -c_alpha * T_E), "alpha falls at c_alpha per second in the band"
     assert r["alpha"].min() >= alpha_m - c_alpha * T_E - 1e-12
 

@@ -12,6 +12,11 @@ from __future__ import annotations
 
 import math
 
+# alpha within this relative distance of alpha_m counts as alpha_m in (21): in exact
+# arithmetic alpha returns to alpha_m exactly, and the branch must not depend on how the
+# importer rounds its communication steps (t_k+1 - t_k differs from h in the last bits).
+ALPHA_ROUNDOFF = 1e-9
+
 
 def sgn(x: float) -> float:
     """Sign with sgn(0) = 0 (SPEC §2)."""
@@ -50,6 +55,7 @@ class ASTW(AxisLaw):
             alpha + T_e alpha_m                    otherwise                 (21)
 
     The acceleration demand is w - lam e', the bracket of (24) without x_d''.
+    The test alpha > alpha_m ignores roundoff (``ALPHA_ROUNDOFF``).
 
     Parameters: lam [1/s], c_alpha [1/s], c_beta [1], mu [rad/s], alpha_m [1].
     """
@@ -84,7 +90,7 @@ class ASTW(AxisLaw):
         s = self.sigma
         if not hold_integrator:
             self.z -= T_e * 0.5 * self.beta * sgn(s)                             # (20)
-        if self.alpha > self.alpha_m:                                            # (21)
+        if self.alpha > self.alpha_m * (1.0 + ALPHA_ROUNDOFF):                   # (21)
             self.alpha += T_e * self.c_alpha * sgn(abs(s) - self.mu)
         else:
             self.alpha += T_e * self.alpha_m
