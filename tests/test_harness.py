@@ -59,7 +59,7 @@ def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
     csv = SCEN / "tracking_gust.csv"
     result = harness.run(csv, controller=controller, params="paper", out=tmp_path)
     assert result.ok and result.data[-1, 0] == pytest.approx(200.0)
-    scen = read_scenario(csv, optional=csv.open().readline().strip().split(",")[1:])
+    scen = read_scenario(csv, optional=csv.read_text().split("\n", 1)[0].strip().split(",")[1:])
     grid = result.data[:, 0]
     rows = scen.sample(grid)
     lookup = {round(t, 9): dict(zip(scen.columns, r)) for t, r in zip(grid, rows.tolist())}
@@ -168,19 +168,17 @@ def test_input_driven_twice_is_a_problem(fmus, tmp_path):
 
 
 # -- Jacobi against libcosim ---------------------------------------------------------------
-@pytest.mark.parametrize("controller, step", [("pid", 0.01), ("astw", 0.0078125)])
-def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller, step):
+@pytest.mark.parametrize("controller", ["pid", "astw"])
+def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     """Jacobi coupling vs libcosim's fixed-step algorithm on the same FMUs and connections.
 
-    libcosim keeps time in integer nanoseconds, so the step it hands the FMUs differs from
-    the harness's 0.01 s in the last bits; PID is continuous and stays within 1e-12, but
-    the ASTW gain switch sgn(|sigma| - mu) turns such bits into a different gain sample
-    after ~1 s. ASTW is therefore compared at a dyadic step (2^-7 s), exact in both.
+    libcosim keeps time in integer nanoseconds, so the steps it hands the FMUs differ from
+    the harness's in the last bits; the results agree to ~1e-11 (measured: PID 4e-12,
+    ASTW 4e-11 over 10 s).
     """
     from conftest import run_libcosim
-    p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'),
-                     ("step = 0.01 ", f"step = {step!r} "))
-    n = 1000
+    p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'))
+    step, n = 0.01, 1000
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
     res = harness.run(csv, system=p, controller=controller)
     rep = harness.check_system(p)
