@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 FMUS   := build/fmus/Heli3Dof.fmu build/fmus/Heli3DofController.fmu
 FMU_SOURCES := $(wildcard fmu_src/*/*.py plant_fmu/*.py controller_fmu/*.py) harness/build.py harness/units.py
 
-.PHONY: run test fmus venv clean bench scenarios
+.PHONY: run test fmus venv clean bench scenarios references
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ test: fmus
 
 scenarios: $(BIN)/.installed
 	$(BIN)/python -m scenarios.generate
+
+references: $(BIN)/.installed
+	$(BIN)/python -m tests.reference_csvs
 
 bench: fmus
 	$(BIN)/python bench/bench_loop.py
