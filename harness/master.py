@@ -67,6 +67,9 @@ class RunRecord:
 # whole process, so every instance's messages arrive at one function: it routes them by
 # instance name to the live Instance of that name.
 _LIVE: dict[str, "Instance"] = {}
+# Instances left loaded after fmi2Fatal keep their callback structs and ctypes thunks
+# alive for the life of the process: their FMU may still hold pointers to them.
+_ABANDONED: list["Instance"] = []
 
 
 def _route_log(env, instance, status, category, message):
@@ -213,6 +216,8 @@ class Instance:
             # after fmi2Fatal the FMU's state is corrupt (FMI 2.0): no further call,
             # not even fmi2FreeInstance; the instance and its library stay in memory
             log.warning("%s: returned Fatal; its instance is left loaded and not freed", self.name)
+            if self not in _ABANDONED:
+                _ABANDONED.append(self)
         elif self.fmu is not None and getattr(self.fmu, "component", None) is not None:
             if terminate and self.initialized:
                 try:

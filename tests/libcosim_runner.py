@@ -20,7 +20,8 @@ from libcosimpy.CosimSlave import CosimLocalSlave
 
 
 def main(path):
-    spec = json.loads(open(path).read())
+    with open(path) as f:
+        spec = json.load(f)
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_step_size(step_size=int(round(spec["step"] * 1e9)))
     slaves, idx = [], {}
