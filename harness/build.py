@@ -134,7 +134,8 @@ def _build_in_process(script: Path, dest: Path) -> Path:
     table = _load_table(script)
     with tempfile.TemporaryDirectory(prefix="helicosim_build_") as tmp:
         raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES,
-                                        needsExecutionTool=False))
+                                        needsExecutionTool=False, canGetAndSetFMUstate=True,
+                                        canSerializeFMUstate=True))
         final = dest / raw.name
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final.with_suffix(".tmp"), "w",
                                                            zipfile.ZIP_DEFLATED) as zout:

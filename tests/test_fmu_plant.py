@@ -237,3 +237,44 @@ def test_libcosimpy_matches_fmpy(slave_factory, plant_fmu, tmp_path):
         "real": [["plant", s.vr[n].valueReference, v] for n, v in start.items()],
         "observe": [["plant", s.vr[n].valueReference] for n in names]})
     assert np.max(np.abs(np.array(rows[-1]) - ref)) < 1e-9
+
+
+@pytest.mark.parametrize("which", ["plant", "controller"])
+def test_fmu_state_rolls_back_and_serializes(fmus, slave_factory, which):
+    """fmi2GetFMUstate / fmi2SetFMUstate (also serialized) repeat the steps after the save
+    point bit for bit, as often as the state is set, and roll back a rejected step."""
+    start = {"Vf": 9.0, "Vb": 8.0} if which == "plant" else {"eps_ref": 0.1, "psi_ref": 0.3}
+    s = slave_factory(fmus[which], start)
+    drive = "Vf" if which == "plant" else "eps_meas"
+    outs = [v.name for v in s.md.modelVariables if v.causality == "output"]
+
+    def run(k0, n):
+        rows = []
+        for k in range(k0, k0 + n):
+            s.set(drive, (9.0 if which == "plant" else -0.3) + 0.5 * math.sin(0.05 * k))
+            s.step()
+            rows.append(s.get(*outs))
+        return rows
+
+    run(0, 100)
+    saved = s.fmu.getFMUstate()
+    first = run(100, 150)
+    blob = s.fmu.serializeFMUstate(saved)
+    for _ in range(2):   # setting the same state twice: it is not consumed
+        s.fmu.setFMUstate(saved)
+        s.k = 100
+        assert run(100, 150) == first
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(blob))
+    s.k = 100
+    assert run(100, 150) == first
+
+    s.fmu.setFMUstate(saved)
+    s.k = 100
+    s.set(drive, float("nan"))
+    from fmpy.fmi1 import FMICallException
+    with pytest.raises(FMICallException):
+        s.step()                      # rejected: Discard
+    s.fmu.setFMUstate(saved)          # roll back, then the step succeeds
+    s.k = 100
+    assert run(100, 150) == first
+    s.fmu.freeFMUstate(saved)

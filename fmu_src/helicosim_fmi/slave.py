@@ -14,7 +14,9 @@ error logging and the FMI status policy.
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 import traceback
 from dataclasses import dataclass
 from typing import Optional
@@ -90,6 +92,30 @@ class TableSlave(Fmi2Slave):
 
     def model_step(self, current_time: float, step_size: float) -> None:
         raise NotImplementedError
+
+    # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization) ---------------
+    # pythonfmu's state holds the registered variables; the model object, the expected
+    # communication point and the failure flag complete it, so a master can roll back
+    # (also after a rejected step) and repeat a step exactly.
+    _STATE_ATTRS = ("model", "_next_time", "failed")
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        for name in self._STATE_ATTRS:
+            state[name] = copy.deepcopy(getattr(self, name))
+        return state
+
+    def _set_fmu_state(self, state):
+        # a state may be set more than once: the instance works on a copy
+        super()._set_fmu_state(copy.deepcopy(state))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return pickle.loads(data)   # bytes this FMU serialized for its importer
 
     # -- FMI -----------------------------------------------------------------------
     def _fail(self, what: str, exc: BaseException | None = None) -> bool:
