@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -114,6 +115,21 @@ def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
     return check(load_system(system))
 
 
+def _check_span(system: System, t0: float, t_stop: float, window) -> None:
+    """Bad run spans and metric windows are input errors, found before anything runs."""
+    h = system.step
+    if not (math.isfinite(t_stop) and t_stop > t0):
+        raise HelicosimError(f"stop time {t_stop:g} s must be finite and after the start time {t0:g} s")
+    n = round((t_stop - t0) / h)
+    if abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        raise HelicosimError(f"the run [{t0:g}, {t_stop:g}] s is not a whole number of "
+                             f"communication steps of {h:g} s")
+    if window is not None:
+        w0, w1 = (float(x) for x in window)
+        if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
+            raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
+
+
 def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
         controller: str | None = None, params: str | None = None,
         set_values: dict | list[str] | None = None, out: str | Path | None = None,
@@ -147,6 +163,7 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
         if stop_time is None:
             raise HelicosimError("no scenario and no stop time given")
         t_stop = stop_time
+    _check_span(sys_, t0, t_stop, window)
     rec: RunRecord = simulate(sys_, report, scen, t_stop, values, progress=progress)
     metrics = compute_metrics(rec.columns, rec.data, sys_.metrics, report.to_base, window,
                               sys_.step) if len(rec.data) else {}

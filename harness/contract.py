@@ -173,8 +173,8 @@ def check(system: System) -> Report:
             drive(comp, var, f"scenario column '{col}'")
 
     for comp_name, comp in system.components.items():
-        rep.problems += start_value_problems(rep, system, {(comp_name, var): None for var in comp.start},
-                                             f"components.{comp_name}.start")
+        start = {(comp_name, var): value for var, value in comp.start.items()}
+        rep.problems += start_value_problems(rep, system, start, f"components.{comp_name}.start")
     for group, options in system.choices.items():
         for option, values in options.items():
             rep.problems += start_value_problems(rep, system, values, f"choices.{group}.{option}")
@@ -199,7 +199,8 @@ def check(system: System) -> Report:
 
 
 def start_value_problems(rep: Report, system: System, values, role: str = "start value") -> list[str]:
-    """Problems of start values {(component, variable): value}: unknown names, wrong causality."""
+    """Problems of start values {(component, variable): value}: unknown names, wrong
+    causality, values that do not fit the variable's type."""
     problems = []
     for comp, var in values:
         if comp not in system.components:
@@ -215,7 +216,21 @@ def start_value_problems(rep: Report, system: System, values, role: str = "start
         elif v.causality not in ("parameter", "input"):
             problems.append(f"{role}: {comp}.{var} has causality {v.causality}; "
                             "only parameters and inputs take start values")
+        elif not _fits(v.type, values[(comp, var)]):
+            problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} is not a valid {v.type}")
     return problems
+
+
+def _fits(fmi_type: str, value) -> bool:
+    """Whether a start value can be set as a variable of this FMI type."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if fmi_type == "Real":
+        return number
+    if fmi_type in ("Integer", "Enumeration"):
+        return number and float(value).is_integer()
+    if fmi_type == "Boolean":
+        return isinstance(value, bool) or (number and value in (0, 1))
+    return isinstance(value, str)
 
 
 def require(system: System) -> Report:

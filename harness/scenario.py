@@ -125,13 +125,13 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
     time = data[:, 0]
     for i in range(1, len(time)):
         if time[i] < time[i - 1]:
-            _fail(path, i + 2, "time", f"time decreases ({time[i]!r} after {time[i - 1]!r})")
+            _fail(path, i + 2, "time", f"time decreases ({time[i]:.10g} after {time[i - 1]:.10g})")
         if i >= 2 and time[i] == time[i - 1] == time[i - 2]:
-            _fail(path, i + 2, "time", f"time {time[i]!r} appears three times (a jump is two rows)")
+            _fail(path, i + 2, "time", f"time {time[i]:.10g} appears three times (a jump is two rows)")
     if t_start is not None and time[0] > t_start + 1e-12:
-        _fail(path, 2, "time", f"the table starts at {time[0]!r} s, after the run start {t_start!r} s")
+        _fail(path, 2, "time", f"the table starts at {time[0]:.10g} s, after the run start {t_start:.10g} s")
     if t_stop is not None and time[-1] < t_stop - 1e-12:
-        _fail(path, len(rows), "time", f"the table ends at {time[-1]!r} s, before the run end {t_stop!r} s")
+        _fail(path, len(rows), "time", f"the table ends at {time[-1]:.10g} s, before the run end {t_stop:.10g} s")
     if not time[-1] > time[0]:
         _fail(path, len(rows), "time", "the table spans no time: it needs rows at two different times")
     return Scenario(path=path, columns=columns, time=time, values=data[:, 1:],

@@ -35,6 +35,12 @@ CASES = [
     (lambda c, t: ["run", str(c), "--system", str(t / "none.toml")], 2, "no such system file"),
     (lambda c, t: ["check", str(t / "none.toml")], 2, "no such system file"),
     (lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1", "--out", str(t / "o")], 1, "fmi2ExitInitializationMode"),
+    (lambda c, t: ["run", str(c), "--set", "plant.Vf=abc"], 2, "plant.Vf = 'abc' is not a valid Real"),
+    (lambda c, t: ["run", str(c), "--set", "plant.encoder_counts_eps=1.5"], 2, "is not a valid Integer"),
+    (lambda c, t: ["run", str(c), "--stop-time", "-1"], 2, "stop time -1 s must be finite and after"),
+    (lambda c, t: ["run", str(c), "--stop-time", "1.005"], 2, "not a whole number of communication steps"),
+    (lambda c, t: ["run", str(c), "--stop-time", "3"], 2, "the table ends at 2 s, before the run end 3 s"),
+    (lambda c, t: ["run", str(c), "--window", "2", "1"], 2, "metric window [2, 1] s: T0 must be below T1"),
 ]
 
 
