@@ -21,7 +21,7 @@ import numpy as np
 
 from .contract import Report, require, start_value_problems
 from .errors import ContractError, HelicosimError, SimulationError, SystemFileError
-from .master import RunRecord, simulate
+from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
@@ -117,13 +117,7 @@ def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
 
 def _check_span(system: System, t0: float, t_stop: float, window) -> None:
     """Bad run spans and metric windows are input errors, found before anything runs."""
-    h = system.step
-    if not (math.isfinite(t_stop) and t_stop > t0):
-        raise HelicosimError(f"stop time {t_stop:g} s must be finite and after the start time {t0:g} s")
-    n = round((t_stop - t0) / h)
-    if abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise HelicosimError(f"the run [{t0:g}, {t_stop:g}] s is not a whole number of "
-                             f"communication steps of {h:g} s")
+    step_count(t0, t_stop, system.step)
     if window is not None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):

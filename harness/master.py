@@ -24,6 +24,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import logging
+import math
 import shutil
 import sys
 import time
@@ -39,7 +40,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 from .contract import Report
-from .errors import SimulationError
+from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
 from .system import System
 
@@ -247,6 +248,17 @@ class Instance:
         self.close()
 
 
+def step_count(t0: float, t_stop: float, h: float) -> int:
+    """Number of communication steps h [s] from t0 to t_stop; a bad span is an input error."""
+    if not (math.isfinite(t_stop) and t_stop > t0):
+        raise HelicosimError(f"stop time {t_stop:g} s must be finite and after the start time {t0:g} s")
+    n = round((t_stop - t0) / h)
+    if abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        raise HelicosimError(f"the run [{t0:g}, {t_stop:g}] s is not a whole number of "
+                             f"communication steps of {h:g} s")
+    return n
+
+
 def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: float,
              start_values: dict[tuple[str, str], object], progress: bool = False) -> RunRecord:
     """Run the system from ``system.start_time`` to ``t_stop``; never raises for FMU failures.
@@ -256,9 +268,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
     """
     h = system.step
     t0 = system.start_time
-    n = int(round((t_stop - t0) / h))
-    if n < 1 or abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise SimulationError(f"the run [{t0}, {t_stop}] s is not a whole number of steps of {h} s")
+    n = step_count(t0, t_stop, h)
     grid = t0 + np.arange(n + 1) * h
     scen_cols = scenario.columns if scenario is not None else []
     scen = scenario.sample(grid) if scenario is not None else np.zeros((n + 1, 0))

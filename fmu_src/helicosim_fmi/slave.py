@@ -175,7 +175,8 @@ class TableSlave(Fmi2Slave):
             return self._fail("doStep called before initialization")
         if not (step_size > 0.0 and math.isfinite(step_size)):
             return self._fail(f"step size {step_size!r} must be finite and > 0")
-        # FMI 2.0 §4.2.2: a step starts where the previous one ended (no rollback here).
+        # FMI 2.0 fmi2DoStep: a step starts where the previous one ended (or, after
+        # fmi2SetFMUstate, where the restored state's last step ended).
         expected = self._next_time
         if not math.isclose(current_time, expected, rel_tol=1e-9, abs_tol=1e-9 * step_size):
             return self._fail(f"doStep at t = {current_time:.9g} s: the communication point "
