@@ -40,7 +40,8 @@ class Slave:
     Instantiation, log capture and cleanup are the harness's :class:`harness.master.Instance`.
     """
 
-    def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None):
+    def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None,
+                 t0: float = 0.0):
         from fmpy import read_model_description
         from harness.master import Instance
         self.md = read_model_description(str(path))
@@ -50,12 +51,13 @@ class Slave:
         self.messages = self.instance.messages
         self.start = dict(start or {})
         self.t_stop = t_stop
+        self.t0 = t0
         self.initialize()
 
     def initialize(self):
         for k, v in self.start.items():
             self.instance.set_value(k, v)
-        self.fmu.setupExperiment(startTime=0.0, stopTime=self.t_stop)
+        self.fmu.setupExperiment(startTime=self.t0, stopTime=self.t_stop)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
         self.instance.initialized = True
@@ -69,8 +71,8 @@ class Slave:
         return vals[0] if len(names) == 1 else vals
 
     def step(self, h=0.01):
-        """One doStep at t = k h; returns the FMI status (raises FMICallException on Error)."""
-        st = self.fmu.fmi2DoStep(self.fmu.component, self.k * h, h, 1)
+        """One doStep at t = t0 + k h; returns the FMI status (raises FMICallException on Error)."""
+        st = self.fmu.fmi2DoStep(self.fmu.component, self.t0 + self.k * h, h, 1)
         self.k += 1
         return st
 
@@ -82,8 +84,8 @@ class Slave:
 def slave_factory():
     made = []
 
-    def make(path, start=None, name="inst", t_stop=None):
-        s = Slave(path, start, name, t_stop)
+    def make(path, start=None, name="inst", t_stop=None, t0=0.0):
+        s = Slave(path, start, name, t_stop, t0)
         made.append(s)
         return s
 

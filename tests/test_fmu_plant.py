@@ -177,23 +177,15 @@ def test_exception_inside_model_is_logged_with_reason(slave_factory, plant_fmu):
 
 
 @pytest.mark.parametrize("which", ["plant", "controller"])
-def test_communication_point_must_continue_the_previous_step(fmus, which):
+def test_communication_point_must_continue_the_previous_step(fmus, slave_factory, which):
     """FMI 2.0: a doStep starts where the previous one ended (from setupExperiment's start)."""
-    from fmpy import read_model_description
     from fmpy.fmi1 import FMICallException
-    from harness.master import Instance
-    md = read_model_description(str(fmus[which]))
-    with Instance("inst", fmus[which], md) as inst:
-        fmu = inst.fmu
-        fmu.setupExperiment(startTime=5.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        inst.initialized = True
-        for k in range(3):
-            fmu.doStep(5.0 + k * 0.01, 0.01)
-        with pytest.raises(FMICallException):
-            fmu.doStep(5.05, 0.01)       # skips [5.03, 5.05)
-        assert any("communication point must be 5.03" in m for _, m in inst.messages), inst.messages
+    s = slave_factory(fmus[which], t0=5.0)
+    for _ in range(3):
+        s.step()                         # 5.00, 5.01, 5.02
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(5.05, 0.01)         # skips [5.03, 5.05)
+    assert any("communication point must be 5.03" in m for _, m in s.messages), s.messages
 
 
 def test_two_instances_are_independent(slave_factory, plant_fmu):
