@@ -1,34 +1,61 @@
 # helicosim: `make run` (the paper study) and `make test` (the test suite) each set up
 # a virtual environment in .venv, install the project, build the FMUs, then do their job.
+# `make run` installs what running needs; `make test` adds the test and lint tools.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check
 FMUS   := build/fmus/Heli3Dof.fmu build/fmus/Heli3DofController.fmu
-FMU_SOURCES := $(wildcard fmu_src/*/*.py plant_fmu/*.py controller_fmu/*.py) harness/build.py harness/units.py
+FMU_SOURCES := $(wildcard fmu_src/*/*.py plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
 
-.PHONY: run test fmus venv clean bench scenarios references
+.PHONY: run test test-fast lint format fmus venv venv-test clean bench scenarios references
 
-$(BIN)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	touch $@
+$(BIN)/python:
+	@echo "[setup] creating the virtual environment $(VENV) with $(PYTHON)"
+	@$(PYTHON) -m venv $(VENV)
+	@$(PIP) --upgrade pip
+
+$(BIN)/.installed: pyproject.toml | $(BIN)/python
+	@echo "[setup] installing helicosim and its dependencies (fmpy, pythonfmu, numpy, pandas, matplotlib)"
+	@$(PIP) -e .
+	@touch $@
+
+$(BIN)/.installed-test: pyproject.toml $(BIN)/.installed
+	@echo "[setup] installing the test and lint tools (pytest, scipy, libcosimpy, ruff, build)"
+	@$(PIP) -e '.[test]'
+	@touch $@
 
 venv: $(BIN)/.installed
+venv-test: $(BIN)/.installed-test
 
 $(FMUS) &: $(BIN)/.installed $(FMU_SOURCES)
-	$(BIN)/helicosim build
+	@echo "[build] building the FMUs into build/fmus"
+	@$(BIN)/helicosim build --dest build/fmus
 
 fmus: $(FMUS)
 
 run: fmus
+	@echo "[run] the paper study (8 runs of 200 s) -> out/study/report.html"
 	$(BIN)/helicosim study --out out/study
 
-test: fmus
+test: venv-test fmus
+	@echo "[test] the full suite (unit, FMU, scenario, CLI tiers)"
 	$(BIN)/python -m pytest
 
+test-fast: venv-test fmus
+	@echo "[test] the suite without the slow tier (200 s closed loops, wheel install)"
+	$(BIN)/python -m pytest -m "not slow"
+
+lint: venv-test
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: venv-test
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
 scenarios: $(BIN)/.installed
-	$(BIN)/python -m scenarios.generate
+	$(BIN)/python -m helicosim.scenarios.generate --dest scenarios
 
 references: $(BIN)/.installed
 	$(BIN)/python -m tests.reference_csvs

@@ -20,8 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import harness  # noqa: E402
-from harness.scenario import write_scenario  # noqa: E402
+from helicosim import harness
+from helicosim.harness.scenario import write_scenario  # noqa: E402
 
 
 def raw_loop(fmus: dict, seconds: float, h: float = 0.01) -> float:

@@ -1,13 +1,14 @@
-"""helicosim harness: an fmpy-based co-simulation master for FMI 2.0 co-simulation FMUs.
+"""helicosim.harness: an fmpy-based co-simulation master for FMI 2.0 co-simulation FMUs.
 
 Public API: :func:`run`, :func:`check_system`, :class:`RunResult`; the CLI is
-``helicosim`` (``python -m harness``). The harness speaks only FMI: it never imports the
-models' code, so any FMU that fits the system file's contract runs where ours do.
+``helicosim`` (``python -m helicosim``). The harness speaks only FMI: it reads the FMUs'
+model descriptions and calls their binaries, never the models' code, so any FMU that fits
+the system file's contract runs where ours do. (:mod:`helicosim.build`, beside it, is
+the part that makes FMUs from the models' code.)
 """
 
 from .api import DEFAULT_SYSTEM, RunResult, check_system, run
-from .errors import (ContractError, HelicosimError, ScenarioError, SimulationError,
-                     SystemFileError)
+from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 
 __all__ = ["run", "check_system", "RunResult", "DEFAULT_SYSTEM", "HelicosimError",
            "ContractError", "ScenarioError", "SimulationError", "SystemFileError"]

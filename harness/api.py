@@ -1,8 +1,11 @@
 """The Python API behind the CLI: check a system, run a scenario, get the results.
 
->>> from harness import run
->>> result = run("scenarios/tracking_gust.csv", controller="pid", params="rig", out="out/pid")
+>>> from helicosim.harness import run
+>>> result = run("tracking_gust", controller="pid", params="rig", out="out/pid")
 >>> result.df["plant.psi"].abs().max(), result.metrics["mean_abs_e_psi_deg"]
+
+A scenario is a CSV path or the name of a shipped scenario (``helicosim scenarios`` lists
+them); the system defaults to the shipped closed loop.
 """
 
 from __future__ import annotations
@@ -20,14 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from .contract import Report, require, start_value_problems
-from .errors import ContractError, HelicosimError, SimulationError, SystemFileError
+from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SYSTEM = ROOT / "systems" / "closed_loop.toml"
+from helicosim.paths import default_system
+
+DEFAULT_SYSTEM = default_system()
 
 
 @dataclass
@@ -64,12 +68,28 @@ def _sha256(path: Path) -> str:
 
 def _versions() -> dict:
     out = {"python": platform.python_version()}
-    for pkg in ("helicosim", "fmpy", "pythonfmu", "numpy", "pandas"):
+    from helicosim import __version__
+
+    out["helicosim"] = __version__
+    for pkg in ("fmpy", "pythonfmu", "numpy", "pandas"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = None
     return out
+
+
+def resolve_scenario(scenario: str | Path) -> Path:
+    """A scenario CSV path, or the CSV of a shipped scenario named ``scenario``."""
+    path = Path(scenario)
+    if path.exists() or path.suffix or len(path.parts) > 1:
+        return path
+    from helicosim.scenarios import library
+
+    if str(scenario) in library.names():
+        return library.path(str(scenario))
+    raise ScenarioError(f"{scenario}: no such scenario file, and not a shipped scenario "
+                        f"(shipped: {', '.join(library.names())})")
 
 
 def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
@@ -110,7 +130,7 @@ def start_values(system: System, controller: str | None = None, params: str | No
 
 
 def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
-    """Load a system file and check its contract (see :mod:`harness.contract`)."""
+    """Load a system file and check its contract (see :mod:`helicosim.harness.contract`)."""
     from .contract import check
     return check(load_system(system))
 
@@ -122,6 +142,10 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
             raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
+    win = window or system.metrics.window
+    if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
+        raise HelicosimError(f"metric window [{win[0]:g}, {win[1]:g}] s lies outside the run "
+                             f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 (or window=) inside it")
 
 
 def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
@@ -147,8 +171,8 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
     scen = None
     t0 = sys_.start_time
     if scenario is not None:
-        scen = read_scenario(scenario, sys_.required_columns, sys_.optional_columns,
-                             t_start=t0, t_stop=stop_time)
+        scen = read_scenario(resolve_scenario(scenario), sys_.required_columns, sys_.optional_columns,
+                             t_start=t0, t_stop=stop_time, types=report.scenario_types)
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
     else:
         if stop_time is None:
@@ -160,7 +184,7 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
     _check_span(sys_, t0, t_stop, window)
     rec: RunRecord = simulate(sys_, report, scen, t_stop, values, progress=progress)
     metrics = compute_metrics(rec.columns, rec.data, sys_.metrics, report.to_base, window,
-                              sys_.step) if len(rec.data) else {}
+                              sys_.step, report.error_factor) if len(rec.data) else {}
     manifest = {
         "status": rec.status,
         "message": rec.message,

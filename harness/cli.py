@@ -1,13 +1,13 @@
-"""Command line: ``helicosim build | check | run | suite | study`` (also ``python -m harness``).
+"""Command line: ``helicosim build | check | run | suite | study | scenarios``
+(also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
-no traceback).
+no traceback); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from pathlib import Path
@@ -17,48 +17,77 @@ from .errors import ContractError, HelicosimError, SimulationError
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows each option's default and keeps the descriptions' line breaks."""
+
+
 def _parser() -> argparse.ArgumentParser:
-    from .api import DEFAULT_SYSTEM
-    p = argparse.ArgumentParser(prog="helicosim", description=(
+    from helicosim import __version__
+    from helicosim.paths import default_system, fmu_dir
+
+    p = argparse.ArgumentParser(prog="helicosim", formatter_class=_Formatter, description=(
         "FMI 2.0 co-simulation of the Quanser 3-DOF helicopter with its ASTW/PID autopilot."))
+    p.add_argument("--version", action="version", version=f"helicosim {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    b = sub.add_parser("build", help="build the plant and controller FMUs with pythonfmu",
-                       description="Build Heli3Dof.fmu and Heli3DofController.fmu.")
-    b.add_argument("--dest", default=None, help="output folder (default build/fmus)")
+    def command(name, help_, description):
+        return sub.add_parser(name, help=help_, description=description, formatter_class=_Formatter)
 
-    c = sub.add_parser("check", help="check a system file against its FMUs",
-                       description="Check ports, directions, types and units of a system, "
-                                   "listing every problem at once.")
-    c.add_argument("system", help="system TOML file")
+    b = command("build", "build the plant and controller FMUs with pythonfmu",
+                "Build Heli3Dof.fmu and Heli3DofController.fmu (the folder ${fmus} in system files).")
+    b.add_argument("--dest", "--out", dest="dest", default=str(fmu_dir()), help="output folder")
 
-    r = sub.add_parser("run", help="run a scenario CSV through a system",
-                       description="Run one scenario CSV; write results.csv, metrics.json and "
-                                   "manifest.json into --out.")
-    r.add_argument("csv", help="scenario CSV (first column 'time' [s])")
-    r.add_argument("--system", default=str(DEFAULT_SYSTEM), help="system TOML file (default: %(default)s)")
-    r.add_argument("--controller", default=None, help="controller choice of the system file (astw | pid)")
-    r.add_argument("--params", default=None, help="parameter set of the system file (paper | rig)")
+    c = command("check", "check a system file against its FMUs",
+                "Check, from the FMUs' model descriptions and without running anything: every FMU\n"
+                "file exists and has a co-simulation interface; every connection, scenario column,\n"
+                "start value, choice and metric names an existing variable of the right causality;\n"
+                "connected ports have the same type and units that match or convert (deg <-> rad\n"
+                "from the FMUs' unit definitions); no input is driven twice. Every problem is\n"
+                "listed at once; undriven inputs, unconnected outputs and String variables\n"
+                "(not supported) are listed too.")
+    c.add_argument("system", nargs="?", default=str(default_system()), help="system TOML file")
+
+    r = command("run", "run a scenario through a system",
+                "Run one scenario; write results.csv, metrics.json and manifest.json into --out.\n\n"
+                "SCENARIO is a CSV file or a shipped scenario's name (see 'helicosim scenarios').\n"
+                "A CSV has a 'time' column [s] and the system's [scenario] columns in SI base\n"
+                "units; for the default system eps_ref and psi_ref [rad] are required, and\n"
+                "eps_ref_dot, eps_ref_ddot, psi_ref_dot, psi_ref_ddot, F_eps, F_theta, F_psi\n"
+                "are optional (0 when absent). Values are interpolated linearly; a repeated\n"
+                "time row is a jump. The run ends at --stop-time or the CSV's last row; metrics\n"
+                "cover the system's window (80 200 s for the default) unless --window says.")
+    r.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
+    r.add_argument("--system", default=str(default_system()), help="system TOML file")
+    r.add_argument("--controller", default=None,
+                   help="controller choice of the system file ([choices.controller]: astw | pid; "
+                        "default: the FMU's start value, astw for the shipped system)")
+    r.add_argument("--params", default=None,
+                   help="parameter set of the system file (paper | rig; default: the system's "
+                        "default_parameter_set, paper)")
     r.add_argument("--set", dest="set_values", action="append", default=[], metavar="COMP.VAR=VALUE",
                    help="start value override (repeatable)")
-    r.add_argument("--out", default="out/run", help="output folder (default: %(default)s)")
+    r.add_argument("--out", default="out/run", help="output folder")
     r.add_argument("--stop-time", type=float, default=None, help="end of the run [s] (default: last CSV time)")
     r.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
-                   help="metric window [s] (default: the system's, 80 200)")
+                   help="metric window [s] (default: the system's [metrics] window)")
 
-    s = sub.add_parser("suite", help="run a scenario suite manifest against its criteria",
-                       description="Run every entry of a suite manifest, print one table, exit 1 "
-                                   "if any criterion fails.")
-    s.add_argument("manifest", nargs="?", default=None, help="suite TOML (default scenarios/suite.toml)")
+    s = command("suite", "run a scenario suite manifest against its criteria",
+                "Run every entry of a suite manifest, print one table, exit 1 if any criterion fails.")
+    s.add_argument("manifest", nargs="?", default=None,
+                   help="suite TOML (default: the shipped helicosim/scenarios/suite.toml)")
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
-    s.add_argument("--out", default="out/suite", help="output folder (default: %(default)s)")
+    s.add_argument("--out", default="out/suite", help="output folder")
 
-    st = sub.add_parser("study", help="the paper study: Tables IV-VI and Figures 5-10 in a report",
-                        description="Run ASTW and PID on stabilization and tracking (with the gust) "
-                                    "for the paper and rig parameter sets, and write a report.")
-    st.add_argument("--out", default="out/study", help="output folder (default: %(default)s)")
+    st = command("study", "the paper study: Tables IV-VI and Figures 5-10 in a report",
+                 "Run ASTW and PID on stabilization and tracking (with the gust) for the paper\n"
+                 "and rig parameter sets; write report.md, report.html and tables.csv.")
+    st.add_argument("--out", default="out/study", help="output folder")
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
-    st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets (default: rig paper)")
+    st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
+
+    sc = command("scenarios", "list the shipped scenarios, or write their CSVs",
+                 "List the shipped scenarios; with --out, write their CSVs into a folder.")
+    sc.add_argument("--out", default=None, help="folder to write the CSVs into")
     return p
 
 
@@ -81,20 +110,41 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def summary(metrics: dict, limit: int = 12) -> str:
+    """A short table of the run's main metrics: the errors' means and maxima, then the rest."""
+    keys = [k for k in metrics if k.startswith(("mean_abs_e_", "max_abs_e_"))]
+    keys += [k for k in metrics if k.startswith(("mean_", "std_", "saturation_time_s")) and k not in keys
+             and not k.startswith("std_abs_e_")]
+    keys = keys[:limit]
+    if not keys:
+        return "  (no metrics: " + str(metrics.get("note", "the system's [metrics] table is empty")) + ")"
+    width = max(len(k) for k in keys)
+    lines = [f"  metrics over [{metrics['window'][0]:g}, {metrics['window'][1]:g}] s "
+             f"({metrics['samples']} samples)"]
+    for k in keys:
+        v = metrics[k]
+        lines.append(f"  {k:<{width}}  {v:>12.6g}" if isinstance(v, (int, float)) else f"  {k:<{width}}  {'-':>12}")
+    return "\n".join(lines)
+
+
 def _dispatch(args) -> int:
     if args.command == "build":
-        from .build import DEFAULT_DEST, build_all
-        for path in build_all(Path(args.dest) if args.dest else DEFAULT_DEST):
+        from helicosim.build import build_all
+
+        print(f"building the FMUs into {args.dest} ...", file=sys.stderr)
+        for path in build_all(Path(args.dest)):
             print(path)
         return EXIT_OK
     if args.command == "check":
         from .contract import check
         from .system import load_system
+
         rep = check(load_system(args.system))
         print(rep.text())
         return EXIT_OK if rep.ok else EXIT_BAD_INPUT
     if args.command == "run":
         from .api import run
+
         result = run(args.csv, system=args.system, controller=args.controller, params=args.params,
                      set_values=args.set_values, out=args.out, stop_time=args.stop_time,
                      window=tuple(args.window) if args.window else None, progress=True,
@@ -105,15 +155,30 @@ def _dispatch(args) -> int:
             print(f"helicosim: run {result.status}: {result.message} "
                   f"(partial results in {result.out})", file=sys.stderr)
             return EXIT_FAILED
-        print(json.dumps(result.metrics, indent=2, sort_keys=True))
-        print(f"results in {result.out}")
+        rows = len(result.data)
+        print(f"run complete: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
+              f"in {result.manifest['wall_time_s']:.2f} s")
+        print(summary(result.metrics))
+        print(f"results in {result.out}: results.csv, metrics.json (all metrics), manifest.json")
         return EXIT_OK
     if args.command == "suite":
         from .suite import run_suite
+
         return run_suite(args.manifest, jobs=args.jobs, out=Path(args.out))
     if args.command == "study":
-        from .study import run_study
+        from helicosim.scenarios.study import run_study
+
         return run_study(out=Path(args.out), jobs=args.jobs, param_sets=args.params)
+    if args.command == "scenarios":
+        from helicosim.scenarios import generate, library
+
+        for name in library.names():
+            if args.out:
+                Path(args.out).mkdir(parents=True, exist_ok=True)
+                print(generate.write(name, Path(args.out) / f"{name}.csv"))
+            else:
+                print(f"{name:<20} {generate.describe(name)}")
+        return EXIT_OK
     raise AssertionError(args.command)
 
 

@@ -2,8 +2,10 @@
 
 From the model descriptions alone: every named port exists, outputs feed inputs, types
 match, units match or convert (through each FMU's own unit definitions, e.g. deg <-> rad),
-each input is driven at most once, start values name existing variables. Undriven inputs
-and unused outputs are listed. All problems are collected, each naming component and
+each input is driven at most once, start values name existing variables, the metrics name
+recorded columns. Real, Integer, Boolean and Enumeration variables are supported; String
+variables are listed as not supported (they are neither recorded nor driven). Undriven
+inputs and unused outputs are listed. All problems are collected, each naming component and
 variable, and reported at once.
 """
 
@@ -39,6 +41,10 @@ class Report:
     descriptions: dict = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)   # "comp.var" -> unit
     to_base: dict[str, tuple[float, float]] = field(default_factory=dict)  # "comp.var" -> (factor, offset)
+    types: dict[str, str] = field(default_factory=dict)  # "comp.var" -> FMI type
+    unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
+    error_factor: float = 1.0  # SI base unit -> metrics.error_unit
+    scenario_types: dict[str, str] = field(default_factory=dict)  # column -> FMI type it drives
 
     @property
     def ok(self) -> bool:
@@ -56,6 +62,9 @@ class Report:
             lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
         if self.unused_outputs:
             lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
+        if self.unsupported:
+            lines.append("String variables are not supported (not recorded, not driven): "
+                         + ", ".join(self.unsupported))
         return "\n".join(lines)
 
 
@@ -70,6 +79,21 @@ def _unit_info(md, unit_name: str | None):
                 return ((), 1.0, 0.0)
             exps = tuple(getattr(b, k, 0) or 0 for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
             return (exps, float(b.factor or 1.0), float(b.offset or 0.0))
+    return None
+
+
+def _error_factor(mds: dict, unit: str) -> float | None:
+    """Factor from an SI base unit to ``unit``: a unit of that name (``deg``: BaseUnit rad,
+    factor pi/180), or a display unit of that name of a unit that is its own base (``rad``)."""
+    for md in mds.values():
+        for u in md.unitDefinitions:
+            b = u.baseUnit
+            if u.name == unit and b is not None and (b.offset or 0.0) == 0.0 and b.factor:
+                return 1.0 / float(b.factor)
+            if b is not None and float(b.factor or 1.0) == 1.0 and float(b.offset or 0.0) == 0.0:
+                for d in u.displayUnits:
+                    if d.name == unit and d.factor:
+                        return float(d.factor)
     return None
 
 
@@ -93,10 +117,14 @@ def check(system: System) -> Report:
     for c, md in mds.items():
         for v in md.modelVariables:
             key = f"{c}.{v.name}"
-            if v.type == "Real":
-                rep.units[key] = v.unit or ""
-                info = _unit_info(md, v.unit)
-                rep.to_base[key] = (info[1], info[2]) if info else (1.0, 0.0)
+            rep.types[key] = v.type
+            if v.type == "String":
+                if v.causality in ("input", "output"):
+                    rep.unsupported.append(key)
+                continue
+            rep.units[key] = (v.unit or "") if v.type == "Real" else ""
+            info = _unit_info(md, v.unit) if v.type == "Real" else None
+            rep.to_base[key] = (info[1], info[2]) if info else (1.0, 0.0)
 
     def lookup(comp, var, role):
         if comp not in system.components:
@@ -123,6 +151,10 @@ def check(system: System) -> Report:
         if src_v.type != dst_v.type:
             rep.problems.append(f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
                                 f"but {dst_c}.{dst_v.name} is {dst_v.type}")
+            return None
+        if src_v.type == "String":
+            rep.problems.append(f"{role}: {src_c}.{src_v.name} is a String; String connections "
+                                "are not supported")
             return None
         if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
             return (1.0, 0.0)
@@ -163,10 +195,16 @@ def check(system: System) -> Report:
             if d.causality != "input":
                 rep.problems.append(f"{role}: {comp}.{var} is not an input (causality {d.causality})")
                 continue
-            if d.type != "Real":
-                rep.problems.append(f"{role}: {comp}.{var} is {d.type}; scenario columns are Real")
+            if d.type == "String":
+                rep.problems.append(f"{role}: {comp}.{var} is a String input; scenario columns "
+                                    "drive Real, Integer, Boolean and Enumeration inputs")
                 continue
-            info = _unit_info(mds[comp], d.unit)
+            known = rep.scenario_types.setdefault(col, d.type)
+            if known != d.type:
+                rep.problems.append(f"{role}: the column drives a {known} input and {comp}.{var}, "
+                                    f"a {d.type} input; one column drives inputs of one type")
+                continue
+            info = _unit_info(mds[comp], d.unit) if d.type == "Real" else None
             f, o = (info[1], info[2]) if info else (1.0, 0.0)
             # scenario values are in base units: value_in_unit = (base - o)/f
             rep.scenario_links[col].append(Link("scenario", col, comp, var, 1.0 / f, -o / f))
@@ -179,18 +217,30 @@ def check(system: System) -> Report:
         for option, values in options.items():
             rep.problems += start_value_problems(rep, system, values, f"choices.{group}.{option}")
 
-    for role, column in system.metrics.items():
-        cols = column if isinstance(column, list) else [column]
-        for col in cols:
-            if not isinstance(col, str) or col.startswith("scenario.") or role == "window":
-                continue
-            comp, _, var = col.partition(".")
-            lookup(comp, var, f"metrics.{role}")
+    scenario_cols = set(system.scenario_inputs)
+    for role, col in system.metrics.columns():
+        comp, _, var = col.partition(".")
+        if comp == "scenario":
+            if var not in scenario_cols:
+                rep.problems.append(f"{role}: {col}: '{var}' is not a [scenario] column")
+            continue
+        v = lookup(comp, var, role)
+        if v is not None and v.type == "String":
+            rep.problems.append(f"{role}: {col} is a String variable; metrics need numbers")
+    if system.metrics.error_unit and system.metrics.errors:
+        factor = _error_factor(mds, system.metrics.error_unit)
+        if factor is None:
+            rep.problems.append(f"metrics.error_unit: no FMU of the system defines the unit or display "
+                                f"unit '{system.metrics.error_unit}' for the SI base unit of its errors")
+        else:
+            rep.error_factor = factor
 
     used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
     for c, md in mds.items():
         for v in md.modelVariables:
             key = f"{c}.{v.name}"
+            if v.type == "String":
+                continue
             if v.causality == "input" and key not in driven:
                 rep.undriven_inputs.append(key)
             if v.causality == "output" and key not in used_outputs:

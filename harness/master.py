@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 from fmpy import calloc, extract, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real,
-                       fmi2ValueReference)
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2Integer, fmi2Real, fmi2ValueReference)
 from fmpy.logging import addLoggerProxy
 
 from .contract import Report
@@ -85,6 +85,34 @@ def _route_log(env, instance, status, category, message):
 
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
+# FMI 2 variable types -> (C type group, ctypes element type); Enumeration travels as Integer
+_C_TYPES = {"Real": ("Real", fmi2Real), "Integer": ("Integer", fmi2Integer),
+            "Enumeration": ("Integer", fmi2Integer), "Boolean": ("Boolean", fmi2Boolean)}
+
+
+class PortGroup:
+    """Variables of one FMI C type (Real, Integer or Boolean) moved by one Get/Set call."""
+
+    def __init__(self, ctype: str, names: list[str], vrs: list[int]):
+        self.ctype = ctype
+        self.names = names
+        elem = _C_TYPES[ctype][1]
+        self.vr = (fmi2ValueReference * len(names))(*vrs)
+        self.val = (elem * len(names))()
+        self.view = np.ctypeslib.as_array(self.val) if names else np.empty(0)
+        self.sources: list[tuple] = []
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+def _groups(variables, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
+    by_type: dict[str, list] = {c: [] for c in ctypes_order}
+    for v in variables:
+        by_type[_C_TYPES[v.type][0]].append(v)
+    return [PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs])
+            for c, vs in by_type.items() if vs]
+
 
 class Instance:
     """One FMU instance with its resolved variables; a context manager that always cleans up."""
@@ -98,15 +126,10 @@ class Instance:
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
-        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-        self.output_names = [v.name for v in outputs]
-        self.out_vr = (fmi2ValueReference * len(outputs))(*[v.valueReference for v in outputs])
-        self.out_val = (fmi2Real * len(outputs))()
-        self.out_view = np.ctypeslib.as_array(self.out_val) if outputs else np.empty(0)
-        self.in_names: list[str] = []
-        self.in_vr = None
-        self.in_val = None
-        self.sources: list[tuple] = []
+        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in _C_TYPES]
+        self.out_groups = _groups(outputs)
+        self.output_names = [n for g in self.out_groups for n in g.names]
+        self.in_groups: list[PortGroup] = []
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=md.coSimulation.modelIdentifier,
@@ -170,26 +193,53 @@ class Instance:
             raise SimulationError(f"{self.name}.{name}: start value {value!r} is not a valid "
                                   f"{v.type}", component=self.name, function="fmi2Set") from None
 
+    def output_source(self, name: str) -> tuple[PortGroup, int]:
+        """(group, index) where the latest value of output ``name`` is held."""
+        for g in self.out_groups:
+            if name in g.names:
+                return g, g.names.index(name)
+        raise KeyError(name)
+
     def bind_inputs(self, names: list[str], sources: list[tuple]) -> None:
-        self.in_names = names
-        self.in_vr = (fmi2ValueReference * len(names))(*[self._vars[n].valueReference for n in names])
-        self.in_val = (fmi2Real * len(names))()
-        self.sources = sources
+        """Inputs and their sources ``(kind, array, index, gain, offset)``: kind 0 reads the
+        scenario row, kind 1 the ``array`` of a source's output group."""
+        variables = [self._vars[n] for n in names]
+        self.in_groups = _groups(variables)
+        by_name = dict(zip(names, sources, strict=True))
+        for g in self.in_groups:
+            g.sources = [by_name[n] for n in g.names]
 
     def push_inputs(self, scen_row: np.ndarray, t: float) -> None:
-        if not self.in_names:
-            return
-        val = self.in_val
-        for i, (kind, src, idx, gain, offset) in enumerate(self.sources):
-            x = scen_row[idx] if kind == 0 else src.out_val[idx]
-            val[i] = gain * x + offset
-        self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, self.in_vr,
-                  len(self.in_names), val)
+        for g in self.in_groups:
+            val = g.val
+            if g.ctype == "Real":
+                for i, (kind, src, idx, gain, offset) in enumerate(g.sources):
+                    x = scen_row[idx] if kind == 0 else src[idx]
+                    val[i] = gain * x + offset
+                self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, g.vr, len(g), val)
+            else:
+                for i, (kind, src, idx, _gain, _offset) in enumerate(g.sources):
+                    x = scen_row[idx] if kind == 0 else src[idx]
+                    val[i] = int(x) if g.ctype == "Integer" else (1 if x else 0)
+                fn = self.fmu.fmi2SetInteger if g.ctype == "Integer" else self.fmu.fmi2SetBoolean
+                self.call(f"fmi2Set{g.ctype}", t, fn, self.fmu.component, g.vr, len(g), val)
 
     def pull_outputs(self, t: float) -> None:
-        if self.output_names:
-            self.call("fmi2GetReal", t, self.fmu.fmi2GetReal, self.fmu.component, self.out_vr,
-                      len(self.output_names), self.out_val)
+        for g in self.out_groups:
+            if g.ctype == "Real":
+                self.call("fmi2GetReal", t, self.fmu.fmi2GetReal, self.fmu.component, g.vr, len(g), g.val)
+            elif g.ctype == "Integer":
+                self.call("fmi2GetInteger", t, self.fmu.fmi2GetInteger, self.fmu.component, g.vr, len(g),
+                          g.val)
+            else:
+                self.call("fmi2GetBoolean", t, self.fmu.fmi2GetBoolean, self.fmu.component, g.vr, len(g),
+                          g.val)
+
+    def record_into(self, row: np.ndarray, start: int) -> None:
+        """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
+        for g in self.out_groups:
+            row[start:start + len(g)] = g.view
+            start += len(g)
 
     def do_step(self, t: float, h: float) -> int:
         """doStep; returns the FMI status (0 OK, 1 Warning, 2 Discard); raises on Error/Fatal."""
@@ -304,9 +354,9 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
                 per_comp[ln.dst][0].append(ln.dst_var)
                 per_comp[ln.dst][1].append((0, None, col_index[col], ln.gain, ln.offset))
         for ln in report.links:
-            src = instances[ln.src]
+            group, index = instances[ln.src].output_source(ln.src_var)
             per_comp[ln.dst][0].append(ln.dst_var)
-            per_comp[ln.dst][1].append((1, src, src.output_names.index(ln.src_var), ln.gain, ln.offset))
+            per_comp[ln.dst][1].append((1, group.val, index, ln.gain, ln.offset))
         for name, (names, sources) in per_comp.items():
             instances[name].bind_inputs(names, sources)
 
@@ -326,7 +376,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
             inst.call("fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
             inst.pull_outputs(t0)
         for name, inst in instances.items():
-            record[0, slices[name]] = inst.out_view
+            inst.record_into(record[0], slices[name].start)
 
         order = [instances[name] for name in system.order]
         jacobi = system.coupling == "jacobi"
@@ -362,8 +412,9 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
             if jacobi:
                 for inst in order:
                     inst.pull_outputs(t)
+            row_out = record[k + 1]
             for name, inst in instances.items():
-                record[k + 1, slices[name]] = inst.out_view
+                inst.record_into(row_out, slices[name].start)
             k_done = k + 1
             if bar is not None and (k & 63) == 0:
                 bar.update(min(64, n - bar.n))

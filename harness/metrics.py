@@ -1,13 +1,19 @@
-"""The paper's evaluation metrics (SPEC §5) computed from a recorded run.
+"""Evaluation metrics computed from a recorded run, as the system file's ``[metrics]`` says.
 
-Roles come from the system file's ``[metrics]`` table, so a third-party plant with other
-names or units is measured the same way: angle columns are converted to radians through
-the unit definitions their FMU declares, then reported in degrees.
+The table (:class:`~helicosim.harness.system.MetricSpec`) names the recorded columns, so
+a third-party FMU with other names or units is measured the same way. Over the window
+(both ends included):
 
-Over the window (default [80, 200] s, both ends included): mean and std of |e| for
-elevation (eps - eps_ref), pitch (theta - theta_d) and travel (psi - psi_ref) in degrees
-(Tables IV, V); mean and std of each voltage (Table VI); max |e|; the time any voltage
-spends at its limit; and the range of the adaptive gains.
+- per tracking error ``name = [signal, reference]``: both are converted to SI base units
+  through the unit definitions their FMUs declare (scenario columns are in base units),
+  then ``|signal - reference|`` is reported in ``error_unit``: ``mean_abs_e_<name>_<unit>``,
+  ``std_abs_e_<name>_<unit>``, ``max_abs_e_<name>_<unit>``; and, over the whole run,
+  ``settling_time_<name>_s``, after which the error stays within ``settle_threshold``;
+- per signal: ``mean_<var>``, ``std_<var>`` and, with ``limit``, ``saturation_time_<var>_s``
+  (time at ``|signal| >= limit``) and ``saturation_time_s`` (any signal at its limit);
+- per range column: ``<var>_min``, ``<var>_max``.
+
+Metric values are finite numbers or ``None`` (``null`` in metrics.json).
 """
 
 from __future__ import annotations
@@ -16,17 +22,33 @@ import math
 
 import numpy as np
 
-DEFAULT_WINDOW = (80.0, 200.0)
-AXES = (("eps", "eps_ref"), ("theta", "theta_ref"), ("psi", "psi_ref"))
+from .system import MetricSpec
 
 
-def compute_metrics(columns: list[str], data: np.ndarray, roles: dict,
-                    to_base: dict[str, tuple[float, float]] | None = None,
-                    window: tuple[float, float] | None = None, step: float = 0.01) -> dict:
-    """Metrics dict (JSON-ready) for a record ``data`` with ``columns``."""
+def _suffix(unit: str | None) -> str:
+    return f"_{unit.replace('/', '_per_')}" if unit else ""
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def compute_metrics(
+    columns: list[str],
+    data: np.ndarray,
+    spec: MetricSpec,
+    to_base: dict[str, tuple[float, float]] | None = None,
+    window: tuple[float, float] | None = None,
+    step: float = 0.01,
+    error_factor: float = 1.0,
+) -> dict:
+    """Metrics dict (JSON-ready) for a record ``data`` with ``columns``.
+
+    ``error_factor`` converts an error in SI base units into ``spec.error_unit``.
+    """
     to_base = to_base or {}
     idx = {c: i for i, c in enumerate(columns)}
-    win = tuple(window or roles.get("window", DEFAULT_WINDOW))
+    win = tuple(window or spec.window or (float(data[0, 0]), float(data[-1, 0])))
     t = data[:, 0]
     sel = (t >= win[0] - 1e-9) & (t <= win[1] + 1e-9)
     out: dict = {"window": [float(win[0]), float(win[1])], "samples": int(sel.sum())}
@@ -34,42 +56,45 @@ def compute_metrics(columns: list[str], data: np.ndarray, roles: dict,
         out["note"] = "no recorded sample inside the window"
         return out
 
-    def col(name: str) -> np.ndarray:
+    def base(name: str, rows=slice(None)) -> np.ndarray:
         f, o = to_base.get(name, (1.0, 0.0))
-        return data[sel, idx[name]] * f + o
+        return data[rows, idx[name]] * f + o
 
-    threshold = float(roles.get("settle_threshold_deg", 1.0))
-    for axis, ref in AXES:
-        if axis in roles and ref in roles and roles[axis] in idx and roles[ref] in idx:
-            # settling over the whole run: the time after which |e| stays within the threshold
-            fa, oa = to_base.get(roles[axis], (1.0, 0.0))
-            fr, orr = to_base.get(roles[ref], (1.0, 0.0))
-            e_all = np.degrees(np.abs(data[:, idx[roles[axis]]] * fa + oa - data[:, idx[roles[ref]]] * fr - orr))
-            out_idx = np.nonzero(e_all > threshold)[0]
-            settled = t[0] if len(out_idx) == 0 else (t[out_idx[-1] + 1] if out_idx[-1] + 1 < len(t) else math.inf)
-            out[f"settling_time_{axis}_s"] = float(settled) if math.isfinite(settled) else None
-            e = np.degrees(np.abs(col(roles[axis]) - col(roles[ref])))
-            out[f"mean_abs_e_{axis}_deg"] = float(e.mean())
-            out[f"std_abs_e_{axis}_deg"] = float(e.std())
-            out[f"max_abs_e_{axis}_deg"] = float(e.max())
-    limit = float(roles.get("voltage_limit", math.inf))
-    sat_any = np.zeros(int(sel.sum()), dtype=bool)
-    for name in roles.get("voltages", []):
-        if name not in idx:
+    unit = _suffix(spec.error_unit)
+    for e in spec.errors:
+        if e.signal not in idx or e.reference not in idx:
             continue
-        v = col(name)
-        short = name.split(".")[-1]
-        out[f"mean_{short}"] = float(v.mean())
-        out[f"std_{short}"] = float(v.std())
-        at = np.abs(v) >= limit * (1 - 1e-9)
-        out[f"saturation_time_{short}_s"] = float(at.sum() * step)
-        sat_any |= at
-    if roles.get("voltages"):
+        e_all = np.abs(base(e.signal) - base(e.reference)) * error_factor
+        if spec.settle_threshold is not None:
+            outside = np.nonzero(~(e_all <= spec.settle_threshold))[0]
+            if len(outside) == 0:
+                settled = float(t[0])
+            elif outside[-1] + 1 < len(t):
+                settled = float(t[outside[-1] + 1])
+            else:
+                settled = None  # never settled within the run
+            out[f"settling_time_{e.name}_s"] = settled
+        err = e_all[sel]
+        out[f"mean_abs_e_{e.name}{unit}"] = _finite(err.mean())
+        out[f"std_abs_e_{e.name}{unit}"] = _finite(err.std())
+        out[f"max_abs_e_{e.name}{unit}"] = _finite(err.max())
+    sat_any = np.zeros(int(sel.sum()), dtype=bool)
+    measured = [c for c in spec.signals if c in idx]
+    for name in measured:
+        v = data[sel, idx[name]]
+        short = name.split(".", 1)[-1]
+        out[f"mean_{short}"] = _finite(v.mean())
+        out[f"std_{short}"] = _finite(v.std())
+        if spec.limit is not None:
+            at = np.abs(v) >= spec.limit * (1 - 1e-9)
+            out[f"saturation_time_{short}_s"] = float(at.sum() * step)
+            sat_any |= at
+    if measured and spec.limit is not None:
         out["saturation_time_s"] = float(sat_any.sum() * step)
-    for name in roles.get("gains", []):
+    for name in spec.ranges:
         if name in idx:
-            g = col(name)
-            short = name.split(".")[-1]
-            out[f"{short}_min"] = float(g.min())
-            out[f"{short}_max"] = float(g.max())
+            g = data[sel, idx[name]]
+            short = name.split(".", 1)[-1]
+            out[f"{short}_min"] = _finite(g.min())
+            out[f"{short}_max"] = _finite(g.max())
     return out

@@ -5,6 +5,9 @@ row per sample. Values are linearly interpolated between rows; a repeated time m
 jump (the later row holds from that instant on). Columns carry SI base units (rad, rad/s,
 N.m ...); the harness converts them to the unit each input declares.
 
+Columns that drive Integer, Enumeration or Boolean inputs hold integer values (Boolean:
+0/1 or true/false) and are not interpolated: each holds its last row's value until the next.
+
 Every rejection names the file, the row (file line number) and the column.
 """
 
@@ -28,6 +31,7 @@ class Scenario:
     time: np.ndarray            # [s], non-decreasing
     values: np.ndarray          # shape (n_rows, n_columns)
     sha256: str
+    held: frozenset[str] = frozenset()  # columns sampled and held, not interpolated
 
     def sample(self, grid: np.ndarray) -> np.ndarray:
         """Values at each grid time, shape (len(grid), n_columns); jumps take the later row."""
@@ -43,8 +47,12 @@ class Scenario:
             w = np.where(dt > 0, (grid - t0) / np.where(dt > 0, dt, 1.0), 1.0)
         w = np.clip(w, 0.0, 1.0)
         exact_hi = grid >= t[-1]
-        for j in range(len(self.columns)):
+        last = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+        for j, name in enumerate(self.columns):
             v = self.values[:, j]
+            if name in self.held:
+                out[:, j] = v[last]
+                continue
             col = v[lo] + w * (v[hi] - v[lo])
             col[exact_hi] = v[-1]
             out[:, j] = col
@@ -62,14 +70,20 @@ def _fail(path: Path, row: int | None, column: str | None, message: str):
 
 def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
                   optional: list[str] | tuple[str, ...] = (),
-                  t_start: float | None = None, t_stop: float | None = None) -> Scenario:
+                  t_start: float | None = None, t_stop: float | None = None,
+                  types: dict[str, str] | None = None) -> Scenario:
     """Read and validate a scenario CSV.
 
     ``required`` columns must be present, ``optional`` ones may be; any other column is
     rejected. If ``t_start``/``t_stop`` are given, the table must cover [t_start, t_stop].
-    Rows are numbered as lines of the file (the header is row 1).
+    ``types`` maps a column to the FMI type of the inputs it drives (``Integer``,
+    ``Enumeration``, ``Boolean``; Real when absent). Rows are numbered as lines of the file
+    (the header is row 1).
     """
+    types = types or {}
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a directory, not a scenario file")
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
     raw = path.read_bytes()
@@ -112,6 +126,10 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
             cell = cell.strip()
             if cell == "":
                 _fail(path, line, header[j], "empty cell")
+            kind = types.get(header[j], "Real")
+            if kind == "Boolean" and cell.lower() in ("true", "false"):
+                data[i, j] = 1.0 if cell.lower() == "true" else 0.0
+                continue
             try:
                 value = float(cell)
             except ValueError:
@@ -121,6 +139,12 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
                 _fail(path, line, header[j], f"non-numeric value {cell!r}")
             if not math.isfinite(value):
                 _fail(path, line, header[j], f"value {cell!r} is not finite")
+            if kind == "Boolean" and value not in (0.0, 1.0):
+                _fail(path, line, header[j], f"value {cell!r} is not a Boolean (0, 1, true or false)")
+            if kind in ("Integer", "Enumeration") and not value.is_integer():
+                _fail(path, line, header[j], f"value {cell!r} is not an integer ({kind} input)")
+            if kind in ("Integer", "Enumeration") and abs(value) > 2**31 - 1:
+                _fail(path, line, header[j], f"value {cell!r} does not fit a 32-bit {kind}")
             data[i, j] = value
     time = data[:, 0]
     for i in range(1, len(time)):
@@ -135,7 +159,8 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
     if not time[-1] > time[0]:
         _fail(path, len(rows), "time", "the table spans no time: it needs rows at two different times")
     return Scenario(path=path, columns=columns, time=time, values=data[:, 1:],
-                    sha256=hashlib.sha256(raw).hexdigest())
+                    sha256=hashlib.sha256(raw).hexdigest(),
+                    held=frozenset(c for c in columns if types.get(c, "Real") != "Real"))
 
 
 def _is_number(cell: str) -> bool:

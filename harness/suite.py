@@ -1,34 +1,48 @@
 """Scenario suites: run the entries of a manifest and check their criteria.
 
-A manifest (TOML, see ``scenarios/suite.toml``) lists entries: scenario CSV, system,
-controller, parameter set, metric window, start-value overrides and bounds (``max`` /
-``min``) on metrics. :func:`run_suite` runs the entries in parallel processes, prints one
-table, writes every run's results under ``out/<id>/`` and returns 1 if any criterion
-fails, naming which and by how much.
+A manifest (TOML, e.g. the shipped ``helicosim/scenarios/suite.toml``) lists entries: a
+scenario (``scenario`` = a shipped scenario's name, or ``csv`` = a path relative to the
+manifest), a system, a controller choice, a parameter set, a metric window, start-value
+overrides and bounds (``max`` / ``min``) on metrics; ``[defaults]`` apply to every entry,
+``[table]`` names the metrics the summary table shows (default: those the criteria bound).
+:func:`run_suite` runs the entries in parallel processes, prints one table, writes every
+run's results under ``out/<id>/`` and returns 1 if any criterion fails, naming which and by
+how much.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
+from helicosim.paths import default_system, package_dir
+
 from .errors import HelicosimError, SystemFileError
 from .system import read_toml
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_MANIFEST = ROOT / "scenarios" / "suite.toml"
-_ENTRY_KEYS = {"id", "csv", "system", "controller", "params", "window", "set", "max", "min", "stop_time"}
+_ENTRY_KEYS = {"id", "scenario", "csv", "system", "controller", "params", "window", "set", "max", "min",
+               "stop_time"}
+
+
+def default_manifest() -> Path:
+    return package_dir("helicosim.scenarios") / "suite.toml"
 
 
 @dataclass
 class Entry:
+    """One suite entry. ``scenario`` is its scenario's name (a shipped name or the CSV's stem);
+    ``csv`` the file, when the entry names one."""
+
     id: str
-    csv: Path
+    scenario: str
     system: Path
+    csv: Path | None = None
     controller: str | None = None
     params: str | None = None
     window: tuple[float, float] | None = None
@@ -37,10 +51,32 @@ class Entry:
     min: dict = field(default_factory=dict)
     stop_time: float | None = None
 
+    @property
+    def source(self) -> str | Path:
+        """What :func:`helicosim.harness.run` takes: the CSV path or the shipped name."""
+        return self.csv if self.csv is not None else self.scenario
 
-def load_manifest(path: str | Path | None = None) -> list[Entry]:
-    path = Path(path or DEFAULT_MANIFEST)
+
+@dataclass
+class Manifest:
+    path: Path
+    entries: list[Entry]
+    table: dict[str, str]  # column heading -> metric name
+
+
+def _bounds(path: Path, i: int, key: str, value) -> dict[str, float]:
+    if not isinstance(value, dict) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()):
+        raise SystemFileError(f"{path}: entry[{i}].{key} must be a table metric = number")
+    return {k: float(v) for k, v in value.items()}
+
+
+def load_manifest(path: str | Path | None = None) -> Manifest:
+    path = Path(path or default_manifest())
     doc = read_toml(path, "suite manifest")
+    unknown_top = sorted(set(doc) - {"defaults", "entry", "table"})
+    if unknown_top:
+        raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown_top)} (known: defaults, entry, table)")
     defaults = doc.get("defaults", {})
     entries, seen = [], set()
     for i, raw in enumerate(doc.get("entry", [])):
@@ -50,21 +86,34 @@ def load_manifest(path: str | Path | None = None) -> list[Entry]:
         unknown = sorted(set(merged) - _ENTRY_KEYS)
         if unknown:
             raise SystemFileError(f"{path}: entry[{i}]: unknown key(s) {', '.join(unknown)}")
-        for key in ("id", "csv", "system"):
-            if key not in merged:
-                raise SystemFileError(f"{path}: entry[{i}]: missing '{key}'")
+        if "id" not in merged:
+            raise SystemFileError(f"{path}: entry[{i}]: missing 'id'")
+        if ("scenario" in merged) == ("csv" in merged):
+            raise SystemFileError(f"{path}: entry[{i}]: give either 'scenario' (a shipped scenario's "
+                                  "name) or 'csv' (a path)")
         if merged["id"] in seen:
             raise SystemFileError(f"{path}: entry[{i}]: id {merged['id']!r} appears twice")
         seen.add(merged["id"])
-        entries.append(Entry(id=merged["id"], csv=(path.parent / merged["csv"]).resolve(),
-                             system=(path.parent / merged["system"]).resolve(),
-                             controller=merged.get("controller"), params=merged.get("params"),
-                             window=tuple(merged["window"]) if "window" in merged else None,
-                             set=dict(merged.get("set", {})), max=merged["max"], min=merged["min"],
-                             stop_time=merged.get("stop_time")))
+        csv = (path.parent / merged["csv"]).resolve() if "csv" in merged else None
+        system = (path.parent / merged["system"]).resolve() if "system" in merged else default_system()
+        window = merged.get("window")
+        if window is not None and (not isinstance(window, list) or len(window) != 2):
+            raise SystemFileError(f"{path}: entry[{i}].window must be [T0, T1] in seconds")
+        entries.append(Entry(
+            id=merged["id"], scenario=merged.get("scenario") or csv.stem, system=system, csv=csv,
+            controller=merged.get("controller"), params=merged.get("params"),
+            window=tuple(float(x) for x in window) if window is not None else None,
+            set=dict(merged.get("set", {})), max=_bounds(path, i, "max", merged["max"]),
+            min=_bounds(path, i, "min", merged["min"]), stop_time=merged.get("stop_time")))
     if not entries:
         raise SystemFileError(f"{path}: no [[entry]] tables")
-    return entries
+    table = doc.get("table", {}).get("columns") if isinstance(doc.get("table"), dict) else None
+    if table is None:
+        names = dict.fromkeys(m for e in entries for m in (*e.max, *e.min))
+        table = {m: m for m in names}
+    elif not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
+        raise SystemFileError(f"{path}: table.columns must be a table heading = \"metric name\"")
+    return Manifest(path=path, entries=entries, table=dict(table))
 
 
 def evaluate(entry: Entry, metrics: dict) -> list[str]:
@@ -90,18 +139,21 @@ def evaluate(entry: Entry, metrics: dict) -> list[str]:
 def run_entry(entry: Entry, out: Path | None) -> dict:
     """Run one entry in this process; returns a JSON-ready summary."""
     from .api import parse_assignment, run
-    overrides = dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
+
+    base = {"id": entry.id, "scenario": entry.scenario, "controller": entry.controller,
+            "params": entry.params}
     try:
-        res = run(entry.csv, system=entry.system, controller=entry.controller, params=entry.params,
+        overrides = dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
+        res = run(entry.source, system=entry.system, controller=entry.controller, params=entry.params,
                   set_values=overrides, out=(out / entry.id) if out else None,
                   stop_time=entry.stop_time, window=entry.window, raise_on_failure=False)
     except HelicosimError as exc:
-        return {"id": entry.id, "status": "error", "message": str(exc), "metrics": {},
-                "failures": [f"run not started: {exc}"]}
+        return {**base, "status": "error", "message": str(exc), "metrics": {},
+                "failures": [f"run not started: {exc}"], "out": None}
     failures = evaluate(entry, res.metrics)
     if res.status != "complete":
         failures.insert(0, f"run {res.status}: {res.message}")
-    return {"id": entry.id, "status": res.status, "message": res.message, "metrics": res.metrics,
+    return {**base, "status": res.status, "message": res.message, "metrics": res.metrics,
             "failures": failures, "out": str(res.out) if res.out else None}
 
 
@@ -111,7 +163,10 @@ def _run_entry_job(args):
 
 def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
                 progress=None) -> list[dict]:
-    jobs = jobs or os.cpu_count() or 1
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if jobs < 1:
+        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
     if jobs <= 1 or len(entries) == 1:
         results = []
         for e in entries:
@@ -122,7 +177,6 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
     by_id = {}
     with ProcessPoolExecutor(max_workers=min(jobs, len(entries)), mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(_run_entry_job, (e, out)): e.id for e in entries}
-        from concurrent.futures import as_completed
         for fut in as_completed(futures):
             r = fut.result()
             by_id[r["id"]] = r
@@ -131,15 +185,15 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
     return [by_id[e.id] for e in entries]
 
 
-def format_table(results: list[dict]) -> str:
-    cols = ("mean_abs_e_eps_deg", "mean_abs_e_theta_deg", "mean_abs_e_psi_deg",
-            "max_abs_e_psi_deg", "std_Vf", "saturation_time_s")
-    short = ("|e_eps|", "|e_theta|", "|e_psi|", "max|e_psi|", "std Vf", "sat [s]")
-    width = max(len(r["id"]) for r in results)
-    lines = [f"{'entry':<{width}}  {'result':<6}  " + "  ".join(f"{s:>10}" for s in short)]
+def format_table(results: list[dict], table: dict[str, str]) -> str:
+    """One row per entry: PASS/FAIL and the ``table`` metrics; then every failure."""
+    width = max([len("entry")] + [len(r["id"]) for r in results])
+    widths = [max(10, len(h)) for h in table]
+    lines = [f"{'entry':<{width}}  {'result':<6}  " + "  ".join(f"{h:>{w}}" for h, w in zip(table, widths))]
     for r in results:
         m = r["metrics"]
-        vals = "  ".join(f"{m[c]:>10.4f}" if isinstance(m.get(c), (int, float)) else f"{'-':>10}" for c in cols)
+        vals = "  ".join(f"{m[c]:>{w}.4f}" if isinstance(m.get(c), (int, float)) else f"{'-':>{w}}"
+                         for c, w in zip(table.values(), widths))
         lines.append(f"{r['id']:<{width}}  {'PASS' if not r['failures'] else 'FAIL':<6}  {vals}")
     for r in results:
         for f in r["failures"]:
@@ -149,14 +203,15 @@ def format_table(results: list[dict]) -> str:
 
 def run_suite(manifest: str | Path | None = None, jobs: int | None = None,
               out: Path | None = Path("out/suite")) -> int:
-    import json
-    import sys
-    entries = load_manifest(manifest)
+    if jobs is not None and jobs < 1:
+        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    man = load_manifest(manifest)
+    entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     results = run_entries(entries, out, jobs,
                           progress=lambda r: print(f"  {'done' if not r['failures'] else 'FAIL'} {r['id']}",
                                                    file=sys.stderr))
-    print(format_table(results))
+    print(format_table(results, man.table))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "suite.json").write_text(json.dumps(results, indent=2, default=str) + "\n")

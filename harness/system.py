@@ -9,7 +9,7 @@ Example (``systems/closed_loop.toml``)::
     optional_columns = ["eps_ref_dot", ...]   # scenario columns that may be absent
 
     [components.plant]
-    fmu = "../build/fmus/Heli3Dof.fmu"      # relative to this file
+    fmu = "${fmus}/Heli3Dof.fmu"       # relative to this file; ${fmus}: helicosim's FMU folder
     start = { h_int = 0.001 }
 
     [scenario]                         # scenario column -> inputs it drives
@@ -21,8 +21,10 @@ Example (``systems/closed_loop.toml``)::
     [choices.controller]               # --controller NAME -> start values
     astw = { "controller.mode" = 1 }
 
-    [metrics]                          # roles of the SPEC §5 metrics -> recorded columns
-    eps = "plant.eps"
+    [metrics]                          # what to measure over the window (see MetricSpec)
+    window = [80.0, 200.0]
+    error_unit = "deg"
+    errors = { eps = ["plant.eps", "scenario.eps_ref"] }
 
 Every error names the file and the key.
 """
@@ -36,6 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import SystemFileError
+
+_PLACEHOLDER = re.compile(r"\$\{([^}]*)\}")
 
 _CONN = re.compile(r"^\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*->\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*$")
 _KNOWN_TOP = {"step", "coupling", "order", "connections", "optional_columns", "components",
@@ -62,6 +66,116 @@ class Connection:
 
 
 @dataclass
+class ErrorMetric:
+    """A tracking error ``|signal - reference|``: mean, std and max over the window, settling time."""
+
+    name: str
+    signal: str  # "component.variable" or "scenario.column"
+    reference: str
+
+
+@dataclass
+class MetricSpec:
+    """What :func:`helicosim.harness.metrics.compute_metrics` measures (``[metrics]``).
+
+    ``errors`` are compared in SI base units, then reported in ``error_unit`` (a unit or
+    display unit the FMUs define, e.g. ``deg``). ``signals`` get mean and std; with ``limit``
+    also the time they spend at ``|signal| >= limit``. ``ranges`` get min and max.
+    """
+
+    window: tuple[float, float] | None = None
+    errors: list[ErrorMetric] = field(default_factory=list)
+    error_unit: str | None = None
+    settle_threshold: float | None = None  # [error_unit]
+    signals: list[str] = field(default_factory=list)
+    limit: float | None = None  # [unit of the signals]
+    ranges: list[str] = field(default_factory=list)
+
+    def columns(self) -> list[tuple[str, str]]:
+        """(role, column) of every recorded column the metrics read."""
+        out = []
+        for e in self.errors:
+            out += [(f"metrics.errors.{e.name}", e.signal), (f"metrics.errors.{e.name}", e.reference)]
+        out += [("metrics.signals", c) for c in self.signals]
+        out += [("metrics.ranges", c) for c in self.ranges]
+        return out
+
+
+_METRIC_KEYS = {"window", "errors", "error_unit", "settle_threshold", "signals", "limit", "ranges"}
+
+
+def _number(path: Path, key: str, value, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SystemFileError(f"{path}: {key} = {value!r} must be a finite number")
+    if positive and not value > 0:
+        raise SystemFileError(f"{path}: {key} = {value!r} must be positive")
+    return float(value)
+
+
+def _columns(path: Path, key: str, value) -> list[str]:
+    if not isinstance(value, list) or not all(isinstance(c, str) and "." in c for c in value):
+        raise SystemFileError(f"{path}: {key} must be a list of \"component.variable\" strings")
+    return list(value)
+
+
+def parse_metrics(path: Path, doc) -> MetricSpec:
+    """The ``[metrics]`` table; every error names the file and the key."""
+    if not isinstance(doc, dict):
+        raise SystemFileError(f"{path}: [metrics] must be a table")
+    unknown = sorted(set(doc) - _METRIC_KEYS)
+    if unknown:
+        raise SystemFileError(f"{path}: metrics: unknown key(s) {', '.join(unknown)} "
+                              f"(known: {', '.join(sorted(_METRIC_KEYS))})")
+    spec = MetricSpec()
+    if "window" in doc:
+        w = doc["window"]
+        if not isinstance(w, list) or len(w) != 2:
+            raise SystemFileError(f"{path}: metrics.window must be [T0, T1] in seconds")
+        w0, w1 = (_number(path, "metrics.window", x) for x in w)
+        if not w0 < w1:
+            raise SystemFileError(f"{path}: metrics.window = {w!r}: T0 must be below T1")
+        spec.window = (w0, w1)
+    errors = doc.get("errors", {})
+    if not isinstance(errors, dict):
+        raise SystemFileError(f"{path}: metrics.errors must be a table name = [signal, reference]")
+    for name, pair in errors.items():
+        cols = _columns(path, f"metrics.errors.{name}", pair)
+        if len(cols) != 2:
+            raise SystemFileError(f"{path}: metrics.errors.{name} must be [signal, reference]")
+        spec.errors.append(ErrorMetric(name, *cols))
+    if "error_unit" in doc:
+        if not isinstance(doc["error_unit"], str) or not doc["error_unit"]:
+            raise SystemFileError(f"{path}: metrics.error_unit must be a unit name")
+        spec.error_unit = doc["error_unit"]
+    if "settle_threshold" in doc:
+        spec.settle_threshold = _number(path, "metrics.settle_threshold", doc["settle_threshold"], True)
+    spec.signals = _columns(path, "metrics.signals", doc.get("signals", []))
+    if "limit" in doc:
+        spec.limit = _number(path, "metrics.limit", doc["limit"], True)
+    spec.ranges = _columns(path, "metrics.ranges", doc.get("ranges", []))
+    return spec
+
+
+def expand(path: Path, key: str, text: str, variables: dict[str, str]) -> str:
+    """Replace ``${name}`` placeholders; an unknown name is an error naming file and key."""
+
+    def sub(m: re.Match) -> str:
+        if m.group(1) not in variables:
+            known = ", ".join("${" + k + "}" for k in sorted(variables))
+            raise SystemFileError(f"{path}: {key}: unknown placeholder ${{{m.group(1)}}} (known: {known})")
+        return variables[m.group(1)]
+
+    return _PLACEHOLDER.sub(sub, text)
+
+
+def placeholders() -> dict[str, str]:
+    """The ``${...}`` names a system file may use in paths."""
+    from helicosim.paths import fmu_dir
+
+    return {"fmus": str(fmu_dir())}
+
+
+@dataclass
 class System:
     path: Path
     components: dict[str, Component]
@@ -75,7 +189,7 @@ class System:
     parameter_sets: dict[str, Path] = field(default_factory=dict)
     default_parameter_set: str | None = None
     choices: dict[str, dict[str, dict[str, object]]] = field(default_factory=dict)
-    metrics: dict[str, object] = field(default_factory=dict)
+    metrics: MetricSpec = field(default_factory=MetricSpec)
     description: str = ""
 
     @property
@@ -105,6 +219,7 @@ def load_system(path: str | Path) -> System:
     path = Path(path)
     doc = read_toml(path, "system file")
     base = path.parent
+    variables = placeholders()
     unknown = sorted(set(doc) - _KNOWN_TOP)
     if unknown:
         raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown)}")
@@ -122,7 +237,10 @@ def load_system(path: str | Path) -> System:
         start = spec.get("start", {})
         if not isinstance(start, dict):
             raise SystemFileError(f"{path}: components.{name}.start must be a table")
-        comps[name] = Component(name, (base / spec["fmu"]).resolve(), dict(start))
+        if not isinstance(spec["fmu"], str):
+            raise SystemFileError(f"{path}: components.{name}.fmu must be a path string")
+        fmu = expand(path, f"components.{name}.fmu", spec["fmu"], variables)
+        comps[name] = Component(name, (base / fmu).resolve(), dict(start))
 
     conns = []
     for i, text in enumerate(doc.get("connections", [])):
@@ -156,7 +274,8 @@ def load_system(path: str | Path) -> System:
         raise SystemFileError(f"{path}: order = {order!r} must list every component once: "
                               + ", ".join(comps))
 
-    psets = {name: (base / p).resolve() for name, p in doc.get("parameter_sets", {}).items()}
+    psets = {name: (base / expand(path, f"parameter_sets.{name}", p, variables)).resolve()
+             for name, p in doc.get("parameter_sets", {}).items()}
     default_pset = doc.get("default_parameter_set")
     if default_pset is not None and default_pset not in psets:
         raise SystemFileError(f"{path}: default_parameter_set = {default_pset!r} is not in [parameter_sets]")
@@ -174,7 +293,7 @@ def load_system(path: str | Path) -> System:
                   optional_columns=optional, step=float(step), coupling=coupling, order=order,
                   start_time=float(doc.get("start_time", 0.0)),
                   parameter_sets=psets, default_parameter_set=default_pset, choices=choices,
-                  metrics=dict(doc.get("metrics", {})), description=doc.get("description", ""))
+                  metrics=parse_metrics(path, doc.get("metrics", {})), description=doc.get("description", ""))
 
 
 def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], object]:

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helicosim.paths import fmu_dir
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "fmu_src"))
-FMU_DIR = ROOT / "build" / "fmus"
+FMU_DIR = fmu_dir()
 
 
 @pytest.fixture(scope="session")
@@ -19,7 +20,7 @@ def fmus() -> dict[str, Path]:
     """Paths of Heli3Dof.fmu and Heli3DofController.fmu, building them if absent."""
     plant, ctrl = FMU_DIR / "Heli3Dof.fmu", FMU_DIR / "Heli3DofController.fmu"
     if not (plant.is_file() and ctrl.is_file()):
-        from harness.build import build_all
+        from helicosim.build import build_all
         build_all(FMU_DIR)
     return {"plant": plant, "controller": ctrl}
 
@@ -37,13 +38,13 @@ def controller_fmu(fmus) -> Path:
 class Slave:
     """A minimal test driver for one FMU: start values, steps, outputs by name.
 
-    Instantiation, log capture and cleanup are the harness's :class:`harness.master.Instance`.
+    Instantiation, log capture and cleanup are the harness's :class:`helicosim.harness.master.Instance`.
     """
 
     def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None,
                  t0: float = 0.0):
         from fmpy import read_model_description
-        from harness.master import Instance
+        from helicosim.harness.master import Instance
         self.md = read_model_description(str(path))
         self.vr = {v.name: v for v in self.md.modelVariables}
         self.instance = Instance(name, path, self.md)
@@ -102,7 +103,7 @@ def load_params(name: str) -> dict:
 
 def scenario_function(csv: Path):
     """scenario(t) -> dict from a scenario CSV through the harness's interpolation."""
-    from harness.scenario import read_scenario
+    from helicosim.harness.scenario import read_scenario
     scen = read_scenario(csv, optional=["eps_ref", "eps_ref_dot", "eps_ref_ddot", "psi_ref",
                                          "psi_ref_dot", "psi_ref_ddot", "F_eps", "F_theta", "F_psi"])
 

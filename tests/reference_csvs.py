@@ -26,15 +26,14 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "fmu_src"))
 
 from fmpy.util import write_csv  # noqa: E402
 
-from helicosim_core.closed_loop import (CONTROLLER_OUTPUTS, DISTURBANCE_INPUTS,  # noqa: E402
+from helicosim.core.closed_loop import (CONTROLLER_OUTPUTS, DISTURBANCE_INPUTS,  # noqa: E402
                                         PLANT_OUTPUTS, REFERENCE_INPUTS, simulate)
-from helicosim_core.plant import PlantParams  # noqa: E402
-from helicosim_core.autopilot import ControllerParams  # noqa: E402
-from scenarios.definitions import scenario, smoothstep  # noqa: E402
+from helicosim.core.plant import PlantParams  # noqa: E402
+from helicosim.core.autopilot import ControllerParams  # noqa: E402
+from helicosim.scenarios.definitions import scenario, smoothstep  # noqa: E402
 
 STEP, STOP = 0.01, 30.0
 T_GUST = 20.0

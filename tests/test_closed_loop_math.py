@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from helicosim_core.autopilot import ControllerParams
-from helicosim_core.closed_loop import simulate
-from helicosim_core.plant import PlantParams
-from scenarios.definitions import scenario
+from helicosim.core.autopilot import ControllerParams
+from helicosim.core.closed_loop import simulate
+from helicosim.core.plant import PlantParams
+from helicosim.scenarios.definitions import scenario
 
 DEG = math.pi / 180.0
 

@@ -9,7 +9,7 @@ from xml.etree import ElementTree as ET
 import pytest
 from fmpy.validation import validate_fmu
 
-from helicosim_core.autopilot import Autopilot, ControllerParams, Inputs
+from helicosim.core.autopilot import Autopilot, ControllerParams, Inputs
 
 DEG = math.pi / 180.0
 

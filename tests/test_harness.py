@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import harness
-from harness.errors import ContractError, ScenarioError, SimulationError
-from harness.metrics import compute_metrics
-from harness.scenario import read_scenario
-from helicosim_core.autopilot import ControllerParams
-from helicosim_core.closed_loop import simulate as simulate_math
-from helicosim_core.plant import PlantParams
+from helicosim import harness
+from helicosim.harness.errors import ContractError, ScenarioError, SimulationError
+from helicosim.harness.metrics import compute_metrics
+from helicosim.harness.scenario import read_scenario
+from helicosim.core.autopilot import ControllerParams
+from helicosim.core.closed_loop import simulate as simulate_math
+from helicosim.core.plant import PlantParams
+from helicosim.paths import fmu_dir
 
 from conftest import ROOT, load_params
 
@@ -24,13 +25,13 @@ SCEN = ROOT / "scenarios"
 
 @pytest.fixture(scope="module")
 def heli_deg_fmu(fmus, tmp_path_factory):
-    from harness.build import build_fmu
+    from helicosim.build import build_fmu
     return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
 
 
 def _write_system(tmp: Path, text: str, name="system.toml") -> Path:
     p = tmp / name
-    p.write_text(text.replace("@FMUS@", str(ROOT / "build" / "fmus")))
+    p.write_text(text.replace("@FMUS@", str(fmu_dir())))
     return p
 
 
@@ -41,7 +42,7 @@ def _system_copy(tmp: Path, name: str, *replacements: tuple[str, str]) -> Path:
         assert old in text, old
         text = text.replace(old, new)
     p = tmp / name
-    p.write_text(text.replace("../build", str(ROOT / "build")).replace('"params/', f'"{ROOT}/systems/params/'))
+    p.write_text(text.replace('"params/', f'"{ROOT}/systems/params/'))
     return p
 
 
@@ -70,7 +71,8 @@ def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
     data = np.column_stack([np.array(cols[c]) for c in names] + [rows[:, scen.columns.index(c)]
                                                                     for c in ("eps_ref", "psi_ref")])
     names += ["scenario.eps_ref", "scenario.psi_ref"]
-    ref = compute_metrics(names, data, harness.api.load_system(SYSTEM).metrics)
+    ref = compute_metrics(names, data, harness.api.load_system(SYSTEM).metrics,
+                          error_factor=harness.check_system(SYSTEM).error_factor)
     got = result.metrics
     for key, value in ref.items():
         if isinstance(value, float):
@@ -119,8 +121,8 @@ eps_ref = ["controller.eps_ref"]
 psi_ref = ["controller.psi_ref"]
 [metrics]
 window = [20.0, 30.0]
-eps = "plant.elev_deg"
-eps_ref = "scenario.eps_ref"
+error_unit = "deg"
+errors = { eps = ["plant.elev_deg", "scenario.eps_ref"] }
 """
 
 
@@ -130,7 +132,7 @@ def test_swap_plant_by_editing_the_system_file(heli_deg_fmu, tmp_path):
     assert rep.ok, rep.text()
     csv = _short_csv(tmp_path, 30.0)
     swapped = harness.run(csv, system=sys_path)
-    ours = harness.run(csv)   # the default system with Heli3Dof, same physics in radians
+    ours = harness.run(csv, window=(20.0, 30.0))   # the default system with Heli3Dof, same physics in radians
     assert swapped.ok
     deg = swapped.df["plant.elev_deg"].to_numpy()
     assert np.max(np.abs(np.radians(deg) - ours.df["plant.eps"].to_numpy())) < 1e-9
@@ -150,7 +152,7 @@ def test_contract_check_reports_every_problem_at_once(heli_deg_fmu, tmp_path):
     assert "plant.u_back is not an output" in text and "controller.Vb is not an input" in text
     assert "unit mismatch" in text and "travel_rate" in text and "deg/s" in text
     with pytest.raises(ContractError):
-        harness.run(_short_csv(tmp_path), system=sys_path)
+        harness.run(_short_csv(tmp_path), system=sys_path, window=(0.0, 1.0))
 
 
 def test_check_lists_undriven_inputs_and_unused_outputs(fmus):
@@ -180,7 +182,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'))
     step, n = 0.01, 1000
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
-    res = harness.run(csv, system=p, controller=controller)
+    res = harness.run(csv, system=p, controller=controller, window=(0.0, 1.0))
     rep = harness.check_system(p)
     vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.descriptions.items()}
     cols = [c for c in res.columns if c.split(".")[0] in vr]
@@ -219,7 +221,7 @@ def test_bad_scenario_is_rejected_before_simulating(fmus, tmp_path, name, text, 
     csv.write_text(text)
     stop = 5.0 if name in ("short",) else None
     with pytest.raises(ScenarioError) as exc:
-        harness.run(csv, out=tmp_path / "out", stop_time=stop)
+        harness.run(csv, out=tmp_path / "out", stop_time=stop, window=(0.0, 1.0))
     msg = str(exc.value)
     assert str(csv) in msg and where in msg and what in msg, msg
     assert not (tmp_path / "out").exists(), "nothing is simulated or written on a rejected input"
@@ -229,14 +231,15 @@ def test_bad_scenario_is_rejected_before_simulating(fmus, tmp_path, name, text, 
 def test_discard_mid_run_keeps_partial_results(heli_deg_fmu, tmp_path):
     sys_path = _write_system(tmp_path, SWAP.replace("@PLANT@", str(heli_deg_fmu)))
     csv = _short_csv(tmp_path, 5.0)
-    res = harness.run(csv, system=sys_path, set_values=["plant.fail_at=2.0"], out=tmp_path / "out")
+    res = harness.run(csv, system=sys_path, set_values=["plant.fail_at=2.0"], out=tmp_path / "out",
+                      window=(0.0, 1.0))
     assert res.status == "incomplete"
     assert "plant: fmi2DoStep at t = 2 s returned Discard" in res.message
     assert "sensor fault injected" in res.message
     assert res.data[-1, 0] == pytest.approx(2.0) and len(res.data) == 201
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert man["status"] == "incomplete" and man["recorded_until"] == pytest.approx(2.0)
-    again = harness.run(csv, system=sys_path)   # no leaked instance: the next run works
+    again = harness.run(csv, system=sys_path, window=(0.0, 1.0))   # no leaked instance: the next run works
     assert again.ok
 
 
@@ -253,14 +256,14 @@ def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch
     monkeypatch.setattr(_FMU, "_call", faulty)
     csv = _short_csv(tmp_path, 5.0)
     with pytest.raises(SimulationError) as exc:
-        harness.run(csv, out=tmp_path / "out")
+        harness.run(csv, out=tmp_path / "out", window=(0.0, 1.0))
     assert "plant: fmi2DoStep at t = 1.5 s returned Error" in str(exc.value)
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert man["status"] == "failed"
     lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
     assert len(lines) == 1 + 151   # header, t = 0 ... 1.5 s
     monkeypatch.setattr(_FMU, "_call", original)
-    assert harness.run(csv).ok
+    assert harness.run(csv, window=(0.0, 1.0)).ok
 
 
 def test_no_temporary_folders_left_behind(fmus, tmp_path, monkeypatch):
@@ -268,7 +271,7 @@ def test_no_temporary_folders_left_behind(fmus, tmp_path, monkeypatch):
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     tempfile.tempdir = None
     try:
-        harness.run(_short_csv(tmp_path, 1.0))
+        harness.run(_short_csv(tmp_path, 1.0), window=(0.0, 1.0))
         leftovers = [p for p in tmp_path.iterdir() if p.is_dir()]
         assert leftovers == []
     finally:

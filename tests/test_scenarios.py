@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import pytest
 
-from harness.suite import DEFAULT_MANIFEST, Entry, evaluate, load_manifest, run_entries, run_entry
+from helicosim.harness.suite import Entry, default_manifest, evaluate, load_manifest, run_entries, run_entry
 
-ENTRIES = load_manifest(DEFAULT_MANIFEST)
+ENTRIES = load_manifest(default_manifest()).entries
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("entry", ENTRIES, ids=[e.id for e in ENTRIES])
 def test_suite_entry(fmus, entry):
     result = run_entry(entry, out=None)
@@ -25,11 +26,11 @@ def test_broken_controller_fails_the_suite(fmus, tmp_path):
     for r in results:
         assert r["failures"], f"{r['id']} passed with a broken controller"
         assert any("max_abs_e_eps_deg" in f for f in r["failures"])
-    from harness.cli import main
+    from helicosim.harness.cli import main
     manifest = tmp_path / "broken.toml"
     manifest.write_text(f'''[[entry]]
 id = "broken-astw"
-csv = "{ENTRIES[0].csv}"
+scenario = "{ENTRIES[0].scenario}"
 system = "{ENTRIES[0].system}"
 controller = "astw"
 params = "paper"
@@ -42,6 +43,6 @@ max = {{ max_abs_e_eps_deg = 5.0 }}
 
 
 def test_evaluate_names_metric_and_excess():
-    e = Entry(id="x", csv=None, system=None, max={"a": 1.0}, min={"b": 2.0})
+    e = Entry(id="x", scenario="x", system=None, max={"a": 1.0}, min={"b": 2.0})
     assert evaluate(e, {"a": 1.5, "b": 1.0}) == ["a = 1.5 > 1 (by 0.5)", "b = 1 < 2 (by 1)"]
     assert evaluate(e, {"a": 0.5, "b": 3.0}) == []

@@ -8,9 +8,9 @@ import random
 import numpy as np
 import pytest
 
-from helicosim_core.autopilot import Autopilot, ControllerParams, Inputs, decouple, voltages
-from helicosim_core.filters import SecondOrderFilter
-from helicosim_core.laws import ALPHA_ROUNDOFF, ASTW, PID
+from helicosim.core.autopilot import Autopilot, ControllerParams, Inputs, decouple, voltages
+from helicosim.core.filters import SecondOrderFilter
+from helicosim.core.laws import ALPHA_ROUNDOFF, ASTW, PID
 
 T_E = 0.01
 

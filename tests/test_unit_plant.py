@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from helicosim_core.plant import HeliPlant, PlantParams, quantize, thrust
+from helicosim.core.plant import HeliPlant, PlantParams, quantize, thrust
 
 DEG = math.pi / 180.0
 

@@ -28,7 +28,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 @dataclass(frozen=True)
 class Var:
-    """One FMU variable. ``unit`` is an SI unit string of the unit table (``harness.units``)."""
+    """One FMU variable. ``unit`` is an SI unit string of the unit table (``helicosim.build.units``)."""
 
     name: str
     causality: str          # "input" | "output" | "parameter"

@@ -4,7 +4,13 @@ pythonfmu writes a model description without units, ranges, unit definitions or
 initial unknowns, and declares ``needsExecutionTool="true"``. :func:`build_fmu` builds
 with pythonfmu, then rewrites ``modelDescription.xml`` inside the archive from the
 facade's variable table (``VARIABLES``), so every Real carries its unit, display unit and
-range, the units are defined, and ModelStructure lists outputs and initial unknowns.
+range, the units are defined, ModelStructure lists outputs and initial unknowns, and the
+model description carries the project version.
+
+This is the one part of helicosim that reads the models' sources: the facades
+(``helicosim.plant_fmu``, ``helicosim.controller_fmu``) and the math they embed
+(``helicosim.core``, ``helicosim.fmi``, shipped inside each FMU as the top-level packages
+``helicosim_core`` and ``helicosim_fmi``). The harness only reads the built FMUs.
 """
 
 from __future__ import annotations
@@ -19,29 +25,42 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-from .errors import HelicosimError
+from helicosim import __version__
+from helicosim.harness.errors import HelicosimError
+from helicosim.paths import fmu_dir, package_dir
+
 from .units import BASE, UNITS
 
-ROOT = Path(__file__).resolve().parent.parent
-FMU_SRC = ROOT / "fmu_src"
-PROJECT_PACKAGES = (FMU_SRC / "helicosim_core", FMU_SRC / "helicosim_fmi")
-DEFAULT_DEST = ROOT / "build" / "fmus"
-
-#: The FMUs of this project: (script, model identifier).
-MODELS = (
-    (ROOT / "plant_fmu" / "heli3dof.py", "Heli3Dof"),
-    (ROOT / "controller_fmu" / "heli3dof_controller.py", "Heli3DofController"),
-)
+#: Installed package -> the top-level name it has inside an FMU (the facades import these).
+EMBEDDED_PACKAGES = {"helicosim.core": "helicosim_core", "helicosim.fmi": "helicosim_fmi"}
 
 
-def _load_table(script: Path):
-    sys.path.insert(0, str(FMU_SRC))
+def models() -> list[tuple[Path, str]]:
+    """The FMUs of this project: (facade script, model identifier)."""
+    return [
+        (package_dir("helicosim.plant_fmu") / "heli3dof.py", "Heli3Dof"),
+        (package_dir("helicosim.controller_fmu") / "heli3dof_controller.py", "Heli3DofController"),
+    ]
+
+
+def _stage_packages(tmp: Path) -> list[Path]:
+    """Copy the embedded packages under their FMU names into ``tmp``; returns their folders."""
+    staged = []
+    for package, name in EMBEDDED_PACKAGES.items():
+        target = tmp / name
+        shutil.copytree(package_dir(package), target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        staged.append(target)
+    return staged
+
+
+def _load_table(script: Path, packages_root: Path):
+    sys.path.insert(0, str(packages_root))
     try:
         spec = importlib.util.spec_from_file_location(f"_helicosim_table_{script.stem}", script)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     finally:
-        sys.path.remove(str(FMU_SRC))
+        sys.path.remove(str(packages_root))
     return module.VARIABLES
 
 
@@ -52,6 +71,7 @@ def _fmt(x: float) -> str:
 def complete_model_description(xml_bytes: bytes, table) -> bytes:
     """Return the model description with units, ranges, unit definitions, initial unknowns."""
     root = ET.fromstring(xml_bytes)
+    root.set("version", __version__)
     by_name = {v.name: v for v in table}
     cosim = root.find("CoSimulation")
     cosim.set("needsExecutionTool", "false")
@@ -70,7 +90,7 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
         real = sv.find("Real")
         if v.unit:
             if v.unit not in UNITS:
-                raise HelicosimError(f"variable {v.name}: unit {v.unit!r} is not in harness.units")
+                raise HelicosimError(f"variable {v.name}: unit {v.unit!r} is not in helicosim.build.units")
             real.set("unit", v.unit)
             used.add(v.unit)
             if v.display_unit:
@@ -110,15 +130,19 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
     return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def build_fmu(script: Path, dest: Path = DEFAULT_DEST) -> Path:
+def build_fmu(script: Path, dest: Path | None = None) -> Path:
     """Build one FMU from a facade script into ``dest`` and return its path.
 
     The build runs in a fresh interpreter: a process that has run pythonfmu FMUs holds
     their embedded copies of ``pythonfmu`` and of the model modules in ``sys.modules``,
     and pythonfmu's builder would pick those up instead of the installed package.
     """
-    proc = subprocess.run([sys.executable, "-m", "harness.build", str(script), str(dest)],
-                          capture_output=True, text=True, cwd=str(ROOT))
+    dest = Path(dest) if dest is not None else fmu_dir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim.build", str(Path(script).resolve()), str(dest.resolve())],
+        capture_output=True,
+        text=True,
+    )
     if proc.returncode != 0:
         detail = (proc.stderr or proc.stdout).strip().splitlines()
         raise HelicosimError(f"building {script} failed: {detail[-1] if detail else 'no output'}")
@@ -131,9 +155,10 @@ def _build_in_process(script: Path, dest: Path) -> Path:
     script = Path(script).resolve()
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    table = _load_table(script)
     with tempfile.TemporaryDirectory(prefix="helicosim_build_") as tmp:
-        raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES,
+        staged = _stage_packages(Path(tmp) / "src")
+        table = _load_table(script, Path(tmp) / "src")
+        raw = Path(FmuBuilder.build_FMU(script, dest=Path(tmp) / "out", project_files=staged,
                                         needsExecutionTool=False, canGetAndSetFMUstate=True,
                                         canSerializeFMUstate=True))
         final = dest / raw.name
@@ -150,10 +175,7 @@ def _build_in_process(script: Path, dest: Path) -> Path:
     return final
 
 
-def build_all(dest: Path = DEFAULT_DEST) -> list[Path]:
-    """Build every FMU of the project into ``dest``."""
-    return [build_fmu(script, dest) for script, _ in MODELS]
+def build_all(dest: Path | None = None) -> list[Path]:
+    """Build every FMU of the project into ``dest`` (default :func:`helicosim.paths.fmu_dir`)."""
+    return [build_fmu(script, dest) for script, _ in models()]
 
-
-if __name__ == "__main__":
-    print(_build_in_process(Path(sys.argv[1]), Path(sys.argv[2])))

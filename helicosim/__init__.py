@@ -1,0 +1,28 @@
+"""helicosim: FMI 2.0 co-simulation of the Quanser 3-DOF helicopter and its ASTW/PID autopilot.
+
+Sub-packages:
+
+- :mod:`helicosim.harness`   the fmpy-based master (system files, contract check, loop, metrics,
+  results, suites); generic: it speaks only FMI
+- :mod:`helicosim.scenarios` the shipped scenarios, the suite manifest and the paper study
+- :mod:`helicosim.core`      the models' math (standard library only)
+- :mod:`helicosim.fmi`       the pythonfmu layer both FMUs share
+- :mod:`helicosim.build`     builds the FMUs from the facades and the math
+- :mod:`helicosim.systems`   the shipped system files and parameter sets
+
+>>> import helicosim
+>>> result = helicosim.run("tracking_gust", controller="pid", params="rig", out="out/pid")
+"""
+
+__version__ = "0.2.0"
+
+__all__ = ["__version__", "run", "check_system", "RunResult"]
+
+
+def __getattr__(name: str):
+    # the harness (numpy, fmpy) loads on first use: `import helicosim.core` stays light
+    if name in ("run", "check_system", "RunResult"):
+        from . import harness
+
+        return getattr(harness, name)
+    raise AttributeError(f"module 'helicosim' has no attribute {name!r}")

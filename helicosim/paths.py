@@ -1,0 +1,52 @@
+"""Where helicosim finds its package data and keeps what it builds or generates.
+
+- package data (system files, parameter sets, facades, suite manifest, paper tables) is
+  located through the installed packages (:func:`package_dir`), never from a repository root;
+- the cache (generated scenario CSVs, FMUs built outside a source checkout) is
+  ``$HELICOSIM_CACHE_DIR``, else ``$XDG_CACHE_HOME/helicosim``, else ``~/.cache/helicosim``;
+- the FMU folder is ``$HELICOSIM_FMU_DIR``, else ``build/fmus`` of a source checkout,
+  else ``<cache>/fmus/<version>``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from pathlib import Path
+
+from . import __version__
+
+
+def package_dir(package: str) -> Path:
+    """The folder of an installed helicosim package, e.g. ``package_dir("helicosim.systems")``."""
+    module = importlib.import_module(package)
+    return Path(next(iter(module.__path__))).resolve()
+
+
+def source_checkout() -> Path | None:
+    """The repository root when helicosim runs from a source checkout (editable install)."""
+    root = package_dir("helicosim.harness").parent
+    if (root / "pyproject.toml").is_file() and (root / "plant_fmu").is_dir() and (root / "fmu_src").is_dir():
+        return root
+    return None
+
+
+def cache_dir() -> Path:
+    if os.environ.get("HELICOSIM_CACHE_DIR"):
+        return Path(os.environ["HELICOSIM_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base).expanduser() / "helicosim"
+
+
+def fmu_dir() -> Path:
+    """The folder that ``helicosim build`` writes to and ``${fmus}`` in a system file names."""
+    if os.environ.get("HELICOSIM_FMU_DIR"):
+        return Path(os.environ["HELICOSIM_FMU_DIR"]).expanduser().resolve()
+    root = source_checkout()
+    if root is not None:
+        return root / "build" / "fmus"
+    return cache_dir() / "fmus" / __version__
+
+
+def default_system() -> Path:
+    return package_dir("helicosim.systems") / "closed_loop.toml"

@@ -1,0 +1,1 @@
+"""The plant FMU facade (a pythonfmu script, built by helicosim.build) and its reference CSVs."""

@@ -1,0 +1,349 @@
+"""The paper study: ASTW vs PID, stabilization and figure-8 tracking with the fan gust,
+on the ``rig`` and ``paper`` parameter sets; Tables IV-VI beside the paper's, Figures 5-10.
+
+Writes ``report.md`` (with PNG figures), a self-contained ``report.html`` (figures
+embedded), ``tables.csv`` and every run's results into the output folder. The verdicts
+compare simulation with the paper's findings; nothing is tuned to make them hold.
+
+This module is the one place that names the helicopter's signals for reporting; the
+harness under it is generic.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from helicosim.harness.suite import Entry, run_entries
+from helicosim.paths import default_system, package_dir
+
+PAPER_TABLES = package_dir("helicosim.scenarios") / "data" / "paper_tables.csv"
+#: study label -> shipped scenario
+SCENARIOS = {"stabilization": "stabilization_gust", "tracking": "tracking_gust"}
+LABEL = {v: k for k, v in SCENARIOS.items()}
+CONTROLLERS = ("pid", "astw")
+T_GUST = 100.0
+T_FIG5 = 30.0  # [s] figure 5 shows the figure-8 from here on (after the fade-in)
+METRIC_COLS = ["mean_abs_e_eps_deg", "mean_abs_e_theta_deg", "mean_abs_e_psi_deg",
+               "std_abs_e_eps_deg", "std_abs_e_theta_deg", "std_abs_e_psi_deg",
+               "mean_Vf", "std_Vf", "mean_Vb", "std_Vb"]
+
+
+def _entries(param_sets) -> list[Entry]:
+    system = default_system()
+    return [Entry(id=f"{c}-{p}-{label}", scenario=name, system=system, controller=c, params=p)
+            for p in param_sets for label, name in SCENARIOS.items() for c in CONTROLLERS]
+
+
+def tables(results: list[dict]) -> pd.DataFrame:
+    """One row per (parameter set, controller, scenario) with the simulated metrics."""
+    rows = []
+    for r in results:
+        rows.append({"params": r["params"], "controller": r["controller"], "scenario": LABEL[r["scenario"]],
+                     **{k: (r["metrics"].get(k) if r["metrics"].get(k) is not None else np.nan)
+                        for k in METRIC_COLS}})
+    return pd.DataFrame(rows)
+
+
+def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFrame:
+    """The paper's four findings, per scenario: do they hold in the paper and in simulation?"""
+    out = []
+    findings = [
+        ("ASTW lower elevation error (mean abs e_eps)", "mean_abs_e_eps_deg", "astw"),
+        ("ASTW lower travel error (mean abs e_psi)", "mean_abs_e_psi_deg", "astw"),
+        ("PID lower pitch error (mean abs e_theta)", "mean_abs_e_theta_deg", "pid"),
+        ("ASTW lower voltage spread (std V_f)", "std_Vf", "astw"),
+        ("ASTW lower voltage spread (std V_b)", "std_Vb", "astw"),
+    ]
+    for scen in SCENARIOS:
+        s = sim[(sim.params == params) & (sim.scenario == scen)].set_index("controller")
+        pp = paper[paper.scenario == scen].set_index("controller")
+        for text, col, winner in findings:
+            other = "pid" if winner == "astw" else "astw"
+            holds_paper = pp.loc[winner, col] < pp.loc[other, col]
+            holds_sim = s.loc[winner, col] < s.loc[other, col]
+            out.append({"scenario": scen, "finding": text,
+                        "paper (ASTW / PID)": f"{pp.loc['astw', col]:.4g} / {pp.loc['pid', col]:.4g}",
+                        "simulation (ASTW / PID)": f"{s.loc['astw', col]:.4g} / {s.loc['pid', col]:.4g}",
+                        "in paper": "holds" if holds_paper else "does not hold",
+                        "in simulation": "holds" if holds_sim else "does not hold"})
+    return pd.DataFrame(out)
+
+
+def _md_table(df: pd.DataFrame, floatfmt=".4f") -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, row in df.iterrows():
+        cells = [format(v, floatfmt) if isinstance(v, float) else str(v) for v in row]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _side_by_side(sim: pd.DataFrame, paper: pd.DataFrame, params: str, cols, names) -> pd.DataFrame:
+    rows = []
+    for scen in SCENARIOS:
+        for ctrl in ("pid", "astw"):
+            s = sim[(sim.params == params) & (sim.scenario == scen) & (sim.controller == ctrl)].iloc[0]
+            pp = paper[(paper.scenario == scen) & (paper.controller == ctrl)].iloc[0]
+            row = {"case": f"{ctrl.upper()} + {scen}"}
+            for c, n in zip(cols, names):
+                row[f"{n} sim"] = float(s[c])
+                row[f"{n} paper"] = float(pp[c])
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]]:
+    """Figures 5-10 for one parameter set; returns (file, caption) pairs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dfs = {(r["controller"], LABEL[r["scenario"]]): pd.read_csv(Path(r["out"]) / "results.csv")
+           for r in results if r["params"] == params and r.get("out")}
+    made = []
+    deg = np.degrees
+
+    def mark(ax):
+        ax.axvline(T_GUST, color="tab:red", ls=":", lw=1.0)
+
+    def save(fig, name, caption):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=100)
+        plt.close(fig)
+        made.append((name, caption))
+
+    # Figure 5: the figure-8 in the (psi, eps) plane
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ref = dfs[("astw", "tracking")]
+    w = ref["time"] >= T_FIG5
+    ax.plot(deg(ref["scenario.psi_ref"][w]), deg(ref["scenario.eps_ref"][w]), "k--", lw=1.2, label="reference")
+    for c, col in (("astw", "tab:blue"), ("pid", "tab:orange")):
+        d = dfs[(c, "tracking")]
+        w = d["time"] >= T_FIG5
+        ax.plot(deg(d["plant.psi"][w]), deg(d["plant.eps"][w]), color=col, lw=0.8, label=c.upper())
+    ax.set_xlabel("travel psi [deg]")
+    ax.set_ylabel("elevation eps [deg]")
+    ax.set_title(f"Figure 5 ({params}): figure-8 tracking, t >= {T_FIG5:.0f} s")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    save(fig, f"fig5_{params}.png",
+         f"Figure 5, `{params}` set: the (psi, eps) figure-8 for t >= {T_FIG5:.0f} s (after the "
+         "take-off and the 20 s fade-in), reference (dashed) and achieved by ASTW and PID.")
+
+    numbers = {("astw", "tracking"): 6, ("pid", "tracking"): 7, ("astw", "stabilization"): 9,
+               ("pid", "stabilization"): 10}
+    for (c, s), num in numbers.items():
+        d = dfs[(c, s)]
+        t = d["time"]
+        fig, axes = plt.subplots(5, 1, figsize=(8, 10.5), sharex=True)
+        axes[0].plot(t, deg(d["scenario.eps_ref"]), "k--", lw=1, label="eps_d")
+        axes[0].plot(t, deg(d["plant.eps"]), lw=0.8, label="eps")
+        axes[1].plot(t, deg(d["controller.theta_d"]), "k--", lw=1, label="theta_d")
+        axes[1].plot(t, deg(d["plant.theta"]), lw=0.8, label="theta")
+        axes[2].plot(t, deg(d["scenario.psi_ref"]), "k--", lw=1, label="psi_d")
+        axes[2].plot(t, deg(d["plant.psi"]), lw=0.8, label="psi")
+        axes[3].plot(t, d["controller.Vf"], lw=0.6, color="tab:green", label="V_f")
+        axes[4].plot(t, d["controller.Vb"], lw=0.6, color="tab:purple", label="V_b")
+        labels = ("elevation [deg]", "pitch [deg]", "travel [deg]", "front V_f [V]", "back V_b [V]")
+        for ax, lab in zip(axes, labels):
+            ax.set_ylabel(lab)
+            ax.legend(loc="upper right", fontsize=8)
+            ax.grid(alpha=0.3)
+            mark(ax)
+        axes[-1].set_xlabel("time [s]")
+        fig.suptitle(f"Figure {num} ({params}): {c.upper()}, {s}; gust from {T_GUST:.0f} s (red)")
+        save(fig, f"fig{num}_{params}.png",
+             f"Figure {num}, `{params}` set: {c.upper()} {s} - angles against references "
+             f"and the two motor voltages (one panel each); the dotted red line marks the gust "
+             f"at {T_GUST:.0f} s.")
+
+    d = dfs[("astw", "tracking")]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    for ax, gain in zip(axes, ("alpha_psi", "alpha_eps", "alpha_theta")):
+        ax.plot(d["time"], d[f"controller.{gain}"], lw=0.8)
+        ax.set_ylabel(gain)
+        ax.grid(alpha=0.3)
+        mark(ax)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Figure 8 ({params}): ASTW gains during tracking; gust at {T_GUST:.0f} s (red)")
+    save(fig, f"fig8_{params}.png",
+         f"Figure 8, `{params}` set: adaptive gains alpha_psi, alpha_eps, alpha_theta (ASTW, tracking).")
+    return made
+
+
+def hover_voltages(params: str) -> tuple[float, float]:
+    """Static hover voltages (V_f, V_b) at eps = theta = 0 from the set's thrust map.
+
+    Each motor carries half of the gravity torque: F = G / (2 L_a), with G = g (M_h L_a -
+    M_w L_w) (2); linear map (1) V = F / K_F; quadratic map F = K_F2 V|V|, the back motor
+    scaled by thrust_ratio_b.
+    """
+    from helicosim.core.plant import PlantParams
+
+    doc = tomllib.loads((package_dir("helicosim.systems") / "params" / f"{params}.toml").read_text())
+    known = {f.name for f in fields(PlantParams)}
+    p = PlantParams(**{k: v for k, v in doc.get("plant", {}).items() if k in known})
+    force = p.G / (2.0 * p.L_a)
+    if p.K_F2 > 0.0:
+        return math.sqrt(force / p.K_F2), math.sqrt(force / (p.K_F2 * p.thrust_ratio_b))
+    return force / p.K_F, force / (p.K_F * p.thrust_ratio_b)
+
+
+@dataclass
+class Report:
+    """A report written both as Markdown (PNG files beside it) and as one HTML file."""
+
+    title: str
+    blocks: list[tuple] = field(default_factory=list)
+
+    def heading(self, level: int, text: str):
+        self.blocks.append(("h", level, text))
+
+    def para(self, text: str):
+        self.blocks.append(("p", text))
+
+    def table(self, df: pd.DataFrame, floatfmt: str = ".4f"):
+        self.blocks.append(("t", df, floatfmt))
+
+    def figure(self, path: Path, caption: str):
+        self.blocks.append(("f", path, caption))
+
+    def markdown(self) -> str:
+        lines = [f"# {self.title}", ""]
+        for b in self.blocks:
+            if b[0] == "h":
+                lines += ["#" * b[1] + " " + b[2], ""]
+            elif b[0] == "p":
+                lines += [b[1], ""]
+            elif b[0] == "t":
+                lines += [_md_table(b[1], b[2]), ""]
+            else:
+                lines += [f"![{b[2]}]({b[1].name})", "", f"*{b[2]}*", ""]
+        return "\n".join(lines)
+
+    def html(self) -> str:
+        def inline(text: str) -> str:
+            # the Markdown subset the report uses: `code`
+            parts = html.escape(text).split("`")
+            return "".join(f"<code>{x}</code>" if i % 2 else x for i, x in enumerate(parts))
+
+        body = [f"<h1>{inline(self.title)}</h1>"]
+        for b in self.blocks:
+            if b[0] == "h":
+                body.append(f"<h{b[1]}>{inline(b[2])}</h{b[1]}>")
+            elif b[0] == "p":
+                body.append(f"<p>{inline(b[1])}</p>")
+            elif b[0] == "t":
+                fmt = b[2]
+                body.append(b[1].to_html(index=False, border=0, classes="data",
+                                         float_format=lambda v, f=fmt: format(v, f)))
+            else:
+                data = base64.b64encode(b[1].read_bytes()).decode("ascii")
+                body.append(f'<figure><img alt="{html.escape(b[2])}" src="data:image/png;base64,{data}">'
+                            f"<figcaption>{inline(b[2])}</figcaption></figure>")
+        return _HTML.format(title=html.escape(self.title), body="\n".join(body))
+
+
+_HTML = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }}
+h1 {{ border-bottom: 2px solid #446; padding-bottom: .2em; }}
+h2 {{ margin-top: 2em; border-bottom: 1px solid #ccd; }}
+table.data {{ border-collapse: collapse; margin: .5em 0 1.5em; font-size: .9em; }}
+table.data th {{ background: #446; color: #fff; padding: .35em .7em; text-align: right; }}
+table.data td {{ padding: .3em .7em; text-align: right; border-bottom: 1px solid #dde; }}
+table.data tr:nth-child(even) td {{ background: #f4f5fa; }}
+table.data td:first-child, table.data th:first-child {{ text-align: left; }}
+figure {{ margin: 1em 0 2em; }} figure img {{ max-width: 100%; border: 1px solid #ddd; }}
+figcaption {{ font-style: italic; color: #555; }}
+code {{ background: #f0f0f4; padding: 0 .25em; border-radius: 3px; }}
+</style></head>
+<body>
+{body}
+</body></html>
+"""
+
+
+def run_study(out: Path = Path("out/study"), jobs: int | None = None,
+              param_sets=("rig", "paper")) -> int:
+    t0 = time.perf_counter()
+    out = Path(out)
+    runs = out / "runs"
+    entries = _entries(param_sets)
+    print(f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "
+          f"{', '.join(param_sets)}) ...", file=sys.stderr)
+    done = []
+    results = run_entries(entries, runs, jobs, progress=lambda r: (done.append(r), print(
+        f"  [{len(done)}/{len(entries)}] {r['id']}: {r['status']}", file=sys.stderr)))
+    bad = [r for r in results if r["status"] != "complete"]
+    if bad:
+        for r in bad:
+            print(f"helicosim: study run {r['id']} {r['status']}: {r['message']}", file=sys.stderr)
+        return 1
+    sim = tables(results)
+    sim.to_csv(out / "tables.csv", index=False)
+    paper = pd.read_csv(PAPER_TABLES, comment="#")
+    rep = Report("helicosim study: adaptive super-twisting vs PID on the 3-DOF helicopter")
+    rep.para("Simulated counterpart of the paper's Section 4: take-off from the lower stop, then "
+             "stabilization or the figure-8, with the fan gust from 100 s. Metrics over "
+             "t in [80, 200] s. Paper values are the experimental Tables IV-VI "
+             "(`helicosim/scenarios/data/paper_tables.csv`).")
+    rep.heading(2, "Why the two parameter sets need different voltages")
+    hover = {p: hover_voltages(p) for p in param_sets}
+    measured = {p: (sim[sim.params == p].mean_Vf.mean(), sim[sim.params == p].mean_Vb.mean())
+                for p in param_sets}
+    rep.para(
+        "Table VI's voltages depend on the thrust map, not on the controller. The `paper` set uses "
+        "the paper's linear map (1), F = K_F V with K_F = 0.1188 N/V (Table I); holding the arm "
+        "level then takes F = G / (2 L_a) per motor with G = g (M_h L_a - M_w L_w) = 0.6108 N.m, "
+        "i.e. about 3.9 V. The rig in the paper hovers near 10.6-11.6 V (its Table VI), so Table "
+        "I's K_F cannot be the rig's thrust constant at hover. The `rig` set uses the quadratic "
+        "map F = K_F2 V|V| (Brentari et al.) with the back motor at 0.92 of the front, which hovers "
+        "near 11 V: compare its mean voltages, not the `paper` set's, with Table VI. Static hover "
+        "voltages from each set's parameters, and the mean over the study's runs:")
+    rep.table(pd.DataFrame([{"set": p, "hover V_f [V]": hover[p][0], "hover V_b [V]": hover[p][1],
+                             "mean V_f in runs [V]": measured[p][0], "mean V_b in runs [V]": measured[p][1]}
+                            for p in param_sets]), ".2f")
+    for p in param_sets:
+        rep.heading(2, f"Parameter set `{p}`")
+        rep.heading(3, "Table IV - mean of abs(e) [deg]")
+        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[0:3], ("eps", "theta", "psi")))
+        rep.heading(3, "Table V - std of abs(e) [deg]")
+        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[3:6], ("eps", "theta", "psi")))
+        rep.heading(3, "Table VI - voltages [V]")
+        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")),
+                  ".2f")
+        rep.heading(3, "Does the paper's finding hold in simulation?")
+        rep.table(verdicts(sim, paper, p))
+        for name, caption in figures(results, out, p):
+            rep.figure(out / name, caption)
+    man = json.loads((Path(results[0]["out"]) / "manifest.json").read_text())
+    prov = [{"item": f"{comp} FMU", "value": f"`{Path(info['fmu']).name}` sha256 `{info['sha256'][:16]}...` "
+                                             f"guid `{info['guid']}`"}
+            for comp, info in man["components"].items()]
+    for label, name in SCENARIOS.items():
+        m = json.loads((runs / f"astw-{param_sets[0]}-{label}" / "manifest.json").read_text())
+        prov.append({"item": f"scenario {label}", "value": f"`{name}` sha256 `{m['scenario']['sha256'][:16]}...`"})
+    prov += [{"item": k, "value": str(v)} for k, v in man["versions"].items()]
+    prov.append({"item": "wall time", "value": f"{time.perf_counter() - t0:.1f} s"})
+    rep.heading(2, "Provenance")
+    rep.table(pd.DataFrame(prov))
+    (out / "report.md").write_text(rep.markdown() + "\n")
+    (out / "report.html").write_text(rep.html())
+    print(f"report written to {out / 'report.md'} and {out / 'report.html'} "
+          f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return 0

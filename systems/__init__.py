@@ -1,0 +1,1 @@
+"""Shipped system files and parameter sets (package data)."""
