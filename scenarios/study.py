@@ -314,7 +314,9 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None,
         "I's K_F cannot be the rig's thrust constant at hover. The `rig` set uses the quadratic "
         "map F = K_F2 V|V| (Brentari et al.) with the back motor at 0.92 of the front, which hovers "
         "near 11 V: compare its mean voltages, not the `paper` set's, with Table VI. Static hover "
-        "voltages from each set's parameters, and the mean over the study's runs:")
+        "voltages from each set's parameters, and the mean over the study's runs; the runs' V_f "
+        "and V_b part from the static values because the fan gust's pitch torque (from 100 s, "
+        "inside the metric window) is balanced by a voltage difference between the motors:")
     rep.table(pd.DataFrame([{"set": p, "hover V_f [V]": hover[p][0], "hover V_b [V]": hover[p][1],
                              "mean V_f in runs [V]": measured[p][0], "mean V_b in runs [V]": measured[p][1]}
                             for p in param_sets]), ".2f")
