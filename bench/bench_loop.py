@@ -13,28 +13,28 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
 from helicosim import harness
-from helicosim.harness.scenario import write_scenario  # noqa: E402
+from helicosim.harness.scenario import write_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def raw_loop(fmus: dict, seconds: float, h: float = 0.01) -> float:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+
     inst, dirs, vr = {}, [], {}
     for name, path in fmus.items():
         md = read_model_description(str(path))
         vr[name] = {v.name: v.valueReference for v in md.modelVariables}
         d = extract(str(path))
         dirs.append(d)
-        f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=name)
+        f = FMU2Slave(
+            guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name
+        )
         f.instantiate()
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
@@ -74,7 +74,10 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     csv = out / "zero.csv"
     write_scenario(csv, {"time": [0.0, a.seconds], "eps_ref": [0.0, 0.0], "psi_ref": [0.0, 0.0]})
-    fmus = {"controller": ROOT / "build/fmus/Heli3DofController.fmu", "plant": ROOT / "build/fmus/Heli3Dof.fmu"}
+    fmus = {
+        "controller": ROOT / "build/fmus/Heli3DofController.fmu",
+        "plant": ROOT / "build/fmus/Heli3Dof.fmu",
+    }
     n = int(round(a.seconds / 0.01))
     raw_loop(fmus, 2.0)  # warm-up (imports, first instantiation)
     t_raw = raw_loop(fmus, a.seconds)
@@ -83,11 +86,17 @@ def main(argv=None) -> int:
     t_h = time.perf_counter() - t0
     assert res.ok
     print(f"simulated {a.seconds:g} s = {n} steps of 10 ms, two pythonfmu FMUs")
-    print(f"minimal raw fmpy loop : {t_raw * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_raw:6.1f}")
+    print(
+        f"minimal raw fmpy loop : {t_raw * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_raw:6.1f}"
+    )
     t_loop = res.manifest["loop_wall_time_s"]
-    print(f"harness stepping loop : {t_loop * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_loop:6.1f}")
-    print(f"harness whole run     : {t_h * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_h:6.1f}"
-          "  (loading, contract check, initialization, metrics)")
+    print(
+        f"harness stepping loop : {t_loop * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_loop:6.1f}"
+    )
+    print(
+        f"harness whole run     : {t_h * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_h:6.1f}"
+        "  (loading, contract check, initialization, metrics)"
+    )
     print(f"ratio harness loop / minimal loop: {t_loop / t_raw:.3f}   (aim <= 1.2)")
     print(f"ratio harness run  / minimal loop: {t_h / t_raw:.3f}")
     return 0

@@ -26,25 +26,41 @@ def _doc(name: str):
     if name == "mode":
         return None, "Control law: 1 = adaptive super-twisting (20)-(21), 2 = PID (32)", 1, 2
     for prefix, unit, text, lo in (
-            ("lambda_", "1/s", "Sliding-variable slope lambda (22)", 0.0),
-            ("c_alpha_", "1/s", "ASTW gain adaptation rate c_alpha (21), Table II", 0.0),
-            ("c_beta_", "1", "ASTW ratio beta/alpha c_beta (21), Table II", 0.0),
-            ("mu_", "rad/s", "ASTW sliding-mode detector band mu (21), Table II", 0.0),
-            ("alpha_m_", "1", "ASTW minimal gain alpha_m (21), Table II", 0.0),
-            ("omega_", "rad/s", "PID pole-placement frequency omega (32), Table III", 0.0),
-            ("zeta_", "1", "PID integral factor zeta (32), Table III", 0.0)):
-        axis = name[len(prefix):]
+        ("lambda_", "1/s", "Sliding-variable slope lambda (22)", 0.0),
+        ("c_alpha_", "1/s", "ASTW gain adaptation rate c_alpha (21), Table II", 0.0),
+        ("c_beta_", "1", "ASTW ratio beta/alpha c_beta (21), Table II", 0.0),
+        ("mu_", "rad/s", "ASTW sliding-mode detector band mu (21), Table II", 0.0),
+        ("alpha_m_", "1", "ASTW minimal gain alpha_m (21), Table II", 0.0),
+        ("omega_", "rad/s", "PID pole-placement frequency omega (32), Table III", 0.0),
+        ("zeta_", "1", "PID integral factor zeta (32), Table III", 0.0),
+    ):
+        axis = name[len(prefix) :]
         if name.startswith(prefix) and axis in _AXES:
             return unit, f"{text}, {_AXES[axis]} axis", lo, None
     table = {
         "a_i_max": ("rad/s2", "PID anti-windup: bound of the integral term's acceleration demand", 0.0, None),
         "omega_f": ("rad/s", "Pitch reference filter natural frequency (Fig. 4)", 0.0, None),
         "zeta_f": ("1", "Pitch reference filter damping (Fig. 4)", 0.0, None),
-        "theta_d_max": ("rad", "Saturation of the computed pitch reference theta_d* (15)", 0.0, 0.5 * math.pi),
-        "use_rate_inputs": (None, "Use the rate inputs instead of estimating rates from the angles", None, None),
+        "theta_d_max": (
+            "rad",
+            "Saturation of the computed pitch reference theta_d* (15)",
+            0.0,
+            0.5 * math.pi,
+        ),
+        "use_rate_inputs": (
+            None,
+            "Use the rate inputs instead of estimating rates from the angles",
+            None,
+            None,
+        ),
         "rate_cutoff": ("Hz", "Cut-off frequency of the filtered differentiator", 0.0, None),
         "rate_zeta": ("1", "Damping of the filtered differentiator", 0.0, None),
-        "prefilter": (None, "Pass eps_ref, psi_ref through a second-order prefilter (derivative inputs ignored)", None, None),
+        "prefilter": (
+            None,
+            "Pass eps_ref, psi_ref through a second-order prefilter (derivative inputs ignored)",
+            None,
+            None,
+        ),
         "omega_pf": ("rad/s", "Reference prefilter natural frequency", 0.0, None),
         "zeta_pf": ("1", "Reference prefilter damping", 0.0, None),
         "K_F": ("N/V", "Design model: propeller force-thrust constant (1), (31)", 0.0, None),
@@ -64,9 +80,20 @@ def _doc(name: str):
 
 def _param(f) -> Var:
     unit, doc, lo, hi = _doc(f.name)
-    kind = {"int": "Integer", "bool": "Boolean"}.get(f.type if isinstance(f.type, str) else f.type.__name__, "Real")
-    return Var(f.name, "parameter", kind, getattr(_P, f.name), unit, doc, min=lo, max=hi,
-               display_unit="deg" if unit == "rad" else None)
+    kind = {"int": "Integer", "bool": "Boolean"}.get(
+        f.type if isinstance(f.type, str) else f.type.__name__, "Real"
+    )
+    return Var(
+        f.name,
+        "parameter",
+        kind,
+        getattr(_P, f.name),
+        unit,
+        doc,
+        min=lo,
+        max=hi,
+        display_unit="deg" if unit == "rad" else None,
+    )
 
 
 def _in(name, unit, text, start=0.0):
@@ -112,8 +139,10 @@ _OUTPUT_NAMES = tuple(v.name for v in VARIABLES if v.causality == "output")
 class Heli3DofController(TableSlave):
     """Attitude autopilot of Section 3: ASTW (mode 1) or PID (mode 2), SPEC §2 and §3."""
 
-    description = ("Attitude autopilot for the 3-DOF helicopter: virtual controls (24), "
-                   "computed pitch reference (15), adaptive super-twisting (20)-(21) or PID (32)")
+    description = (
+        "Attitude autopilot for the 3-DOF helicopter: virtual controls (24), "
+        "computed pitch reference (15), adaptive super-twisting (20)-(21) or PID (32)"
+    )
     VARIABLES = VARIABLES
 
     def make_model(self):

@@ -10,5 +10,14 @@ the part that makes FMUs from the models' code.)
 from .api import DEFAULT_SYSTEM, RunResult, check_system, run
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 
-__all__ = ["run", "check_system", "RunResult", "DEFAULT_SYSTEM", "HelicosimError",
-           "ContractError", "ScenarioError", "SimulationError", "SystemFileError"]
+__all__ = [
+    "run",
+    "check_system",
+    "RunResult",
+    "DEFAULT_SYSTEM",
+    "HelicosimError",
+    "ContractError",
+    "ScenarioError",
+    "SimulationError",
+    "SystemFileError",
+]

@@ -2,7 +2,7 @@
 
 >>> from helicosim.harness import run
 >>> result = run("tracking_gust", controller="pid", params="rig", out="out/pid")
->>> result.df["plant.psi"].abs().max(), result.metrics["mean_abs_e_psi_deg"]
+>>> result.df.describe(), result.metrics
 
 A scenario is a CSV path or the name of a shipped scenario (``helicosim scenarios`` lists
 them); the system defaults to the shipped closed loop.
@@ -22,14 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from helicosim.paths import default_system
+
 from .contract import Report, require, start_value_problems
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
-
-from helicosim.paths import default_system
 
 DEFAULT_SYSTEM = default_system()
 
@@ -51,6 +51,7 @@ class RunResult:
     def df(self):
         """The record as a pandas DataFrame (``time`` plus ``component.variable`` columns)."""
         import pandas as pd
+
         return pd.DataFrame(self.data, columns=self.columns)
 
     @property
@@ -88,8 +89,10 @@ def resolve_scenario(scenario: str | Path) -> Path:
 
     if str(scenario) in library.names():
         return library.path(str(scenario))
-    raise ScenarioError(f"{scenario}: no such scenario file, and not a shipped scenario "
-                        f"(shipped: {', '.join(library.names())})")
+    raise ScenarioError(
+        f"{scenario}: no such scenario file, and not a shipped scenario "
+        f"(shipped: {', '.join(library.names())})"
+    )
 
 
 def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
@@ -108,8 +111,9 @@ def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
         return (comp, var), v
 
 
-def start_values(system: System, controller: str | None = None, params: str | None = None,
-                 overrides: dict | None = None) -> dict:
+def start_values(
+    system: System, controller: str | None = None, params: str | None = None, overrides: dict | None = None
+) -> dict:
     """Start values from the component tables, the parameter set, the choices and --set."""
     values: dict[tuple[str, str], object] = {}
     for name, comp in system.components.items():
@@ -122,8 +126,10 @@ def start_values(system: System, controller: str | None = None, params: str | No
         group = system.choices.get("controller")
         if not group or controller not in group:
             known = ", ".join(sorted(group)) if group else "none"
-            raise SystemFileError(f"{system.path}: controller {controller!r} is not a "
-                                  f"[choices.controller] option (known: {known})")
+            raise SystemFileError(
+                f"{system.path}: controller {controller!r} is not a "
+                f"[choices.controller] option (known: {known})"
+            )
         values.update(group[controller])
     values.update(overrides or {})
     return values
@@ -132,6 +138,7 @@ def start_values(system: System, controller: str | None = None, params: str | No
 def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
     """Load a system file and check its contract (see :mod:`helicosim.harness.contract`)."""
     from .contract import check
+
     return check(load_system(system))
 
 
@@ -144,15 +151,24 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> None:
             raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
     win = window or system.metrics.window
     if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
-        raise HelicosimError(f"metric window [{win[0]:g}, {win[1]:g}] s lies outside the run "
-                             f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 (or window=) inside it")
+        raise HelicosimError(
+            f"metric window [{win[0]:g}, {win[1]:g}] s lies outside the run "
+            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 (or window=) inside it"
+        )
 
 
-def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
-        controller: str | None = None, params: str | None = None,
-        set_values: dict | list[str] | None = None, out: str | Path | None = None,
-        stop_time: float | None = None, window: tuple[float, float] | None = None,
-        progress: bool = False, raise_on_failure: bool = True) -> RunResult:
+def run(
+    scenario: str | Path | None,
+    system: str | Path = DEFAULT_SYSTEM,
+    controller: str | None = None,
+    params: str | None = None,
+    set_values: dict | list[str] | None = None,
+    out: str | Path | None = None,
+    stop_time: float | None = None,
+    window: tuple[float, float] | None = None,
+    progress: bool = False,
+    raise_on_failure: bool = True,
+) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
     Raises :class:`HelicosimError` subclasses for bad input before anything is simulated,
@@ -171,8 +187,14 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
     scen = None
     t0 = sys_.start_time
     if scenario is not None:
-        scen = read_scenario(resolve_scenario(scenario), sys_.required_columns, sys_.optional_columns,
-                             t_start=t0, t_stop=stop_time, types=report.scenario_types)
+        scen = read_scenario(
+            resolve_scenario(scenario),
+            sys_.required_columns,
+            sys_.optional_columns,
+            t_start=t0,
+            t_stop=stop_time,
+            types=report.scenario_types,
+        )
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
     else:
         if stop_time is None:
@@ -183,33 +205,55 @@ def run(scenario: str | Path | None, system: str | Path = DEFAULT_SYSTEM,
         t_stop = stop_time
     _check_span(sys_, t0, t_stop, window)
     rec: RunRecord = simulate(sys_, report, scen, t_stop, values, progress=progress)
-    metrics = compute_metrics(rec.columns, rec.data, sys_.metrics, report.to_base, window,
-                              sys_.step, report.error_factor) if len(rec.data) else {}
+    metrics = (
+        compute_metrics(
+            rec.columns, rec.data, sys_.metrics, report.to_base, window, sys_.step, report.error_factor
+        )
+        if len(rec.data)
+        else {}
+    )
     manifest = {
         "status": rec.status,
         "message": rec.message,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "system": str(sys_.path),
-        "coupling": sys_.coupling, "order": sys_.order, "step": sys_.step,
-        "start_time": t0, "stop_time": t_stop,
+        "coupling": sys_.coupling,
+        "order": sys_.order,
+        "step": sys_.step,
+        "start_time": t0,
+        "stop_time": t_stop,
         "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
-        "controller": controller, "parameter_set": params or sys_.default_parameter_set,
+        "controller": controller,
+        "parameter_set": params or sys_.default_parameter_set,
         "start_values": {f"{c}.{v}": val for (c, v), val in sorted(values.items())},
-        "scenario": ({"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns}
-                     if scen else None),
-        "components": {name: {"fmu": str(comp.fmu), "sha256": _sha256(comp.fmu),
-                              "guid": report.descriptions[name].guid,
-                              "model": report.descriptions[name].modelName,
-                              "generation_tool": report.descriptions[name].generationTool}
-                       for name, comp in sys_.components.items()},
+        "scenario": (
+            {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
+        ),
+        "components": {
+            name: {
+                "fmu": str(comp.fmu),
+                "sha256": _sha256(comp.fmu),
+                "guid": report.descriptions[name].guid,
+                "model": report.descriptions[name].modelName,
+                "generation_tool": report.descriptions[name].generationTool,
+            }
+            for name, comp in sys_.components.items()
+        },
         "units": rec.units,
         "versions": _versions(),
         "warnings": rec.warnings,
         "wall_time_s": None,
         "loop_wall_time_s": round(rec.loop_seconds, 3),
     }
-    result = RunResult(columns=rec.columns, data=rec.data, metrics=metrics, manifest=manifest,
-                       status=rec.status, message=rec.message, warnings=rec.warnings)
+    result = RunResult(
+        columns=rec.columns,
+        data=rec.data,
+        metrics=metrics,
+        manifest=manifest,
+        status=rec.status,
+        message=rec.message,
+        warnings=rec.warnings,
+    )
     manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
     if out is not None:
         write_results(result, Path(out))

@@ -18,75 +18,176 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows each option's default and keeps the descriptions' line breaks."""
+    """Shows each option's default (those without one say what happens) and keeps line breaks."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, []) or "default:" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _default_system():
+    from helicosim.paths import default_system
+
+    from .system import load_system
+
+    try:
+        return load_system(default_system())
+    except HelicosimError:
+        return None
+
+
+def _columns_text() -> str:
+    """Which scenario columns the shipped system requires and which it takes optionally."""
+    system = _default_system()
+    if system is None:
+        return "see the system file's [scenario] table."
+    required = ", ".join(system.required_columns) or "none"
+    optional = ", ".join(system.optional_columns) or "none"
+    return f"for the shipped system, required: {required};\noptional (0 when absent): {optional}."
+
+
+def _shipped_controller(system) -> str:
+    """The controller choice the shipped system's FMUs start with (their own start values)."""
+    if system is None:
+        return "?"
+    try:
+        from fmpy import read_model_description
+
+        for option, values in system.choices.get("controller", {}).items():
+            matches = []
+            for (comp, var), value in values.items():
+                md = read_model_description(str(system.components[comp].fmu))
+                v = next(x for x in md.modelVariables if x.name == var)
+                matches.append(float(v.start) == float(value))
+            if all(matches):
+                return option
+    except Exception:  # noqa: BLE001 - help text only: FMUs not built yet
+        pass
+    return "see the FMU"
+
+
+def _window_text() -> str:
+    system = _default_system()
+    w = system.metrics.window if system is not None else None
+    return f"{w[0]:g} {w[1]:g} s for the shipped system" if w else "the whole run when it has none"
 
 
 def _parser() -> argparse.ArgumentParser:
     from helicosim import __version__
     from helicosim.paths import default_system, fmu_dir
 
-    p = argparse.ArgumentParser(prog="helicosim", formatter_class=_Formatter, description=(
-        "FMI 2.0 co-simulation of the Quanser 3-DOF helicopter with its ASTW/PID autopilot."))
+    p = argparse.ArgumentParser(
+        prog="helicosim",
+        formatter_class=_Formatter,
+        description=("FMI 2.0 co-simulation of the Quanser 3-DOF helicopter with its ASTW/PID autopilot."),
+    )
     p.add_argument("--version", action="version", version=f"helicosim {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name, help_, description):
         return sub.add_parser(name, help=help_, description=description, formatter_class=_Formatter)
 
-    b = command("build", "build the plant and controller FMUs with pythonfmu",
-                "Build Heli3Dof.fmu and Heli3DofController.fmu (the folder ${fmus} in system files).")
+    b = command(
+        "build",
+        "build the plant and controller FMUs with pythonfmu",
+        "Build Heli3Dof.fmu and Heli3DofController.fmu (the folder ${fmus} in system files).",
+    )
     b.add_argument("--dest", "--out", dest="dest", default=str(fmu_dir()), help="output folder")
 
-    c = command("check", "check a system file against its FMUs",
-                "Check, from the FMUs' model descriptions and without running anything: every FMU\n"
-                "file exists and has a co-simulation interface; every connection, scenario column,\n"
-                "start value, choice and metric names an existing variable of the right causality;\n"
-                "connected ports have the same type and units that match or convert (deg <-> rad\n"
-                "from the FMUs' unit definitions); no input is driven twice. Every problem is\n"
-                "listed at once; undriven inputs, unconnected outputs and String variables\n"
-                "(not supported) are listed too.")
+    c = command(
+        "check",
+        "check a system file against its FMUs",
+        "Check, from the FMUs' model descriptions and without running anything: every FMU\n"
+        "file exists and has a co-simulation interface; every connection, scenario column,\n"
+        "start value, choice and metric names an existing variable of the right causality;\n"
+        "connected ports have the same type and units that match or convert (deg <-> rad\n"
+        "from the FMUs' unit definitions); no input is driven twice. Every problem is\n"
+        "listed at once; undriven inputs, unconnected outputs and String variables\n"
+        "(not supported) are listed too.",
+    )
     c.add_argument("system", nargs="?", default=str(default_system()), help="system TOML file")
 
-    r = command("run", "run a scenario through a system",
-                "Run one scenario; write results.csv, metrics.json and manifest.json into --out.\n\n"
-                "SCENARIO is a CSV file or a shipped scenario's name (see 'helicosim scenarios').\n"
-                "A CSV has a 'time' column [s] and the system's [scenario] columns in SI base\n"
-                "units; for the default system eps_ref and psi_ref [rad] are required, and\n"
-                "eps_ref_dot, eps_ref_ddot, psi_ref_dot, psi_ref_ddot, F_eps, F_theta, F_psi\n"
-                "are optional (0 when absent). Values are interpolated linearly; a repeated\n"
-                "time row is a jump. The run ends at --stop-time or the CSV's last row; metrics\n"
-                "cover the system's window (80 200 s for the default) unless --window says.")
+    r = command(
+        "run",
+        "run a scenario through a system",
+        "Run one scenario; write results.csv, metrics.json and manifest.json into --out.\n\n"
+        "SCENARIO is a CSV file or a shipped scenario's name (see 'helicosim scenarios').\n"
+        "A CSV has a 'time' column [s] and the system's [scenario] columns in SI base\n"
+        f"units; {_columns_text()}\n"
+        "Values are interpolated linearly; a repeated time row is a jump. The run ends\n"
+        "at --stop-time or the CSV's last row; metrics cover the system's [metrics]\n"
+        f"window ({_window_text()}) unless --window says.",
+    )
     r.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
     r.add_argument("--system", default=str(default_system()), help="system TOML file")
-    r.add_argument("--controller", default=None,
-                   help="controller choice of the system file ([choices.controller]: astw | pid; "
-                        "default: the FMU's start value, astw for the shipped system)")
-    r.add_argument("--params", default=None,
-                   help="parameter set of the system file (paper | rig; default: the system's "
-                        "default_parameter_set, paper)")
-    r.add_argument("--set", dest="set_values", action="append", default=[], metavar="COMP.VAR=VALUE",
-                   help="start value override (repeatable)")
+    shipped = _default_system()
+    controllers = " | ".join(shipped.choices.get("controller", {})) if shipped else "?"
+    psets = " | ".join(shipped.parameter_sets) if shipped else "?"
+    start = _shipped_controller(shipped)
+    r.add_argument(
+        "--controller",
+        default=None,
+        help=f"controller choice of the system file's [choices.controller] (shipped system: "
+        f"{controllers}; default: the FMUs' start values, {start} for the shipped system)",
+    )
+    r.add_argument(
+        "--params",
+        default=None,
+        help=f"parameter set of the system file (shipped system: {psets}; default: the "
+        f"system's default_parameter_set, "
+        f"{shipped.default_parameter_set if shipped else '?'} for the shipped system)",
+    )
+    r.add_argument(
+        "--set",
+        dest="set_values",
+        action="append",
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="start value override (repeatable)",
+    )
     r.add_argument("--out", default="out/run", help="output folder")
-    r.add_argument("--stop-time", type=float, default=None, help="end of the run [s] (default: last CSV time)")
-    r.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
-                   help="metric window [s] (default: the system's [metrics] window)")
+    r.add_argument(
+        "--stop-time", type=float, default=None, help="end of the run [s] (default: last CSV time)"
+    )
+    r.add_argument(
+        "--window",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("T0", "T1"),
+        help="metric window [s] (default: the system's [metrics] window)",
+    )
 
-    s = command("suite", "run a scenario suite manifest against its criteria",
-                "Run every entry of a suite manifest, print one table, exit 1 if any criterion fails.")
-    s.add_argument("manifest", nargs="?", default=None,
-                   help="suite TOML (default: the shipped helicosim/scenarios/suite.toml)")
+    s = command(
+        "suite",
+        "run a scenario suite manifest against its criteria",
+        "Run every entry of a suite manifest, print one table, exit 1 if any criterion fails.",
+    )
+    s.add_argument(
+        "manifest",
+        nargs="?",
+        default=None,
+        help="suite TOML (default: the shipped helicosim/scenarios/suite.toml)",
+    )
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
 
-    st = command("study", "the paper study: Tables IV-VI and Figures 5-10 in a report",
-                 "Run ASTW and PID on stabilization and tracking (with the gust) for the paper\n"
-                 "and rig parameter sets; write report.md, report.html and tables.csv.")
+    st = command(
+        "study",
+        "the paper study: Tables IV-VI and Figures 5-10 in a report",
+        "Run ASTW and PID on stabilization and tracking (with the gust) for the paper\n"
+        "and rig parameter sets; write report.md, report.html and tables.csv.",
+    )
     st.add_argument("--out", default="out/study", help="output folder")
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
 
-    sc = command("scenarios", "list the shipped scenarios, or write their CSVs",
-                 "List the shipped scenarios; with --out, write their CSVs into a folder.")
+    sc = command(
+        "scenarios",
+        "list the shipped scenarios, or write their CSVs",
+        "List the shipped scenarios; with --out, write their CSVs into a folder.",
+    )
     sc.add_argument("--out", default=None, help="folder to write the CSVs into")
     return p
 
@@ -113,17 +214,26 @@ def main(argv: list[str] | None = None) -> int:
 def summary(metrics: dict, limit: int = 12) -> str:
     """A short table of the run's main metrics: the errors' means and maxima, then the rest."""
     keys = [k for k in metrics if k.startswith(("mean_abs_e_", "max_abs_e_"))]
-    keys += [k for k in metrics if k.startswith(("mean_", "std_", "saturation_time_s")) and k not in keys
-             and not k.startswith("std_abs_e_")]
+    keys += [
+        k
+        for k in metrics
+        if k.startswith(("mean_", "std_", "saturation_time_s"))
+        and k not in keys
+        and not k.startswith("std_abs_e_")
+    ]
     keys = keys[:limit]
     if not keys:
         return "  (no metrics: " + str(metrics.get("note", "the system's [metrics] table is empty")) + ")"
     width = max(len(k) for k in keys)
-    lines = [f"  metrics over [{metrics['window'][0]:g}, {metrics['window'][1]:g}] s "
-             f"({metrics['samples']} samples)"]
+    lines = [
+        f"  metrics over [{metrics['window'][0]:g}, {metrics['window'][1]:g}] s "
+        f"({metrics['samples']} samples)"
+    ]
     for k in keys:
         v = metrics[k]
-        lines.append(f"  {k:<{width}}  {v:>12.6g}" if isinstance(v, (int, float)) else f"  {k:<{width}}  {'-':>12}")
+        lines.append(
+            f"  {k:<{width}}  {v:>12.6g}" if isinstance(v, (int, float)) else f"  {k:<{width}}  {'-':>12}"
+        )
     return "\n".join(lines)
 
 
@@ -145,19 +255,31 @@ def _dispatch(args) -> int:
     if args.command == "run":
         from .api import run
 
-        result = run(args.csv, system=args.system, controller=args.controller, params=args.params,
-                     set_values=args.set_values, out=args.out, stop_time=args.stop_time,
-                     window=tuple(args.window) if args.window else None, progress=True,
-                     raise_on_failure=False)
+        result = run(
+            args.csv,
+            system=args.system,
+            controller=args.controller,
+            params=args.params,
+            set_values=args.set_values,
+            out=args.out,
+            stop_time=args.stop_time,
+            window=tuple(args.window) if args.window else None,
+            progress=True,
+            raise_on_failure=False,
+        )
         for w in result.warnings[:5]:
             print(f"warning: {w}", file=sys.stderr)
         if result.status != "complete":
-            print(f"helicosim: run {result.status}: {result.message} "
-                  f"(partial results in {result.out})", file=sys.stderr)
+            print(
+                f"helicosim: run {result.status}: {result.message} (partial results in {result.out})",
+                file=sys.stderr,
+            )
             return EXIT_FAILED
         rows = len(result.data)
-        print(f"run complete: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
-              f"in {result.manifest['wall_time_s']:.2f} s")
+        print(
+            f"run complete: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
+            f"in {result.manifest['wall_time_s']:.2f} s"
+        )
         print(summary(result.metrics))
         print(f"results in {result.out}: results.csv, metrics.json (all metrics), manifest.json")
         return EXIT_OK

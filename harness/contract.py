@@ -39,7 +39,7 @@ class Report:
     links: list[Link] = field(default_factory=list)
     scenario_links: dict[str, list[Link]] = field(default_factory=dict)
     descriptions: dict = field(default_factory=dict)
-    units: dict[str, str] = field(default_factory=dict)   # "comp.var" -> unit
+    units: dict[str, str] = field(default_factory=dict)  # "comp.var" -> unit
     to_base: dict[str, tuple[float, float]] = field(default_factory=dict)  # "comp.var" -> (factor, offset)
     types: dict[str, str] = field(default_factory=dict)  # "comp.var" -> FMI type
     unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
@@ -56,15 +56,19 @@ class Report:
             lines.append(f"{len(self.problems)} problem(s):")
             lines += [f"  - {p}" for p in self.problems]
         else:
-            lines.append(f"contract OK: {len(self.links)} connection(s), "
-                         f"{sum(len(v) for v in self.scenario_links.values())} scenario input(s)")
+            lines.append(
+                f"contract OK: {len(self.links)} connection(s), "
+                f"{sum(len(v) for v in self.scenario_links.values())} scenario input(s)"
+            )
         if self.undriven_inputs:
             lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
         if self.unused_outputs:
             lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
         if self.unsupported:
-            lines.append("String variables are not supported (not recorded, not driven): "
-                         + ", ".join(self.unsupported))
+            lines.append(
+                "String variables are not supported (not recorded, not driven): "
+                + ", ".join(self.unsupported)
+            )
         return "\n".join(lines)
 
 
@@ -128,15 +132,15 @@ def check(system: System) -> Report:
 
     def lookup(comp, var, role):
         if comp not in system.components:
-            rep.problems.append(f"{role}: no component named '{comp}' (components: "
-                                + ", ".join(system.components) + ")")
+            rep.problems.append(
+                f"{role}: no component named '{comp}' (components: " + ", ".join(system.components) + ")"
+            )
             return None
         if comp not in mds:
             return None
         v = vars_[comp].get(var)
         if v is None:
-            rep.problems.append(f"{role}: {comp} has no variable '{var}' "
-                                f"(model {mds[comp].modelName})")
+            rep.problems.append(f"{role}: {comp} has no variable '{var}' (model {mds[comp].modelName})")
         return v
 
     driven: dict[str, str] = {}
@@ -149,21 +153,26 @@ def check(system: System) -> Report:
 
     def conversion(src_c, src_v, dst_c, dst_v, role):
         if src_v.type != dst_v.type:
-            rep.problems.append(f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
-                                f"but {dst_c}.{dst_v.name} is {dst_v.type}")
+            rep.problems.append(
+                f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
+                f"but {dst_c}.{dst_v.name} is {dst_v.type}"
+            )
             return None
         if src_v.type == "String":
-            rep.problems.append(f"{role}: {src_c}.{src_v.name} is a String; String connections "
-                                "are not supported")
+            rep.problems.append(
+                f"{role}: {src_c}.{src_v.name} is a String; String connections are not supported"
+            )
             return None
         if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
             return (1.0, 0.0)
         a = _unit_info(mds[src_c], src_v.unit)
         b = _unit_info(mds[dst_c], dst_v.unit)
         if a is None or b is None or a[0] != b[0]:
-            rep.problems.append(f"{role}: unit mismatch, {src_c}.{src_v.name} is "
-                                f"[{src_v.unit or 'no unit'}] but {dst_c}.{dst_v.name} is "
-                                f"[{dst_v.unit or 'no unit'}] and they do not convert")
+            rep.problems.append(
+                f"{role}: unit mismatch, {src_c}.{src_v.name} is "
+                f"[{src_v.unit or 'no unit'}] but {dst_c}.{dst_v.name} is "
+                f"[{dst_v.unit or 'no unit'}] and they do not convert"
+            )
             return None
         # base = f*value + o ; dst = (f_a*src + o_a - o_b)/f_b
         return (a[1] / b[1], (a[2] - b[2]) / b[1])
@@ -173,11 +182,15 @@ def check(system: System) -> Report:
         s = lookup(conn.src, conn.src_var, role)
         d = lookup(conn.dst, conn.dst_var, role)
         if s is not None and s.causality != "output":
-            rep.problems.append(f"{role}: {conn.src}.{conn.src_var} is not an output "
-                                f"(causality {s.causality}); connections go output -> input")
+            rep.problems.append(
+                f"{role}: {conn.src}.{conn.src_var} is not an output "
+                f"(causality {s.causality}); connections go output -> input"
+            )
         if d is not None and d.causality != "input":
-            rep.problems.append(f"{role}: {conn.dst}.{conn.dst_var} is not an input "
-                                f"(causality {d.causality}); connections go output -> input")
+            rep.problems.append(
+                f"{role}: {conn.dst}.{conn.dst_var} is not an input "
+                f"(causality {d.causality}); connections go output -> input"
+            )
         if s is not None and d is not None:
             conv = conversion(conn.src, s, conn.dst, d, role)
             if conv:
@@ -196,13 +209,17 @@ def check(system: System) -> Report:
                 rep.problems.append(f"{role}: {comp}.{var} is not an input (causality {d.causality})")
                 continue
             if d.type == "String":
-                rep.problems.append(f"{role}: {comp}.{var} is a String input; scenario columns "
-                                    "drive Real, Integer, Boolean and Enumeration inputs")
+                rep.problems.append(
+                    f"{role}: {comp}.{var} is a String input; scenario columns "
+                    "drive Real, Integer, Boolean and Enumeration inputs"
+                )
                 continue
             known = rep.scenario_types.setdefault(col, d.type)
             if known != d.type:
-                rep.problems.append(f"{role}: the column drives a {known} input and {comp}.{var}, "
-                                    f"a {d.type} input; one column drives inputs of one type")
+                rep.problems.append(
+                    f"{role}: the column drives a {known} input and {comp}.{var}, "
+                    f"a {d.type} input; one column drives inputs of one type"
+                )
                 continue
             info = _unit_info(mds[comp], d.unit) if d.type == "Real" else None
             f, o = (info[1], info[2]) if info else (1.0, 0.0)
@@ -230,8 +247,10 @@ def check(system: System) -> Report:
     if system.metrics.error_unit and system.metrics.errors:
         factor = _error_factor(mds, system.metrics.error_unit)
         if factor is None:
-            rep.problems.append(f"metrics.error_unit: no FMU of the system defines the unit or display "
-                                f"unit '{system.metrics.error_unit}' for the SI base unit of its errors")
+            rep.problems.append(
+                f"metrics.error_unit: no FMU of the system defines the unit or display "
+                f"unit '{system.metrics.error_unit}' for the SI base unit of its errors"
+            )
         else:
             rep.error_factor = factor
 
@@ -254,8 +273,11 @@ def start_value_problems(rep: Report, system: System, values, role: str = "start
     problems = []
     for comp, var in values:
         if comp not in system.components:
-            problems.append(f"{role}: {comp}.{var}: no component named '{comp}' (components: "
-                            + ", ".join(system.components) + ")")
+            problems.append(
+                f"{role}: {comp}.{var}: no component named '{comp}' (components: "
+                + ", ".join(system.components)
+                + ")"
+            )
             continue
         md = rep.descriptions.get(comp)
         if md is None:
@@ -264,8 +286,10 @@ def start_value_problems(rep: Report, system: System, values, role: str = "start
         if v is None:
             problems.append(f"{role}: {comp} has no variable '{var}' (model {md.modelName})")
         elif v.causality not in ("parameter", "input"):
-            problems.append(f"{role}: {comp}.{var} has causality {v.causality}; "
-                            "only parameters and inputs take start values")
+            problems.append(
+                f"{role}: {comp}.{var} has causality {v.causality}; "
+                "only parameters and inputs take start values"
+            )
         elif not _fits(v.type, values[(comp, var)]):
             problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} is not a valid {v.type}")
     return problems

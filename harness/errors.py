@@ -20,15 +20,21 @@ class ContractError(HelicosimError):
 
     def __init__(self, problems: list[str]):
         self.problems = list(problems)
-        super().__init__(f"{len(self.problems)} contract problem(s):\n  "
-                         + "\n  ".join(self.problems))
+        super().__init__(f"{len(self.problems)} contract problem(s):\n  " + "\n  ".join(self.problems))
 
 
 class SimulationError(HelicosimError):
     """An FMU call failed during a run; names component, function, time, status, last log."""
 
-    def __init__(self, message: str, component: str = "", function: str = "",
-                 time: float | None = None, status: str = "", log: str = ""):
+    def __init__(
+        self,
+        message: str,
+        component: str = "",
+        function: str = "",
+        time: float | None = None,
+        status: str = "",
+        log: str = "",
+    ):
         self.component, self.function, self.time = component, function, time
         self.status, self.log = status, log
         super().__init__(message)

@@ -34,9 +34,17 @@ from pathlib import Path
 import numpy as np
 from fmpy import calloc, extract, free
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                       fmi2Integer, fmi2Real, fmi2ValueReference)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2Boolean,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Integer,
+    fmi2Real,
+    fmi2ValueReference,
+)
 from fmpy.logging import addLoggerProxy
 
 from .contract import Report
@@ -56,21 +64,21 @@ class RunRecord:
 
     columns: list[str]
     data: np.ndarray
-    status: str = "complete"        # complete | incomplete | failed
+    status: str = "complete"  # complete | incomplete | failed
     message: str = ""
     warnings: list[str] = field(default_factory=list)
     log: dict[str, list[str]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
-    loop_seconds: float = 0.0       # wall time of the stepping loop alone
+    loop_seconds: float = 0.0  # wall time of the stepping loop alone
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
 # whole process, so every instance's messages arrive at one function: it routes them by
 # instance name to the live Instance of that name.
-_LIVE: dict[str, "Instance"] = {}
+_LIVE: dict[str, Instance] = {}
 # Instances left loaded after fmi2Fatal keep their callback structs and ctypes thunks
 # alive for the life of the process: their FMU may still hold pointers to them.
-_ABANDONED: list["Instance"] = []
+_ABANDONED: list[Instance] = []
 
 
 def _route_log(env, instance, status, category, message):
@@ -86,8 +94,12 @@ def _route_log(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
 # FMI 2 variable types -> (C type group, ctypes element type); Enumeration travels as Integer
-_C_TYPES = {"Real": ("Real", fmi2Real), "Integer": ("Integer", fmi2Integer),
-            "Enumeration": ("Integer", fmi2Integer), "Boolean": ("Boolean", fmi2Boolean)}
+_C_TYPES = {
+    "Real": ("Real", fmi2Real),
+    "Integer": ("Integer", fmi2Integer),
+    "Enumeration": ("Integer", fmi2Integer),
+    "Boolean": ("Boolean", fmi2Boolean),
+}
 
 
 class PortGroup:
@@ -110,8 +122,9 @@ def _groups(variables, ctypes_order=("Real", "Integer", "Boolean")) -> list[Port
     by_type: dict[str, list] = {c: [] for c in ctypes_order}
     for v in variables:
         by_type[_C_TYPES[v.type][0]].append(v)
-    return [PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs])
-            for c, vs in by_type.items() if vs]
+    return [
+        PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs]) for c, vs in by_type.items() if vs
+    ]
 
 
 class Instance:
@@ -131,17 +144,21 @@ class Instance:
         self.output_names = [n for g in self.out_groups for n in g.names]
         self.in_groups: list[PortGroup] = []
         try:
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=name)
+            self.fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self.unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name,
+            )
             _LIVE[name] = self
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             addLoggerProxy(ctypes.byref(self._callbacks))
-            self.call("fmi2Instantiate", None, self.fmu.instantiate,
-                      callbacks=self._callbacks, loggingOn=logging_on)
+            self.call(
+                "fmi2Instantiate", None, self.fmu.instantiate, callbacks=self._callbacks, loggingOn=logging_on
+            )
         except BaseException:
             self.close()
             raise
@@ -160,7 +177,7 @@ class Instance:
             return fn(*args, **kwargs)
         except FMICallException as exc:
             raise self._error(function, t, STATUS.get(exc.status, str(exc.status))) from None
-        except Exception as exc:  # fmpy raises plain Exception when instantiation fails
+        except Exception as exc:  # noqa: BLE001 - fmpy raises plain Exception when instantiation fails
             raise self._error(function, t, f"failed ({exc})") from None
 
     def _error(self, function: str, t: float | None, status: str) -> SimulationError:
@@ -171,8 +188,7 @@ class Instance:
         msg = f"{self.name}: {function}{when} returned {status}"
         if last:
             msg += f"; last FMU message: {last}"
-        return SimulationError(msg, component=self.name, function=function, time=t,
-                               status=status, log=last)
+        return SimulationError(msg, component=self.name, function=function, time=t, status=status, log=last)
 
     def set_value(self, name: str, value) -> None:
         """Set one variable by name (start values before initialization, or inputs)."""
@@ -190,8 +206,11 @@ class Instance:
             elif v.type == "String":
                 self.call("fmi2SetString", None, self.fmu.setString, vr, [str(value)])
         except (TypeError, ValueError):
-            raise SimulationError(f"{self.name}.{name}: start value {value!r} is not a valid "
-                                  f"{v.type}", component=self.name, function="fmi2Set") from None
+            raise SimulationError(
+                f"{self.name}.{name}: start value {value!r} is not a valid {v.type}",
+                component=self.name,
+                function="fmi2Set",
+            ) from None
 
     def output_source(self, name: str) -> tuple[PortGroup, int]:
         """(group, index) where the latest value of output ``name`` is held."""
@@ -229,16 +248,18 @@ class Instance:
             if g.ctype == "Real":
                 self.call("fmi2GetReal", t, self.fmu.fmi2GetReal, self.fmu.component, g.vr, len(g), g.val)
             elif g.ctype == "Integer":
-                self.call("fmi2GetInteger", t, self.fmu.fmi2GetInteger, self.fmu.component, g.vr, len(g),
-                          g.val)
+                self.call(
+                    "fmi2GetInteger", t, self.fmu.fmi2GetInteger, self.fmu.component, g.vr, len(g), g.val
+                )
             else:
-                self.call("fmi2GetBoolean", t, self.fmu.fmi2GetBoolean, self.fmu.component, g.vr, len(g),
-                          g.val)
+                self.call(
+                    "fmi2GetBoolean", t, self.fmu.fmi2GetBoolean, self.fmu.component, g.vr, len(g), g.val
+                )
 
     def record_into(self, row: np.ndarray, start: int) -> None:
         """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
         for g in self.out_groups:
-            row[start:start + len(g)] = g.view
+            row[start : start + len(g)] = g.view
             start += len(g)
 
     def do_step(self, t: float, h: float) -> int:
@@ -304,13 +325,20 @@ def step_count(t0: float, t_stop: float, h: float) -> int:
         raise HelicosimError(f"stop time {t_stop:g} s must be finite and after the start time {t0:g} s")
     n = round((t_stop - t0) / h)
     if abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise HelicosimError(f"the run [{t0:g}, {t_stop:g}] s is not a whole number of "
-                             f"communication steps of {h:g} s")
+        raise HelicosimError(
+            f"the run [{t0:g}, {t_stop:g}] s is not a whole number of communication steps of {h:g} s"
+        )
     return n
 
 
-def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: float,
-             start_values: dict[tuple[str, str], object], progress: bool = False) -> RunRecord:
+def simulate(
+    system: System,
+    report: Report,
+    scenario: Scenario | None,
+    t_stop: float,
+    start_values: dict[tuple[str, str], object],
+    progress: bool = False,
+) -> RunRecord:
     """Run the system from ``system.start_time`` to ``t_stop``; never raises for FMU failures.
 
     A failure is returned as a record with ``status = 'failed'`` and the message; the rows
@@ -364,8 +392,7 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
             for (comp, var), value in start_values.items():
                 if comp == name:
                     inst.set_value(var, value)
-            inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment,
-                      startTime=t0, stopTime=t_stop)
+            inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment, startTime=t0, stopTime=t_stop)
             inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
             inst.initialized = True
         # exit initialization in reverse order: each after its inputs are set from the
@@ -394,15 +421,20 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
                     inst.push_inputs(row, t)
                 st = inst.do_step(t, h)
                 if st == 1:
-                    warnings.append(f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: "
-                                    f"{inst.last_message()}")
+                    warnings.append(
+                        f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: {inst.last_message()}"
+                    )
                 elif st == 2:
                     last = inst.last_message()
                     term = inst.terminated()
-                    said = {True: "the FMU says it terminated", False: "the FMU did not terminate",
-                            None: "the FMU cannot say whether it terminated"}[term]
-                    stop = (f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})"
-                            + (f"; last FMU message: {last}" if last else ""))
+                    said = {
+                        True: "the FMU says it terminated",
+                        False: "the FMU did not terminate",
+                        None: "the FMU cannot say whether it terminated",
+                    }[term]
+                    stop = f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})" + (
+                        f"; last FMU message: {last}" if last else ""
+                    )
                     break
                 if not jacobi:
                     inst.pull_outputs(t)
@@ -429,11 +461,24 @@ def simulate(system: System, report: Report, scenario: Scenario | None, t_stop: 
             inst.close(terminate=status != "failed")
     logs = {name: [m for _, m in inst.messages] for name, inst in instances.items()}
     if record is None:
-        return RunRecord(columns=columns, data=np.empty((0, len(columns))), status=status,
-                         message=message, warnings=warnings, log=logs)
-    return RunRecord(columns=columns, data=record[:k_done + 1], status=status, message=message,
-                     warnings=warnings, log=logs, loop_seconds=loop_seconds,
-                     units={c: report.units.get(c, "") for c in columns[1:]})
+        return RunRecord(
+            columns=columns,
+            data=np.empty((0, len(columns))),
+            status=status,
+            message=message,
+            warnings=warnings,
+            log=logs,
+        )
+    return RunRecord(
+        columns=columns,
+        data=record[: k_done + 1],
+        status=status,
+        message=message,
+        warnings=warnings,
+        log=logs,
+        loop_seconds=loop_seconds,
+        units={c: report.units.get(c, "") for c in columns[1:]},
+    )
 
 
 def _progress(n: int, enabled: bool):

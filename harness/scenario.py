@@ -27,9 +27,9 @@ from .errors import ScenarioError
 @dataclass
 class Scenario:
     path: Path
-    columns: list[str]          # data columns, without time
-    time: np.ndarray            # [s], non-decreasing
-    values: np.ndarray          # shape (n_rows, n_columns)
+    columns: list[str]  # data columns, without time
+    time: np.ndarray  # [s], non-decreasing
+    values: np.ndarray  # shape (n_rows, n_columns)
     sha256: str
     held: frozenset[str] = frozenset()  # columns sampled and held, not interpolated
 
@@ -68,10 +68,14 @@ def _fail(path: Path, row: int | None, column: str | None, message: str):
     raise ScenarioError(f"{where}: {message}")
 
 
-def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
-                  optional: list[str] | tuple[str, ...] = (),
-                  t_start: float | None = None, t_stop: float | None = None,
-                  types: dict[str, str] | None = None) -> Scenario:
+def read_scenario(
+    path: str | Path,
+    required: list[str] | tuple[str, ...] = (),
+    optional: list[str] | tuple[str, ...] = (),
+    t_start: float | None = None,
+    t_stop: float | None = None,
+    types: dict[str, str] | None = None,
+) -> Scenario:
     """Read and validate a scenario CSV.
 
     ``required`` columns must be present, ``optional`` ones may be; any other column is
@@ -110,8 +114,12 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
     allowed = set(required) | set(optional)
     unknown = [c for c in columns if c not in allowed]
     if unknown:
-        _fail(path, 1, unknown[0], "unknown column; the system's scenario inputs are: "
-              + ", ".join(sorted(allowed)))
+        _fail(
+            path,
+            1,
+            unknown[0],
+            "unknown column; the system's scenario inputs are: " + ", ".join(sorted(allowed)),
+        )
     missing = [c for c in required if c not in columns]
     if missing:
         _fail(path, 1, missing[0], "required column is missing")
@@ -134,8 +142,13 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
                 value = float(cell)
             except ValueError:
                 if i == 0 and not _is_number(row[0]):
-                    _fail(path, line, header[j], f"non-numeric value {cell!r}: a units row is "
-                          "not part of the format (units are SI base units)")
+                    _fail(
+                        path,
+                        line,
+                        header[j],
+                        f"non-numeric value {cell!r}: a units row is "
+                        "not part of the format (units are SI base units)",
+                    )
                 _fail(path, line, header[j], f"non-numeric value {cell!r}")
             if not math.isfinite(value):
                 _fail(path, line, header[j], f"value {cell!r} is not finite")
@@ -155,12 +168,22 @@ def read_scenario(path: str | Path, required: list[str] | tuple[str, ...] = (),
     if t_start is not None and time[0] > t_start + 1e-12:
         _fail(path, 2, "time", f"the table starts at {time[0]:.10g} s, after the run start {t_start:.10g} s")
     if t_stop is not None and time[-1] < t_stop - 1e-12:
-        _fail(path, len(rows), "time", f"the table ends at {time[-1]:.10g} s, before the run end {t_stop:.10g} s")
+        _fail(
+            path,
+            len(rows),
+            "time",
+            f"the table ends at {time[-1]:.10g} s, before the run end {t_stop:.10g} s",
+        )
     if not time[-1] > time[0]:
         _fail(path, len(rows), "time", "the table spans no time: it needs rows at two different times")
-    return Scenario(path=path, columns=columns, time=time, values=data[:, 1:],
-                    sha256=hashlib.sha256(raw).hexdigest(),
-                    held=frozenset(c for c in columns if types.get(c, "Real") != "Real"))
+    return Scenario(
+        path=path,
+        columns=columns,
+        time=time,
+        values=data[:, 1:],
+        sha256=hashlib.sha256(raw).hexdigest(),
+        held=frozenset(c for c in columns if types.get(c, "Real") != "Real"),
+    )
 
 
 def _is_number(cell: str) -> bool:

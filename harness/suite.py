@@ -26,8 +26,19 @@ from helicosim.paths import default_system, package_dir
 from .errors import HelicosimError, SystemFileError
 from .system import read_toml
 
-_ENTRY_KEYS = {"id", "scenario", "csv", "system", "controller", "params", "window", "set", "max", "min",
-               "stop_time"}
+_ENTRY_KEYS = {
+    "id",
+    "scenario",
+    "csv",
+    "system",
+    "controller",
+    "params",
+    "window",
+    "set",
+    "max",
+    "min",
+    "stop_time",
+}
 
 
 def default_manifest() -> Path:
@@ -66,7 +77,8 @@ class Manifest:
 
 def _bounds(path: Path, i: int, key: str, value) -> dict[str, float]:
     if not isinstance(value, dict) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()):
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()
+    ):
         raise SystemFileError(f"{path}: entry[{i}].{key} must be a table metric = number")
     return {k: float(v) for k, v in value.items()}
 
@@ -76,7 +88,9 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
     doc = read_toml(path, "suite manifest")
     unknown_top = sorted(set(doc) - {"defaults", "entry", "table"})
     if unknown_top:
-        raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown_top)} (known: defaults, entry, table)")
+        raise SystemFileError(
+            f"{path}: unknown key(s) {', '.join(unknown_top)} (known: defaults, entry, table)"
+        )
     defaults = doc.get("defaults", {})
     entries, seen = [], set()
     for i, raw in enumerate(doc.get("entry", [])):
@@ -89,8 +103,9 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
         if "id" not in merged:
             raise SystemFileError(f"{path}: entry[{i}]: missing 'id'")
         if ("scenario" in merged) == ("csv" in merged):
-            raise SystemFileError(f"{path}: entry[{i}]: give either 'scenario' (a shipped scenario's "
-                                  "name) or 'csv' (a path)")
+            raise SystemFileError(
+                f"{path}: entry[{i}]: give either 'scenario' (a shipped scenario's name) or 'csv' (a path)"
+            )
         if merged["id"] in seen:
             raise SystemFileError(f"{path}: entry[{i}]: id {merged['id']!r} appears twice")
         seen.add(merged["id"])
@@ -99,12 +114,21 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
         window = merged.get("window")
         if window is not None and (not isinstance(window, list) or len(window) != 2):
             raise SystemFileError(f"{path}: entry[{i}].window must be [T0, T1] in seconds")
-        entries.append(Entry(
-            id=merged["id"], scenario=merged.get("scenario") or csv.stem, system=system, csv=csv,
-            controller=merged.get("controller"), params=merged.get("params"),
-            window=tuple(float(x) for x in window) if window is not None else None,
-            set=dict(merged.get("set", {})), max=_bounds(path, i, "max", merged["max"]),
-            min=_bounds(path, i, "min", merged["min"]), stop_time=merged.get("stop_time")))
+        entries.append(
+            Entry(
+                id=merged["id"],
+                scenario=merged.get("scenario") or csv.stem,
+                system=system,
+                csv=csv,
+                controller=merged.get("controller"),
+                params=merged.get("params"),
+                window=tuple(float(x) for x in window) if window is not None else None,
+                set=dict(merged.get("set", {})),
+                max=_bounds(path, i, "max", merged["max"]),
+                min=_bounds(path, i, "min", merged["min"]),
+                stop_time=merged.get("stop_time"),
+            )
+        )
     if not entries:
         raise SystemFileError(f"{path}: no [[entry]] tables")
     table = doc.get("table", {}).get("columns") if isinstance(doc.get("table"), dict) else None
@@ -112,7 +136,7 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
         names = dict.fromkeys(m for e in entries for m in (*e.max, *e.min))
         table = {m: m for m in names}
     elif not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
-        raise SystemFileError(f"{path}: table.columns must be a table heading = \"metric name\"")
+        raise SystemFileError(f'{path}: table.columns must be a table heading = "metric name"')
     return Manifest(path=path, entries=entries, table=dict(table))
 
 
@@ -140,29 +164,52 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
     """Run one entry in this process; returns a JSON-ready summary."""
     from .api import parse_assignment, run
 
-    base = {"id": entry.id, "scenario": entry.scenario, "controller": entry.controller,
-            "params": entry.params}
+    base = {
+        "id": entry.id,
+        "scenario": entry.scenario,
+        "controller": entry.controller,
+        "params": entry.params,
+    }
     try:
         overrides = dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
-        res = run(entry.source, system=entry.system, controller=entry.controller, params=entry.params,
-                  set_values=overrides, out=(out / entry.id) if out else None,
-                  stop_time=entry.stop_time, window=entry.window, raise_on_failure=False)
+        res = run(
+            entry.source,
+            system=entry.system,
+            controller=entry.controller,
+            params=entry.params,
+            set_values=overrides,
+            out=(out / entry.id) if out else None,
+            stop_time=entry.stop_time,
+            window=entry.window,
+            raise_on_failure=False,
+        )
     except HelicosimError as exc:
-        return {**base, "status": "error", "message": str(exc), "metrics": {},
-                "failures": [f"run not started: {exc}"], "out": None}
+        return {
+            **base,
+            "status": "error",
+            "message": str(exc),
+            "metrics": {},
+            "failures": [f"run not started: {exc}"],
+            "out": None,
+        }
     failures = evaluate(entry, res.metrics)
     if res.status != "complete":
         failures.insert(0, f"run {res.status}: {res.message}")
-    return {**base, "status": res.status, "message": res.message, "metrics": res.metrics,
-            "failures": failures, "out": str(res.out) if res.out else None}
+    return {
+        **base,
+        "status": res.status,
+        "message": res.message,
+        "metrics": res.metrics,
+        "failures": failures,
+        "out": str(res.out) if res.out else None,
+    }
 
 
 def _run_entry_job(args):
     return run_entry(*args)
 
 
-def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
-                progress=None) -> list[dict]:
+def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None, progress=None) -> list[dict]:
     if jobs is None:
         jobs = os.cpu_count() or 1
     if jobs < 1:
@@ -192,8 +239,10 @@ def format_table(results: list[dict], table: dict[str, str]) -> str:
     lines = [f"{'entry':<{width}}  {'result':<6}  " + "  ".join(f"{h:>{w}}" for h, w in zip(table, widths))]
     for r in results:
         m = r["metrics"]
-        vals = "  ".join(f"{m[c]:>{w}.4f}" if isinstance(m.get(c), (int, float)) else f"{'-':>{w}}"
-                         for c, w in zip(table.values(), widths))
+        vals = "  ".join(
+            f"{m[c]:>{w}.4f}" if isinstance(m.get(c), (int, float)) else f"{'-':>{w}}"
+            for c, w in zip(table.values(), widths)
+        )
         lines.append(f"{r['id']:<{width}}  {'PASS' if not r['failures'] else 'FAIL':<6}  {vals}")
     for r in results:
         for f in r["failures"]:
@@ -201,16 +250,20 @@ def format_table(results: list[dict], table: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
-def run_suite(manifest: str | Path | None = None, jobs: int | None = None,
-              out: Path | None = Path("out/suite")) -> int:
+def run_suite(
+    manifest: str | Path | None = None, jobs: int | None = None, out: Path | None = Path("out/suite")
+) -> int:
     if jobs is not None and jobs < 1:
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
     man = load_manifest(manifest)
     entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
-    results = run_entries(entries, out, jobs,
-                          progress=lambda r: print(f"  {'done' if not r['failures'] else 'FAIL'} {r['id']}",
-                                                   file=sys.stderr))
+    results = run_entries(
+        entries,
+        out,
+        jobs,
+        progress=lambda r: print(f"  {'done' if not r['failures'] else 'FAIL'} {r['id']}", file=sys.stderr),
+    )
     print(format_table(results, man.table))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

@@ -1,30 +1,31 @@
 """System descriptions: which FMUs form the loop and how their ports connect (TOML).
 
-Example (``systems/closed_loop.toml``)::
+Example (the shipped ``helicosim/systems/closed_loop.toml`` is a complete one)::
 
     step = 0.01                       # [s] communication step
     coupling = "gauss-seidel"         # or "jacobi"
     order = ["controller", "plant"]   # Gauss-Seidel order
-    connections = ["plant.eps_meas -> controller.eps_meas", ...]
-    optional_columns = ["eps_ref_dot", ...]   # scenario columns that may be absent
+    connections = ["plant.y -> controller.y_meas", "controller.u -> plant.u"]
+    optional_columns = ["y_ref_dot"]  # scenario columns that may be absent
 
     [components.plant]
-    fmu = "${fmus}/Heli3Dof.fmu"       # relative to this file; ${fmus}: helicosim's FMU folder
+    fmu = "${fmus}/Plant.fmu"         # relative to this file; ${fmus}: helicosim's FMU folder
     start = { h_int = 0.001 }
 
-    [scenario]                         # scenario column -> inputs it drives
-    eps_ref = ["controller.eps_ref"]
+    [scenario]                        # scenario column -> inputs it drives
+    y_ref = ["controller.y_ref"]
+    y_ref_dot = ["controller.y_ref_dot"]
 
-    [parameter_sets]                   # name -> file of {component: {variable: value}}
-    paper = "params/paper.toml"
+    [parameter_sets]                  # name -> file of {component: {variable: value}}
+    nominal = "params/nominal.toml"
 
-    [choices.controller]               # --controller NAME -> start values
-    astw = { "controller.mode" = 1 }
+    [choices.controller]              # --controller NAME -> start values
+    fast = { "controller.mode" = 1 }
 
-    [metrics]                          # what to measure over the window (see MetricSpec)
-    window = [80.0, 200.0]
+    [metrics]                         # what to measure over the window (see MetricSpec)
+    window = [10.0, 20.0]
     error_unit = "deg"
-    errors = { eps = ["plant.eps", "scenario.eps_ref"] }
+    errors = { y = ["plant.y", "scenario.y_ref"] }
 
 Every error names the file and the key.
 """
@@ -42,9 +43,21 @@ from .errors import SystemFileError
 _PLACEHOLDER = re.compile(r"\$\{([^}]*)\}")
 
 _CONN = re.compile(r"^\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*->\s*([A-Za-z_]\w*)\.([\w.\[\]]+)\s*$")
-_KNOWN_TOP = {"step", "coupling", "order", "connections", "optional_columns", "components",
-              "scenario", "parameter_sets", "default_parameter_set", "choices", "metrics",
-              "description", "start_time"}
+_KNOWN_TOP = {
+    "step",
+    "coupling",
+    "order",
+    "connections",
+    "optional_columns",
+    "components",
+    "scenario",
+    "parameter_sets",
+    "default_parameter_set",
+    "choices",
+    "metrics",
+    "description",
+    "start_time",
+}
 
 
 @dataclass
@@ -114,7 +127,7 @@ def _number(path: Path, key: str, value, positive: bool = False) -> float:
 
 def _columns(path: Path, key: str, value) -> list[str]:
     if not isinstance(value, list) or not all(isinstance(c, str) and "." in c for c in value):
-        raise SystemFileError(f"{path}: {key} must be a list of \"component.variable\" strings")
+        raise SystemFileError(f'{path}: {key} must be a list of "component.variable" strings')
     return list(value)
 
 
@@ -124,8 +137,9 @@ def parse_metrics(path: Path, doc) -> MetricSpec:
         raise SystemFileError(f"{path}: [metrics] must be a table")
     unknown = sorted(set(doc) - _METRIC_KEYS)
     if unknown:
-        raise SystemFileError(f"{path}: metrics: unknown key(s) {', '.join(unknown)} "
-                              f"(known: {', '.join(sorted(_METRIC_KEYS))})")
+        raise SystemFileError(
+            f"{path}: metrics: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_METRIC_KEYS))})"
+        )
     spec = MetricSpec()
     if "window" in doc:
         w = doc["window"]
@@ -230,7 +244,7 @@ def load_system(path: str | Path) -> System:
         raise SystemFileError(f"{path}: [components] must name at least one component")
     for name, spec in raw_comps.items():
         if not isinstance(spec, dict) or "fmu" not in spec:
-            raise SystemFileError(f"{path}: components.{name}: needs fmu = \"path/to/model.fmu\"")
+            raise SystemFileError(f'{path}: components.{name}: needs fmu = "path/to/model.fmu"')
         extra = sorted(set(spec) - {"fmu", "start"})
         if extra:
             raise SystemFileError(f"{path}: components.{name}: unknown key(s) {', '.join(extra)}")
@@ -246,8 +260,9 @@ def load_system(path: str | Path) -> System:
     for i, text in enumerate(doc.get("connections", [])):
         m = _CONN.match(text) if isinstance(text, str) else None
         if not m:
-            raise SystemFileError(f"{path}: connections[{i}]: {text!r} is not "
-                                  "'component.output -> component.input'")
+            raise SystemFileError(
+                f"{path}: connections[{i}]: {text!r} is not 'component.output -> component.input'"
+            )
         conns.append(Connection(*m.groups()))
 
     scen = {}
@@ -271,11 +286,14 @@ def load_system(path: str | Path) -> System:
         raise SystemFileError(f"{path}: coupling = {coupling!r}: expected 'gauss-seidel' or 'jacobi'")
     order = list(doc.get("order", list(comps)))
     if sorted(order) != sorted(comps):
-        raise SystemFileError(f"{path}: order = {order!r} must list every component once: "
-                              + ", ".join(comps))
+        raise SystemFileError(
+            f"{path}: order = {order!r} must list every component once: " + ", ".join(comps)
+        )
 
-    psets = {name: (base / expand(path, f"parameter_sets.{name}", p, variables)).resolve()
-             for name, p in doc.get("parameter_sets", {}).items()}
+    psets = {
+        name: (base / expand(path, f"parameter_sets.{name}", p, variables)).resolve()
+        for name, p in doc.get("parameter_sets", {}).items()
+    }
     default_pset = doc.get("default_parameter_set")
     if default_pset is not None and default_pset not in psets:
         raise SystemFileError(f"{path}: default_parameter_set = {default_pset!r} is not in [parameter_sets]")
@@ -289,11 +307,22 @@ def load_system(path: str | Path) -> System:
                 parsed[_split_target(path, f"choices.{group}.{option}", target)] = value
             choices[group][option] = parsed
 
-    return System(path=path, components=comps, connections=conns, scenario_inputs=scen,
-                  optional_columns=optional, step=float(step), coupling=coupling, order=order,
-                  start_time=float(doc.get("start_time", 0.0)),
-                  parameter_sets=psets, default_parameter_set=default_pset, choices=choices,
-                  metrics=parse_metrics(path, doc.get("metrics", {})), description=doc.get("description", ""))
+    return System(
+        path=path,
+        components=comps,
+        connections=conns,
+        scenario_inputs=scen,
+        optional_columns=optional,
+        step=float(step),
+        coupling=coupling,
+        order=order,
+        start_time=float(doc.get("start_time", 0.0)),
+        parameter_sets=psets,
+        default_parameter_set=default_pset,
+        choices=choices,
+        metrics=parse_metrics(path, doc.get("metrics", {})),
+        description=doc.get("description", ""),
+    )
 
 
 def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], object]:

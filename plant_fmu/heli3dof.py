@@ -52,9 +52,17 @@ _PARAM_DOC = {
 def _param(f) -> Var:
     unit, doc, lo, hi = _PARAM_DOC[f.name]
     integer = f.type in (int, "int")
-    return Var(f.name, "parameter", "Integer" if integer else "Real", getattr(_P, f.name), unit, doc,
-               min=(0 if integer else lo), max=hi,
-               display_unit="deg" if unit == "rad" else None)
+    return Var(
+        f.name,
+        "parameter",
+        "Integer" if integer else "Real",
+        getattr(_P, f.name),
+        unit,
+        doc,
+        min=(0 if integer else lo),
+        max=hi,
+        display_unit="deg" if unit == "rad" else None,
+    )
 
 
 _ANGLE = dict(unit="rad", display_unit="deg")
@@ -66,16 +74,31 @@ VARIABLES = (
     Var("F_eps", "input", "Real", 0.0, "N.m", "Disturbance torque about the elevation axis (2)"),
     Var("F_theta", "input", "Real", 0.0, "N.m", "Disturbance torque about the pitch axis (3)"),
     Var("F_psi", "input", "Real", 0.0, "N.m", "Disturbance torque about the travel axis (4)"),
-    Var("eps", "output", "Real", _P.eps0, description="Elevation angle (true)",
-        min=_P.eps_min, max=_P.eps_max, **_ANGLE),
-    Var("theta", "output", "Real", 0.0, description="Pitch angle (true)",
-        min=_P.theta_min, max=_P.theta_max, **_ANGLE),
+    Var(
+        "eps",
+        "output",
+        "Real",
+        _P.eps0,
+        description="Elevation angle (true)",
+        min=_P.eps_min,
+        max=_P.eps_max,
+        **_ANGLE,
+    ),
+    Var(
+        "theta",
+        "output",
+        "Real",
+        0.0,
+        description="Pitch angle (true)",
+        min=_P.theta_min,
+        max=_P.theta_max,
+        **_ANGLE,
+    ),
     Var("psi", "output", "Real", 0.0, description="Travel angle (true, unbounded)", **_ANGLE),
     Var("eps_dot", "output", "Real", 0.0, description="Elevation rate", **_RATE),
     Var("theta_dot", "output", "Real", 0.0, description="Pitch rate", **_RATE),
     Var("psi_dot", "output", "Real", 0.0, description="Travel rate", **_RATE),
-    Var("eps_meas", "output", "Real", _P.eps0, description="Elevation as the encoder reports it",
-        **_ANGLE),
+    Var("eps_meas", "output", "Real", _P.eps0, description="Elevation as the encoder reports it", **_ANGLE),
     Var("theta_meas", "output", "Real", 0.0, description="Pitch as the encoder reports it", **_ANGLE),
     Var("psi_meas", "output", "Real", 0.0, description="Travel as the encoder reports it", **_ANGLE),
 ) + tuple(_param(f) for f in fields(PlantParams))
@@ -84,8 +107,10 @@ VARIABLES = (
 class Heli3Dof(TableSlave):
     """Quanser 3-DOF tandem helicopter (elevation, pitch, travel), SPEC §1 and §3."""
 
-    description = ("Quanser 3-DOF tandem helicopter: elevation, pitch and travel dynamics "
-                   "(2)-(5) with hard stops, voltage saturation and optional rig non-idealities")
+    description = (
+        "Quanser 3-DOF tandem helicopter: elevation, pitch and travel dynamics "
+        "(2)-(5) with hard stops, voltage saturation and optional rig non-idealities"
+    )
     VARIABLES = VARIABLES
 
     def make_model(self):

@@ -33,7 +33,7 @@ def smoothstep(u: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+    s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
     ds = 30.0 * u * u * (1.0 - u) ** 2
     dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
     return s, ds, dds
@@ -43,7 +43,7 @@ def takeoff(t: float) -> tuple[float, float, float]:
     """eps_d and derivatives for the take-off from the lower stop [rad, rad/s, rad/s2]."""
     s, ds, dds = smoothstep(t / T_TAKEOFF)
     a = -EPS_START
-    return EPS_START + a * s, a * ds / T_TAKEOFF, a * dds / T_TAKEOFF ** 2
+    return EPS_START + a * s, a * ds / T_TAKEOFF, a * dds / T_TAKEOFF**2
 
 
 def _faded_sine(t: float, amplitude: float, period: float) -> tuple[float, float, float]:
@@ -51,7 +51,7 @@ def _faded_sine(t: float, amplitude: float, period: float) -> tuple[float, float
     if t <= T_TAKEOFF:
         return 0.0, 0.0, 0.0
     w, dw, ddw = smoothstep((t - T_TAKEOFF) / T_FADE)
-    dw, ddw = dw / T_FADE, ddw / T_FADE ** 2
+    dw, ddw = dw / T_FADE, ddw / T_FADE**2
     om = 2.0 * math.pi / period
     ph = om * (t - T_TAKEOFF)
     f, df, ddf = amplitude * math.sin(ph), amplitude * om * math.cos(ph), -amplitude * om * om * math.sin(ph)
@@ -69,8 +69,10 @@ class Turbulence:
 
     def __init__(self, seed: int = TURBULENCE_SEED, n: int = 24):
         rng = random.Random(seed)
-        self.components = [(0.05 + 1.95 * rng.random(), 2.0 * math.pi * rng.random(),
-                            2.0 * math.pi * rng.random()) for _ in range(n)]
+        self.components = [
+            (0.05 + 1.95 * rng.random(), 2.0 * math.pi * rng.random(), 2.0 * math.pi * rng.random())
+            for _ in range(n)
+        ]
         self.scale = 1.0 / math.sqrt(n / 2.0)
 
     def __call__(self, t: float) -> tuple[float, float]:
@@ -98,8 +100,16 @@ def scenario(name: str, with_gust: bool = True):
             a, b = turb(t)
             F_theta += 0.003 * a * smoothstep((t - T_GUST) / T_GUST_RISE)[0]
             F_psi += 0.02 * b * smoothstep((t - T_GUST) / T_GUST_RISE)[0]
-        return {"eps_ref": e, "eps_ref_dot": de, "eps_ref_ddot": dde,
-                "psi_ref": p, "psi_ref_dot": dp, "psi_ref_ddot": ddp,
-                "F_eps": 0.0, "F_theta": F_theta, "F_psi": F_psi}
+        return {
+            "eps_ref": e,
+            "eps_ref_dot": de,
+            "eps_ref_ddot": dde,
+            "psi_ref": p,
+            "psi_ref_dot": dp,
+            "psi_ref_ddot": ddp,
+            "F_eps": 0.0,
+            "F_theta": F_theta,
+            "F_psi": F_psi,
+        }
 
     return f

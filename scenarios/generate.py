@@ -18,6 +18,7 @@ import numpy as np
 from helicosim.harness.scenario import write_scenario
 
 from .definitions import scenario
+
 SCENARIOS = {
     "stabilization": ("stabilization", False),
     "stabilization_gust": ("stabilization", True),

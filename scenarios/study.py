@@ -34,24 +34,45 @@ LABEL = {v: k for k, v in SCENARIOS.items()}
 CONTROLLERS = ("pid", "astw")
 T_GUST = 100.0
 T_FIG5 = 30.0  # [s] figure 5 shows the figure-8 from here on (after the fade-in)
-METRIC_COLS = ["mean_abs_e_eps_deg", "mean_abs_e_theta_deg", "mean_abs_e_psi_deg",
-               "std_abs_e_eps_deg", "std_abs_e_theta_deg", "std_abs_e_psi_deg",
-               "mean_Vf", "std_Vf", "mean_Vb", "std_Vb"]
+METRIC_COLS = [
+    "mean_abs_e_eps_deg",
+    "mean_abs_e_theta_deg",
+    "mean_abs_e_psi_deg",
+    "std_abs_e_eps_deg",
+    "std_abs_e_theta_deg",
+    "std_abs_e_psi_deg",
+    "mean_Vf",
+    "std_Vf",
+    "mean_Vb",
+    "std_Vb",
+]
 
 
 def _entries(param_sets) -> list[Entry]:
     system = default_system()
-    return [Entry(id=f"{c}-{p}-{label}", scenario=name, system=system, controller=c, params=p)
-            for p in param_sets for label, name in SCENARIOS.items() for c in CONTROLLERS]
+    return [
+        Entry(id=f"{c}-{p}-{label}", scenario=name, system=system, controller=c, params=p)
+        for p in param_sets
+        for label, name in SCENARIOS.items()
+        for c in CONTROLLERS
+    ]
 
 
 def tables(results: list[dict]) -> pd.DataFrame:
     """One row per (parameter set, controller, scenario) with the simulated metrics."""
     rows = []
     for r in results:
-        rows.append({"params": r["params"], "controller": r["controller"], "scenario": LABEL[r["scenario"]],
-                     **{k: (r["metrics"].get(k) if r["metrics"].get(k) is not None else np.nan)
-                        for k in METRIC_COLS}})
+        rows.append(
+            {
+                "params": r["params"],
+                "controller": r["controller"],
+                "scenario": LABEL[r["scenario"]],
+                **{
+                    k: (r["metrics"].get(k) if r["metrics"].get(k) is not None else np.nan)
+                    for k in METRIC_COLS
+                },
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -72,11 +93,16 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
             other = "pid" if winner == "astw" else "astw"
             holds_paper = pp.loc[winner, col] < pp.loc[other, col]
             holds_sim = s.loc[winner, col] < s.loc[other, col]
-            out.append({"scenario": scen, "finding": text,
-                        "paper (ASTW / PID)": f"{pp.loc['astw', col]:.4g} / {pp.loc['pid', col]:.4g}",
-                        "simulation (ASTW / PID)": f"{s.loc['astw', col]:.4g} / {s.loc['pid', col]:.4g}",
-                        "in paper": "holds" if holds_paper else "does not hold",
-                        "in simulation": "holds" if holds_sim else "does not hold"})
+            out.append(
+                {
+                    "scenario": scen,
+                    "finding": text,
+                    "paper (ASTW / PID)": f"{pp.loc['astw', col]:.4g} / {pp.loc['pid', col]:.4g}",
+                    "simulation (ASTW / PID)": f"{s.loc['astw', col]:.4g} / {s.loc['pid', col]:.4g}",
+                    "in paper": "holds" if holds_paper else "does not hold",
+                    "in simulation": "holds" if holds_sim else "does not hold",
+                }
+            )
     return pd.DataFrame(out)
 
 
@@ -110,8 +136,11 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    dfs = {(r["controller"], LABEL[r["scenario"]]): pd.read_csv(Path(r["out"]) / "results.csv")
-           for r in results if r["params"] == params and r.get("out")}
+    dfs = {
+        (r["controller"], LABEL[r["scenario"]]): pd.read_csv(Path(r["out"]) / "results.csv")
+        for r in results
+        if r["params"] == params and r.get("out")
+    }
     made = []
     deg = np.degrees
 
@@ -128,7 +157,9 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ref = dfs[("astw", "tracking")]
     w = ref["time"] >= T_FIG5
-    ax.plot(deg(ref["scenario.psi_ref"][w]), deg(ref["scenario.eps_ref"][w]), "k--", lw=1.2, label="reference")
+    ax.plot(
+        deg(ref["scenario.psi_ref"][w]), deg(ref["scenario.eps_ref"][w]), "k--", lw=1.2, label="reference"
+    )
     for c, col in (("astw", "tab:blue"), ("pid", "tab:orange")):
         d = dfs[(c, "tracking")]
         w = d["time"] >= T_FIG5
@@ -138,12 +169,19 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     ax.set_title(f"Figure 5 ({params}): figure-8 tracking, t >= {T_FIG5:.0f} s")
     ax.legend()
     ax.grid(alpha=0.3)
-    save(fig, f"fig5_{params}.png",
-         f"Figure 5, `{params}` set: the (psi, eps) figure-8 for t >= {T_FIG5:.0f} s (after the "
-         "take-off and the 20 s fade-in), reference (dashed) and achieved by ASTW and PID.")
+    save(
+        fig,
+        f"fig5_{params}.png",
+        f"Figure 5, `{params}` set: the (psi, eps) figure-8 for t >= {T_FIG5:.0f} s (after the "
+        "take-off and the 20 s fade-in), reference (dashed) and achieved by ASTW and PID.",
+    )
 
-    numbers = {("astw", "tracking"): 6, ("pid", "tracking"): 7, ("astw", "stabilization"): 9,
-               ("pid", "stabilization"): 10}
+    numbers = {
+        ("astw", "tracking"): 6,
+        ("pid", "tracking"): 7,
+        ("astw", "stabilization"): 9,
+        ("pid", "stabilization"): 10,
+    }
     for (c, s), num in numbers.items():
         d = dfs[(c, s)]
         t = d["time"]
@@ -164,10 +202,13 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
             mark(ax)
         axes[-1].set_xlabel("time [s]")
         fig.suptitle(f"Figure {num} ({params}): {c.upper()}, {s}; gust from {T_GUST:.0f} s (red)")
-        save(fig, f"fig{num}_{params}.png",
-             f"Figure {num}, `{params}` set: {c.upper()} {s} - angles against references "
-             f"and the two motor voltages (one panel each); the dotted red line marks the gust "
-             f"at {T_GUST:.0f} s.")
+        save(
+            fig,
+            f"fig{num}_{params}.png",
+            f"Figure {num}, `{params}` set: {c.upper()} {s} - angles against references "
+            f"and the two motor voltages (one panel each); the dotted red line marks the gust "
+            f"at {T_GUST:.0f} s.",
+        )
 
     d = dfs[("astw", "tracking")]
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
@@ -178,8 +219,11 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
         mark(ax)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"Figure 8 ({params}): ASTW gains during tracking; gust at {T_GUST:.0f} s (red)")
-    save(fig, f"fig8_{params}.png",
-         f"Figure 8, `{params}` set: adaptive gains alpha_psi, alpha_eps, alpha_theta (ASTW, tracking).")
+    save(
+        fig,
+        f"fig8_{params}.png",
+        f"Figure 8, `{params}` set: adaptive gains alpha_psi, alpha_eps, alpha_theta (ASTW, tracking).",
+    )
     return made
 
 
@@ -247,12 +291,17 @@ class Report:
                 body.append(f"<p>{inline(b[1])}</p>")
             elif b[0] == "t":
                 fmt = b[2]
-                body.append(b[1].to_html(index=False, border=0, classes="data",
-                                         float_format=lambda v, f=fmt: format(v, f)))
+                body.append(
+                    b[1].to_html(
+                        index=False, border=0, classes="data", float_format=lambda v, f=fmt: format(v, f)
+                    )
+                )
             else:
                 data = base64.b64encode(b[1].read_bytes()).decode("ascii")
-                body.append(f'<figure><img alt="{html.escape(b[2])}" src="data:image/png;base64,{data}">'
-                            f"<figcaption>{inline(b[2])}</figcaption></figure>")
+                body.append(
+                    f'<figure><img alt="{html.escape(b[2])}" src="data:image/png;base64,{data}">'
+                    f"<figcaption>{inline(b[2])}</figcaption></figure>"
+                )
         return _HTML.format(title=html.escape(self.title), body="\n".join(body))
 
 
@@ -278,17 +327,26 @@ code {{ background: #f0f0f4; padding: 0 .25em; border-radius: 3px; }}
 """
 
 
-def run_study(out: Path = Path("out/study"), jobs: int | None = None,
-              param_sets=("rig", "paper")) -> int:
+def run_study(out: Path = Path("out/study"), jobs: int | None = None, param_sets=("rig", "paper")) -> int:
     t0 = time.perf_counter()
     out = Path(out)
     runs = out / "runs"
     entries = _entries(param_sets)
-    print(f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "
-          f"{', '.join(param_sets)}) ...", file=sys.stderr)
+    print(
+        f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "
+        f"{', '.join(param_sets)}) ...",
+        file=sys.stderr,
+    )
     done = []
-    results = run_entries(entries, runs, jobs, progress=lambda r: (done.append(r), print(
-        f"  [{len(done)}/{len(entries)}] {r['id']}: {r['status']}", file=sys.stderr)))
+    results = run_entries(
+        entries,
+        runs,
+        jobs,
+        progress=lambda r: (
+            done.append(r),
+            print(f"  [{len(done)}/{len(entries)}] {r['id']}: {r['status']}", file=sys.stderr),
+        ),
+    )
     bad = [r for r in results if r["status"] != "complete"]
     if bad:
         for r in bad:
@@ -298,14 +356,17 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None,
     sim.to_csv(out / "tables.csv", index=False)
     paper = pd.read_csv(PAPER_TABLES, comment="#")
     rep = Report("helicosim study: adaptive super-twisting vs PID on the 3-DOF helicopter")
-    rep.para("Simulated counterpart of the paper's Section 4: take-off from the lower stop, then "
-             "stabilization or the figure-8, with the fan gust from 100 s. Metrics over "
-             "t in [80, 200] s. Paper values are the experimental Tables IV-VI "
-             "(`helicosim/scenarios/data/paper_tables.csv`).")
+    rep.para(
+        "Simulated counterpart of the paper's Section 4: take-off from the lower stop, then "
+        "stabilization or the figure-8, with the fan gust from 100 s. Metrics over "
+        "t in [80, 200] s. Paper values are the experimental Tables IV-VI "
+        "(`helicosim/scenarios/data/paper_tables.csv`)."
+    )
     rep.heading(2, "Why the two parameter sets need different voltages")
     hover = {p: hover_voltages(p) for p in param_sets}
-    measured = {p: (sim[sim.params == p].mean_Vf.mean(), sim[sim.params == p].mean_Vb.mean())
-                for p in param_sets}
+    measured = {
+        p: (sim[sim.params == p].mean_Vf.mean(), sim[sim.params == p].mean_Vb.mean()) for p in param_sets
+    }
     rep.para(
         "Table VI's voltages depend on the thrust map, not on the controller. The `paper` set uses "
         "the paper's linear map (1), F = K_F V with K_F = 0.1188 N/V (Table I); holding the arm "
@@ -316,10 +377,23 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None,
         "near 11 V: compare its mean voltages, not the `paper` set's, with Table VI. Static hover "
         "voltages from each set's parameters, and the mean over the study's runs; the runs' V_f "
         "and V_b part from the static values because the fan gust's pitch torque (from 100 s, "
-        "inside the metric window) is balanced by a voltage difference between the motors:")
-    rep.table(pd.DataFrame([{"set": p, "hover V_f [V]": hover[p][0], "hover V_b [V]": hover[p][1],
-                             "mean V_f in runs [V]": measured[p][0], "mean V_b in runs [V]": measured[p][1]}
-                            for p in param_sets]), ".2f")
+        "inside the metric window) is balanced by a voltage difference between the motors:"
+    )
+    rep.table(
+        pd.DataFrame(
+            [
+                {
+                    "set": p,
+                    "hover V_f [V]": hover[p][0],
+                    "hover V_b [V]": hover[p][1],
+                    "mean V_f in runs [V]": measured[p][0],
+                    "mean V_b in runs [V]": measured[p][1],
+                }
+                for p in param_sets
+            ]
+        ),
+        ".2f",
+    )
     for p in param_sets:
         rep.heading(2, f"Parameter set `{p}`")
         rep.heading(3, "Table IV - mean of abs(e) [deg]")
@@ -327,25 +401,34 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None,
         rep.heading(3, "Table V - std of abs(e) [deg]")
         rep.table(_side_by_side(sim, paper, p, METRIC_COLS[3:6], ("eps", "theta", "psi")))
         rep.heading(3, "Table VI - voltages [V]")
-        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")),
-                  ".2f")
+        rep.table(
+            _side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")), ".2f"
+        )
         rep.heading(3, "Does the paper's finding hold in simulation?")
         rep.table(verdicts(sim, paper, p))
         for name, caption in figures(results, out, p):
             rep.figure(out / name, caption)
     man = json.loads((Path(results[0]["out"]) / "manifest.json").read_text())
-    prov = [{"item": f"{comp} FMU", "value": f"`{Path(info['fmu']).name}` sha256 `{info['sha256'][:16]}...` "
-                                             f"guid `{info['guid']}`"}
-            for comp, info in man["components"].items()]
+    prov = [
+        {
+            "item": f"{comp} FMU",
+            "value": f"`{Path(info['fmu']).name}` sha256 `{info['sha256'][:16]}...` guid `{info['guid']}`",
+        }
+        for comp, info in man["components"].items()
+    ]
     for label, name in SCENARIOS.items():
         m = json.loads((runs / f"astw-{param_sets[0]}-{label}" / "manifest.json").read_text())
-        prov.append({"item": f"scenario {label}", "value": f"`{name}` sha256 `{m['scenario']['sha256'][:16]}...`"})
+        prov.append(
+            {"item": f"scenario {label}", "value": f"`{name}` sha256 `{m['scenario']['sha256'][:16]}...`"}
+        )
     prov += [{"item": k, "value": str(v)} for k, v in man["versions"].items()]
     prov.append({"item": "wall time", "value": f"{time.perf_counter() - t0:.1f} s"})
     rep.heading(2, "Provenance")
     rep.table(pd.DataFrame(prov))
     (out / "report.md").write_text(rep.markdown() + "\n")
     (out / "report.html").write_text(rep.html())
-    print(f"report written to {out / 'report.md'} and {out / 'report.html'} "
-          f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    print(
+        f"report written to {out / 'report.md'} and {out / 'report.html'} ({time.perf_counter() - t0:.0f} s)",
+        file=sys.stderr,
+    )
     return 0

@@ -21,6 +21,7 @@ def fmus() -> dict[str, Path]:
     plant, ctrl = FMU_DIR / "Heli3Dof.fmu", FMU_DIR / "Heli3DofController.fmu"
     if not (plant.is_file() and ctrl.is_file()):
         from helicosim.build import build_all
+
         build_all(FMU_DIR)
     return {"plant": plant, "controller": ctrl}
 
@@ -41,10 +42,13 @@ class Slave:
     Instantiation, log capture and cleanup are the harness's :class:`helicosim.harness.master.Instance`.
     """
 
-    def __init__(self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None,
-                 t0: float = 0.0):
+    def __init__(
+        self, path: Path, start: dict | None = None, name: str = "inst", t_stop=None, t0: float = 0.0
+    ):
         from fmpy import read_model_description
+
         from helicosim.harness.master import Instance
+
         self.md = read_model_description(str(path))
         self.vr = {v.name: v for v in self.md.modelVariables}
         self.instance = Instance(name, path, self.md)
@@ -98,18 +102,33 @@ def slave_factory():
 def load_params(name: str) -> dict:
     """The plant values of a parameter-set file of systems/params."""
     import tomllib
+
     return tomllib.loads((ROOT / "systems" / "params" / f"{name}.toml").read_text())["plant"]
 
 
 def scenario_function(csv: Path):
     """scenario(t) -> dict from a scenario CSV through the harness's interpolation."""
     from helicosim.harness.scenario import read_scenario
-    scen = read_scenario(csv, optional=["eps_ref", "eps_ref_dot", "eps_ref_ddot", "psi_ref",
-                                         "psi_ref_dot", "psi_ref_ddot", "F_eps", "F_theta", "F_psi"])
+
+    scen = read_scenario(
+        csv,
+        optional=[
+            "eps_ref",
+            "eps_ref_dot",
+            "eps_ref_ddot",
+            "psi_ref",
+            "psi_ref_dot",
+            "psi_ref_ddot",
+            "F_eps",
+            "F_theta",
+            "F_psi",
+        ],
+    )
 
     def f(t):
         row = scen.sample(np.array([t]))[0]
         return dict(zip(scen.columns, row.tolist()))
+
     return f
 
 
@@ -117,10 +136,15 @@ def run_libcosim(tmp_path, spec: dict) -> list[list[float]]:
     """Run a libcosim execution in a child process (see tests/libcosim_runner.py)."""
     import json
     import subprocess
+
     p = tmp_path / "libcosim_spec.json"
     p.write_text(json.dumps(spec, default=str))
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "libcosim_runner.py"), str(p)],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "libcosim_runner.py"), str(p)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

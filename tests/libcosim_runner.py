@@ -46,7 +46,7 @@ def main(path):
             rows.append([obs.last_real_values(idx[n], [vr])[0] for n, vr in spec["observe"]])
     print(json.dumps(rows))
     sys.stdout.flush()
-    os._exit(0)   # skip interpreter teardown of libcosim objects
+    os._exit(0)  # skip interpreter teardown of libcosim objects
 
 
 if __name__ == "__main__":

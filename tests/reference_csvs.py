@@ -20,20 +20,23 @@ reference outputs of the FMU with default start values.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
+from fmpy.util import write_csv
+
+from helicosim.core.autopilot import ControllerParams
+from helicosim.core.closed_loop import (
+    CONTROLLER_OUTPUTS,
+    DISTURBANCE_INPUTS,
+    PLANT_OUTPUTS,
+    REFERENCE_INPUTS,
+    simulate,
+)
+from helicosim.core.plant import PlantParams
+from helicosim.scenarios.definitions import scenario, smoothstep
 
 ROOT = Path(__file__).resolve().parent.parent
-
-from fmpy.util import write_csv  # noqa: E402
-
-from helicosim.core.closed_loop import (CONTROLLER_OUTPUTS, DISTURBANCE_INPUTS,  # noqa: E402
-                                        PLANT_OUTPUTS, REFERENCE_INPUTS, simulate)
-from helicosim.core.plant import PlantParams  # noqa: E402
-from helicosim.core.autopilot import ControllerParams  # noqa: E402
-from helicosim.scenarios.definitions import scenario, smoothstep  # noqa: E402
 
 STEP, STOP = 0.01, 30.0
 T_GUST = 20.0
@@ -53,6 +56,7 @@ def reference_scenario():
         r = smoothstep((t - T_GUST) / 0.5)[0]
         d["F_theta"], d["F_psi"] = 0.01 * r, 0.08 * r
         return d
+
     return f
 
 
@@ -69,17 +73,19 @@ def tables() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     col = {k: np.array(v) for k, v in rec.items()}
 
     plant_in = {"time": t}
-    for v in ("Vf", "Vb"):   # the command computed at t_k acts on [t_k, t_k+1): row k+1
+    for v in ("Vf", "Vb"):  # the command computed at t_k acts on [t_k, t_k+1): row k+1
         plant_in[v] = np.append(col["controller." + v][1:], col["controller." + v][-1])
     for name in DISTURBANCE_INPUTS:
         plant_in[name] = np.array([s[name] for s in scen])
     plant_ref = {"time": t, **{n: col["plant." + n] for n in PLANT_OUTPUTS}}
 
-    ctrl_in = {"time": t, **{n: np.array([s[n] for s in scen]) for n in REFERENCE_INPUTS},
-               **{n: col["plant." + n] for n in MEASUREMENTS}}
+    ctrl_in = {
+        "time": t,
+        **{n: np.array([s[n] for s in scen]) for n in REFERENCE_INPUTS},
+        **{n: col["plant." + n] for n in MEASUREMENTS},
+    }
     ctrl_ref = {"time": t, **{n: col["controller." + n] for n in CONTROLLER_OUTPUTS}}
-    return {"plant": (_table(plant_in), _table(plant_ref)),
-            "controller": (_table(ctrl_in), _table(ctrl_ref))}
+    return {"plant": (_table(plant_in), _table(plant_ref)), "controller": (_table(ctrl_in), _table(ctrl_ref))}
 
 
 def paths(which: str) -> tuple[Path, Path, Path]:

@@ -7,9 +7,8 @@ import sys
 
 import pytest
 
-from helicosim.harness.cli import main
-
 from conftest import ROOT
+from helicosim.harness.cli import main
 
 SYSTEM = str(ROOT / "systems" / "closed_loop.toml")
 
@@ -27,34 +26,111 @@ CASES = [
     # (id, argv builder, exit code, text expected on stdout+stderr)
     ("check-default-system", lambda c, t: ["check", SYSTEM], 0, "contract OK"),
     ("run-prints-summary", lambda c, t: ["run", str(c), "--out", str(t / "o"), *W], 0, "results in"),
-    ("run-pid-rig", lambda c, t: ["run", str(c), "--controller", "pid", "--params", "rig", "--out", str(t / "o"), *W],
-     0, "mean_abs_e_eps_deg"),
-    ("window-outside-run", lambda c, t: ["run", str(c), "--out", str(t / "o")], 2,
-     "metric window [80, 200] s lies outside the run [0, 2] s: pass --window"),
-    ("unknown-controller", lambda c, t: ["run", str(c), "--controller", "lqr"], 2,
-     "controller 'lqr' is not a [choices.controller] option"),
-    ("unknown-parameter-set", lambda c, t: ["run", str(c), "--params", "moon"], 2, "parameter set 'moon' is not defined"),
-    ("unknown-variable", lambda c, t: ["run", str(c), "--set", "plant.nothing=1"], 2, "plant has no variable 'nothing'"),
-    ("set-without-equals", lambda c, t: ["run", str(c), "--set", "garbage"], 2, "expected component.variable=value"),
-    ("set-an-output", lambda c, t: ["run", str(c), "--set", "plant.eps=1"], 2, "plant.eps has causality output"),
+    (
+        "run-pid-rig",
+        lambda c, t: ["run", str(c), "--controller", "pid", "--params", "rig", "--out", str(t / "o"), *W],
+        0,
+        "mean_abs_e_eps_deg",
+    ),
+    (
+        "window-outside-run",
+        lambda c, t: ["run", str(c), "--out", str(t / "o")],
+        2,
+        "metric window [80, 200] s lies outside the run [0, 2] s: pass --window",
+    ),
+    (
+        "unknown-controller",
+        lambda c, t: ["run", str(c), "--controller", "lqr"],
+        2,
+        "controller 'lqr' is not a [choices.controller] option",
+    ),
+    (
+        "unknown-parameter-set",
+        lambda c, t: ["run", str(c), "--params", "moon"],
+        2,
+        "parameter set 'moon' is not defined",
+    ),
+    (
+        "unknown-variable",
+        lambda c, t: ["run", str(c), "--set", "plant.nothing=1"],
+        2,
+        "plant has no variable 'nothing'",
+    ),
+    (
+        "set-without-equals",
+        lambda c, t: ["run", str(c), "--set", "garbage"],
+        2,
+        "expected component.variable=value",
+    ),
+    (
+        "set-an-output",
+        lambda c, t: ["run", str(c), "--set", "plant.eps=1"],
+        2,
+        "plant.eps has causality output",
+    ),
     ("missing-scenario", lambda c, t: ["run", str(t / "missing.csv")], 2, "no such scenario file"),
-    ("unknown-scenario-name", lambda c, t: ["run", "moonshot"], 2, "not a shipped scenario (shipped: stabilization"),
+    (
+        "unknown-scenario-name",
+        lambda c, t: ["run", "moonshot"],
+        2,
+        "not a shipped scenario (shipped: stabilization",
+    ),
     ("scenario-is-a-directory", lambda c, t: ["run", str(t)], 2, "is a directory"),
-    ("missing-system", lambda c, t: ["run", str(c), "--system", str(t / "none.toml")], 2, "no such system file"),
+    (
+        "missing-system",
+        lambda c, t: ["run", str(c), "--system", str(t / "none.toml")],
+        2,
+        "no such system file",
+    ),
     ("check-missing-system", lambda c, t: ["check", str(t / "none.toml")], 2, "no such system file"),
-    ("bad-parameter-fails-init", lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1", "--out", str(t / "o"), *W],
-     1, "fmi2ExitInitializationMode"),
-    ("real-start-not-a-number", lambda c, t: ["run", str(c), "--set", "plant.Vf=abc"], 2,
-     "plant.Vf = 'abc' is not a valid Real"),
-    ("integer-start-fractional", lambda c, t: ["run", str(c), "--set", "plant.encoder_counts_eps=1.5"], 2,
-     "is not a valid Integer"),
-    ("negative-stop-time", lambda c, t: ["run", str(c), "--stop-time", "-1"], 2, "stop time -1 s must be finite and after"),
-    ("stop-time-off-grid", lambda c, t: ["run", str(c), "--stop-time", "1.005"], 2,
-     "not a whole number of communication steps"),
-    ("stop-time-after-table", lambda c, t: ["run", str(c), "--stop-time", "3"], 2,
-     "the table ends at 2 s, before the run end 3 s"),
-    ("reversed-window", lambda c, t: ["run", str(c), "--window", "2", "1"], 2, "metric window [2, 1] s: T0 must be below T1"),
-    ("suite-jobs-zero", lambda c, t: ["suite", "--jobs", "0", "--out", str(t / "s")], 2, "--jobs 0: needs at least 1"),
+    (
+        "bad-parameter-fails-init",
+        lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1", "--out", str(t / "o"), *W],
+        1,
+        "fmi2ExitInitializationMode",
+    ),
+    (
+        "real-start-not-a-number",
+        lambda c, t: ["run", str(c), "--set", "plant.Vf=abc"],
+        2,
+        "plant.Vf = 'abc' is not a valid Real",
+    ),
+    (
+        "integer-start-fractional",
+        lambda c, t: ["run", str(c), "--set", "plant.encoder_counts_eps=1.5"],
+        2,
+        "is not a valid Integer",
+    ),
+    (
+        "negative-stop-time",
+        lambda c, t: ["run", str(c), "--stop-time", "-1"],
+        2,
+        "stop time -1 s must be finite and after",
+    ),
+    (
+        "stop-time-off-grid",
+        lambda c, t: ["run", str(c), "--stop-time", "1.005"],
+        2,
+        "not a whole number of communication steps",
+    ),
+    (
+        "stop-time-after-table",
+        lambda c, t: ["run", str(c), "--stop-time", "3"],
+        2,
+        "the table ends at 2 s, before the run end 3 s",
+    ),
+    (
+        "reversed-window",
+        lambda c, t: ["run", str(c), "--window", "2", "1"],
+        2,
+        "metric window [2, 1] s: T0 must be below T1",
+    ),
+    (
+        "suite-jobs-zero",
+        lambda c, t: ["suite", "--jobs", "0", "--out", str(t / "s")],
+        2,
+        "--jobs 0: needs at least 1",
+    ),
 ]
 
 
@@ -76,6 +152,8 @@ def test_help(sub):
 def test_bad_input_exits_nonzero_without_traceback(fmus, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("time,eps_ref,psi_ref\n0,0,0\n1,x,0\n")
-    proc = subprocess.run([sys.executable, "-m", "helicosim", "run", str(bad)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "run", str(bad)], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"helicosim: error: {bad}, row 3, column 'eps_ref': non-numeric value 'x'"

@@ -22,8 +22,9 @@ def _zero_reference(t):
 @pytest.mark.parametrize("mode", [1, 2], ids=["astw", "pid"])
 def test_holds_zero_reference_from_rest(mode):
     """From rest on the stop with eps_d = psi_d = 0 (a raw step): within 1 deg by t = 40 s."""
-    r = simulate(_zero_reference, 60.0, plant_params=PlantParams(),
-                 controller_params=ControllerParams(mode=mode))
+    r = simulate(
+        _zero_reference, 60.0, plant_params=PlantParams(), controller_params=ControllerParams(mode=mode)
+    )
     t = np.array(r["time"])
     late = t >= 40.0
     for axis in ("eps", "psi"):

@@ -21,7 +21,9 @@ def test_validates_with_no_problems(controller_fmu):
 def test_model_description_is_complete(controller_fmu):
     root = ET.fromstring(zipfile.ZipFile(controller_fmu).read("modelDescription.xml"))
     assert root.find("CoSimulation").get("needsExecutionTool") == "false"
-    reals = [(sv.get("name"), sv.find("Real")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None]
+    reals = [
+        (sv.get("name"), sv.find("Real")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None
+    ]
     assert [n for n, r in reals if not r.get("unit")] == []
     init = root.find("ModelStructure/InitialUnknowns")
     assert len(init) == 11
@@ -34,8 +36,10 @@ def test_model_description_is_complete(controller_fmu):
 def test_outputs_defined_at_t0(slave_factory, controller_fmu):
     s = slave_factory(controller_fmu, {"eps_meas": 0.0})
     ref = Autopilot(ControllerParams()).compute(Inputs(eps_meas=0.0))
-    assert s.get("Vf", "Vb", "u1", "alpha_eps") == pytest.approx([ref.Vf, ref.Vb, ref.u1, ref.alpha_eps], abs=1e-15)
-    assert s.get("Vf") == pytest.approx(3.895, abs=1e-3)   # gravity compensation at level
+    assert s.get("Vf", "Vb", "u1", "alpha_eps") == pytest.approx(
+        [ref.Vf, ref.Vb, ref.u1, ref.alpha_eps], abs=1e-15
+    )
+    assert s.get("Vf") == pytest.approx(3.895, abs=1e-3)  # gravity compensation at level
 
 
 def test_uses_the_step_it_is_given(slave_factory, controller_fmu):
@@ -56,8 +60,12 @@ def test_matches_the_math_step_by_step(slave_factory, controller_fmu):
     s = slave_factory(controller_fmu, {"mode": 2, "eps_meas": -0.4, "psi_meas": 0.01})
     ap = Autopilot(ControllerParams(mode=2))
     for k in range(200):
-        u = Inputs(eps_ref=0.1 * math.sin(0.02 * k), eps_meas=-0.4 + 0.002 * k,
-                   psi_meas=0.01 * math.cos(0.03 * k), theta_meas=0.001 * k)
+        u = Inputs(
+            eps_ref=0.1 * math.sin(0.02 * k),
+            eps_meas=-0.4 + 0.002 * k,
+            psi_meas=0.01 * math.cos(0.03 * k),
+            theta_meas=0.001 * k,
+        )
         for name in ("eps_ref", "eps_meas", "psi_meas", "theta_meas"):
             s.set(name, getattr(u, name))
         s.step()
@@ -68,6 +76,7 @@ def test_matches_the_math_step_by_step(slave_factory, controller_fmu):
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
 def test_non_finite_input_fails_the_step(slave_factory, controller_fmu, bad):
     from fmpy.fmi1 import FMICallException
+
     s = slave_factory(controller_fmu)
     s.set("psi_meas", bad)
     with pytest.raises(FMICallException):
@@ -78,16 +87,31 @@ def test_non_finite_input_fails_the_step(slave_factory, controller_fmu, bad):
 def test_plant_and_controller_in_one_process_and_in_libcosimpy(fmus, tmp_path):
     """Both pythonfmu FMUs (distinct module names) in one libcosim execution, connected."""
     from fmpy import read_model_description
+
     from conftest import run_libcosim
-    vr = {k: {v.name: v.valueReference for v in read_model_description(str(p)).modelVariables}
-          for k, p in fmus.items()}
-    conns = [["plant", vr["plant"][a], "controller", vr["controller"][a]]
-             for a in ("eps_meas", "theta_meas", "psi_meas")]
+
+    vr = {
+        k: {v.name: v.valueReference for v in read_model_description(str(p)).modelVariables}
+        for k, p in fmus.items()
+    }
+    conns = [
+        ["plant", vr["plant"][a], "controller", vr["controller"][a]]
+        for a in ("eps_meas", "theta_meas", "psi_meas")
+    ]
     conns += [["controller", vr["controller"][a], "plant", vr["plant"][a]] for a in ("Vf", "Vb")]
-    rows = run_libcosim(tmp_path, {
-        "step": 0.01, "steps": 3000,
-        "slaves": {"plant": str(fmus["plant"].resolve()), "controller": str(fmus["controller"].resolve())},
-        "connections": conns, "real": [["controller", vr["controller"]["eps_ref"], 0.0]],
-        "observe": [["plant", vr["plant"]["eps"]], ["plant", vr["plant"]["psi"]]]})
+    rows = run_libcosim(
+        tmp_path,
+        {
+            "step": 0.01,
+            "steps": 3000,
+            "slaves": {
+                "plant": str(fmus["plant"].resolve()),
+                "controller": str(fmus["controller"].resolve()),
+            },
+            "connections": conns,
+            "real": [["controller", vr["controller"]["eps_ref"], 0.0]],
+            "observe": [["plant", vr["plant"]["eps"]], ["plant", vr["plant"]["psi"]]],
+        },
+    )
     eps, psi = rows[-1]
     assert abs(eps) < 1.0 * DEG and abs(psi) < 1.0 * DEG

@@ -24,8 +24,9 @@ def test_model_description_is_complete(plant_fmu):
     root = ET.fromstring(zipfile.ZipFile(plant_fmu).read("modelDescription.xml"))
     assert root.find("CoSimulation").get("needsExecutionTool") == "false"
     units = {u.get("name") for u in root.find("UnitDefinitions")}
-    reals = [(sv.get("name"), sv.find("Real")) for sv in root.iter("ScalarVariable")
-             if sv.find("Real") is not None]
+    reals = [
+        (sv.get("name"), sv.find("Real")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None
+    ]
     missing = [n for n, r in reals if not r.get("unit")]
     assert missing == [], f"Reals without a unit: {missing}"
     assert {r.get("unit") for _, r in reals} <= units
@@ -35,10 +36,28 @@ def test_model_description_is_complete(plant_fmu):
     init = root.find("ModelStructure/InitialUnknowns")
     assert init is not None and len(init) == 9
     de = root.find("DefaultExperiment")
-    assert (float(de.get("startTime")), float(de.get("stopTime")), float(de.get("stepSize"))) == (0.0, 200.0, 0.01)
+    assert (float(de.get("startTime")), float(de.get("stopTime")), float(de.get("stepSize"))) == (
+        0.0,
+        200.0,
+        0.01,
+    )
     names = [sv.get("name") for sv in root.iter("ScalarVariable")]
-    for port in ("Vf", "Vb", "F_eps", "F_theta", "F_psi", "eps", "theta", "psi", "eps_dot",
-                 "theta_dot", "psi_dot", "eps_meas", "theta_meas", "psi_meas"):
+    for port in (
+        "Vf",
+        "Vb",
+        "F_eps",
+        "F_theta",
+        "F_psi",
+        "eps",
+        "theta",
+        "psi",
+        "eps_dot",
+        "theta_dot",
+        "psi_dot",
+        "eps_meas",
+        "theta_meas",
+        "psi_meas",
+    ):
         assert port in names
 
 
@@ -67,8 +86,9 @@ def test_differential_pitch_acceleration(slave_factory, plant_fmu):
 
 def test_travel_sensitivity_to_pitch_at_hover(slave_factory, plant_fmu):
     th = 0.01
-    a = _accel(slave_factory, plant_fmu, {"Vf": 3.895, "Vb": 3.895, "eps0": 0.0, "theta0": th},
-               "psi_dot", h=1e-4)
+    a = _accel(
+        slave_factory, plant_fmu, {"Vf": 3.895, "Vb": 3.895, "eps0": 0.0, "theta0": th}, "psi_dot", h=1e-4
+    )
     assert a / math.sin(th) == pytest.approx(0.59, abs=0.005)
 
 
@@ -88,7 +108,7 @@ def test_leaves_stop_at_full_voltage_and_never_passes_stops(slave_factory, plant
         eps.append(s.get("eps"))
     assert eps[5] > -27.5 * DEG
     assert max(eps) <= 30.0 * DEG and min(eps) >= -27.5 * DEG
-    assert eps[-1] == pytest.approx(30.0 * DEG)   # pushed into the upper stop, it rests there
+    assert eps[-1] == pytest.approx(30.0 * DEG)  # pushed into the upper stop, it rests there
     s.set("Vf", 24.0)
     s.set("Vb", -24.0)
     th = []
@@ -99,13 +119,19 @@ def test_leaves_stop_at_full_voltage_and_never_passes_stops(slave_factory, plant
 
 
 def _rich_inputs(t):
-    return (3.9 + 0.2 * math.sin(1.3 * t), 3.9 - 0.2 * math.sin(1.3 * t) + 0.1 * math.cos(0.7 * t),
-            0.02 * math.sin(0.5 * t), 0.005 * math.cos(2.1 * t), 0.03 * math.sin(0.9 * t))
+    return (
+        3.9 + 0.2 * math.sin(1.3 * t),
+        3.9 - 0.2 * math.sin(1.3 * t) + 0.1 * math.cos(0.7 * t),
+        0.02 * math.sin(0.5 * t),
+        0.005 * math.cos(2.1 * t),
+        0.03 * math.sin(0.9 * t),
+    )
 
 
 def test_matches_tight_reference_solution(slave_factory, plant_fmu):
     """10 s with rich inputs held per step vs scipy solve_ivp (rtol 1e-10): within 1e-6 rad."""
     from scipy.integrate import solve_ivp
+
     p = {"eps0": 0.0, "r_eps": 0.05, "r_theta": 0.0031, "r_psi": 0.25, "d_theta": 2.85e-3}
     s = slave_factory(plant_fmu, p)
     g = 9.81
@@ -119,12 +145,18 @@ def test_matches_tight_reference_solution(slave_factory, plant_fmu):
             s.set(name, v)
         s.step(H)
 
-        def f(_t, y):
+        def f(_t, y, Vf=Vf, Vb=Vb, Fe=Fe, Ft=Ft, Fp=Fp):  # inputs held over the step
             e, de, th, dth, _ps, dps = y
             u1, u2 = 0.1188 * (Vf + Vb), 0.1188 * (Vf - Vb)
-            return [de, (-G * math.cos(e) + 0.66 * math.cos(th) * u1 + Fe - 0.05 * de) / 1.0348,
-                    dth, (0.178 * u2 + Ft - 0.0031 * dth - 1.426 * g * 2.85e-3 * math.cos(e) * math.sin(th)) / 0.0451,
-                    dps, (0.66 * math.cos(e) * math.sin(th) * u1 + Fp - 0.25 * dps) / 1.0348]
+            return [
+                de,
+                (-G * math.cos(e) + 0.66 * math.cos(th) * u1 + Fe - 0.05 * de) / 1.0348,
+                dth,
+                (0.178 * u2 + Ft - 0.0031 * dth - 1.426 * g * 2.85e-3 * math.cos(e) * math.sin(th)) / 0.0451,
+                dps,
+                (0.66 * math.cos(e) * math.sin(th) * u1 + Fp - 0.25 * dps) / 1.0348,
+            ]
+
         x = solve_ivp(f, (t, t + H), x, method="DOP853", rtol=1e-10, atol=1e-12).y[:, -1]
         got = np.array(s.get("eps", "theta", "psi"))
         worst = max(worst, float(np.max(np.abs(got - x[[0, 2, 4]]))))
@@ -158,6 +190,7 @@ def test_quantized_outputs_are_count_multiples(slave_factory, plant_fmu):
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
 def test_non_finite_input_fails_the_step(slave_factory, plant_fmu, bad):
     from fmpy.fmi1 import FMICallException
+
     s = slave_factory(plant_fmu)
     s.step()
     s.set("F_theta", bad)
@@ -170,9 +203,10 @@ def test_non_finite_input_fails_the_step(slave_factory, plant_fmu, bad):
 
 def test_exception_inside_model_is_logged_with_reason(slave_factory, plant_fmu):
     from fmpy.fmi1 import FMICallException
+
     s = slave_factory(plant_fmu)
     with pytest.raises(FMICallException):
-        s.fmu.fmi2DoStep(s.fmu.component, 0.0, -0.01, 1)   # the model rejects h <= 0
+        s.fmu.fmi2DoStep(s.fmu.component, 0.0, -0.01, 1)  # the model rejects h <= 0
     assert any("step size" in m for _, m in s.messages), s.messages
 
 
@@ -180,11 +214,12 @@ def test_exception_inside_model_is_logged_with_reason(slave_factory, plant_fmu):
 def test_communication_point_must_continue_the_previous_step(fmus, slave_factory, which):
     """FMI 2.0: a doStep starts where the previous one ended (from setupExperiment's start)."""
     from fmpy.fmi1 import FMICallException
+
     s = slave_factory(fmus[which], t0=5.0)
     for _ in range(3):
-        s.step()                         # 5.00, 5.01, 5.02
+        s.step()  # 5.00, 5.01, 5.02
     with pytest.raises(FMICallException):
-        s.fmu.doStep(5.05, 0.01)         # skips [5.03, 5.05)
+        s.fmu.doStep(5.05, 0.01)  # skips [5.03, 5.05)
     assert any("communication point must be 5.03" in m for _, m in s.messages), s.messages
 
 
@@ -218,16 +253,23 @@ def test_reset_then_rerun_reproduces_bit_for_bit(slave_factory, plant_fmu):
 def test_libcosimpy_matches_fmpy(slave_factory, plant_fmu, tmp_path):
     """A second importer (libcosim) with inputs as start values: same 10 s run to 1e-9."""
     from conftest import run_libcosim
+
     start = {"Vf": 7.0, "Vb": 6.5, "F_psi": 0.01}
     s = slave_factory(plant_fmu, start)
     for _ in range(1000):
         s.step()
     names = ("eps", "theta", "psi", "eps_dot", "theta_dot", "psi_dot")
     ref = s.get(*names)
-    rows = run_libcosim(tmp_path, {
-        "step": H, "steps": 1000, "slaves": {"plant": str(plant_fmu.resolve())},
-        "real": [["plant", s.vr[n].valueReference, v] for n, v in start.items()],
-        "observe": [["plant", s.vr[n].valueReference] for n in names]})
+    rows = run_libcosim(
+        tmp_path,
+        {
+            "step": H,
+            "steps": 1000,
+            "slaves": {"plant": str(plant_fmu.resolve())},
+            "real": [["plant", s.vr[n].valueReference, v] for n, v in start.items()],
+            "observe": [["plant", s.vr[n].valueReference] for n in names],
+        },
+    )
     assert np.max(np.abs(np.array(rows[-1]) - ref)) < 1e-9
 
 
@@ -252,7 +294,7 @@ def test_fmu_state_rolls_back_and_serializes(fmus, slave_factory, which):
     saved = s.fmu.getFMUstate()
     first = run(100, 150)
     blob = s.fmu.serializeFMUstate(saved)
-    for _ in range(2):   # setting the same state twice: it is not consumed
+    for _ in range(2):  # setting the same state twice: it is not consumed
         s.fmu.setFMUstate(saved)
         s.k = 100
         assert run(100, 150) == first
@@ -264,9 +306,10 @@ def test_fmu_state_rolls_back_and_serializes(fmus, slave_factory, which):
     s.k = 100
     s.set(drive, float("nan"))
     from fmpy.fmi1 import FMICallException
+
     with pytest.raises(FMICallException):
-        s.step()                      # rejected: Discard
-    s.fmu.setFMUstate(saved)          # roll back, then the step succeeds
+        s.step()  # rejected: Discard
+    s.fmu.setFMUstate(saved)  # roll back, then the step succeeds
     s.k = 100
     assert run(100, 150) == first
     s.fmu.freeFMUstate(saved)

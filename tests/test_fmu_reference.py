@@ -27,10 +27,16 @@ def test_fmu_reproduces_its_reference_outputs(fmus, which):
     # fmpy's loop on an instance the harness frees (it collects the embedded Python's
     # garbage before unloading the library, which fmpy's own cleanup does not)
     with Instance(which, fmus[which], md) as inst:
-        res = simulate_fmu(str(fmus[which]), start_time=opts["StartTime"],
-                           stop_time=opts["StopTime"], output_interval=opts["StepSize"],
-                           input=inputs, output=outputs, model_description=md,
-                           fmu_instance=inst.fmu)
+        res = simulate_fmu(
+            str(fmus[which]),
+            start_time=opts["StartTime"],
+            stop_time=opts["StopTime"],
+            output_interval=opts["StepSize"],
+            input=inputs,
+            output=outputs,
+            model_description=md,
+            fmu_instance=inst.fmu,
+        )
 
     assert len(res) == len(ref), f"{len(res)} result rows, {len(ref)} reference rows"
     np.testing.assert_allclose(res["time"], ref["time"], rtol=0, atol=1e-12)

@@ -8,16 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import ROOT, load_params
 from helicosim import harness
-from helicosim.harness.errors import ContractError, ScenarioError, SimulationError
-from helicosim.harness.metrics import compute_metrics
-from helicosim.harness.scenario import read_scenario
 from helicosim.core.autopilot import ControllerParams
 from helicosim.core.closed_loop import simulate as simulate_math
 from helicosim.core.plant import PlantParams
+from helicosim.harness.errors import ContractError, ScenarioError, SimulationError
+from helicosim.harness.metrics import compute_metrics
+from helicosim.harness.scenario import read_scenario
 from helicosim.paths import fmu_dir
-
-from conftest import ROOT, load_params
 
 SYSTEM = ROOT / "systems" / "closed_loop.toml"
 SCEN = ROOT / "scenarios"
@@ -26,6 +25,7 @@ SCEN = ROOT / "scenarios"
 @pytest.fixture(scope="module")
 def heli_deg_fmu(fmus, tmp_path_factory):
     from helicosim.build import build_fmu
+
     return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
 
 
@@ -64,15 +64,23 @@ def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
     grid = result.data[:, 0]
     rows = scen.sample(grid)
     lookup = {round(t, 9): dict(zip(scen.columns, r)) for t, r in zip(grid, rows.tolist())}
-    cols = simulate_math(lambda t: lookup[round(t, 9)], 200.0,
-                         plant_params=PlantParams.from_mapping(load_params("paper")),
-                         controller_params=ControllerParams(mode=mode))
+    cols = simulate_math(
+        lambda t: lookup[round(t, 9)],
+        200.0,
+        plant_params=PlantParams.from_mapping(load_params("paper")),
+        controller_params=ControllerParams(mode=mode),
+    )
     names = list(cols)
-    data = np.column_stack([np.array(cols[c]) for c in names] + [rows[:, scen.columns.index(c)]
-                                                                    for c in ("eps_ref", "psi_ref")])
+    data = np.column_stack(
+        [np.array(cols[c]) for c in names] + [rows[:, scen.columns.index(c)] for c in ("eps_ref", "psi_ref")]
+    )
     names += ["scenario.eps_ref", "scenario.psi_ref"]
-    ref = compute_metrics(names, data, harness.api.load_system(SYSTEM).metrics,
-                          error_factor=harness.check_system(SYSTEM).error_factor)
+    ref = compute_metrics(
+        names,
+        data,
+        harness.api.load_system(SYSTEM).metrics,
+        error_factor=harness.check_system(SYSTEM).error_factor,
+    )
     got = result.metrics
     for key, value in ref.items():
         if isinstance(value, float):
@@ -85,6 +93,7 @@ def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
 
 def test_results_are_readable_and_reproducible(fmus, tmp_path):
     from fmpy.util import read_csv
+
     csv = _short_csv(tmp_path, 5.0)
     a = harness.run(csv, out=tmp_path / "a", window=(0.0, 5.0))
     harness.run(csv, out=tmp_path / "b", window=(0.0, 5.0))
@@ -132,19 +141,22 @@ def test_swap_plant_by_editing_the_system_file(heli_deg_fmu, tmp_path):
     assert rep.ok, rep.text()
     csv = _short_csv(tmp_path, 30.0)
     swapped = harness.run(csv, system=sys_path)
-    ours = harness.run(csv, window=(20.0, 30.0))   # the default system with Heli3Dof, same physics in radians
+    ours = harness.run(csv, window=(20.0, 30.0))  # the default system with Heli3Dof, same physics in radians
     assert swapped.ok
     deg = swapped.df["plant.elev_deg"].to_numpy()
     assert np.max(np.abs(np.radians(deg) - ours.df["plant.eps"].to_numpy())) < 1e-9
     assert swapped.metrics["mean_abs_e_eps_deg"] == pytest.approx(
-        np.degrees(np.abs(ours.df["plant.eps"].to_numpy()[2000:3001])).mean(), abs=1e-9)
+        np.degrees(np.abs(ours.df["plant.eps"].to_numpy()[2000:3001])).mean(), abs=1e-9
+    )
 
 
 def test_contract_check_reports_every_problem_at_once(heli_deg_fmu, tmp_path):
     bad = SWAP.replace("@PLANT@", str(heli_deg_fmu))
     bad = bad.replace('"plant.elev_deg -> controller.eps_meas"', '"plant.elevation -> controller.eps_meas"')
     bad = bad.replace('"controller.Vb -> plant.u_back"', '"plant.u_back -> controller.Vb"')
-    bad = bad.replace('"plant.travel_deg -> controller.psi_meas"', '"plant.travel_rate -> controller.psi_meas"')
+    bad = bad.replace(
+        '"plant.travel_deg -> controller.psi_meas"', '"plant.travel_rate -> controller.psi_meas"'
+    )
     sys_path = _write_system(tmp_path, bad)
     rep = harness.check_system(sys_path)
     text = "\n".join(rep.problems)
@@ -163,8 +175,9 @@ def test_check_lists_undriven_inputs_and_unused_outputs(fmus):
 
 
 def test_input_driven_twice_is_a_problem(fmus, tmp_path):
-    p = _system_copy(tmp_path, "closed_loop.toml",
-                     ('F_psi = ["plant.F_psi"]', 'F_psi = ["plant.F_psi", "plant.Vf"]'))
+    p = _system_copy(
+        tmp_path, "closed_loop.toml", ('F_psi = ["plant.F_psi"]', 'F_psi = ["plant.F_psi", "plant.Vf"]')
+    )
     rep = harness.check_system(p)
     assert any("plant.Vf is driven twice" in x for x in rep.problems)
 
@@ -179,6 +192,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     ASTW 4e-11 over 10 s).
     """
     from conftest import run_libcosim
+
     p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'))
     step, n = 0.01, 1000
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
@@ -186,13 +200,24 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     rep = harness.check_system(p)
     vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.descriptions.items()}
     cols = [c for c in res.columns if c.split(".")[0] in vr]
-    rows = run_libcosim(tmp_path, {
-        "step": step, "steps": n, "every": 1,
-        "slaves": {name: str(fmus[name].resolve()) for name in ("controller", "plant")},
-        "connections": [[ln.src, vr[ln.src][ln.src_var], ln.dst, vr[ln.dst][ln.dst_var]] for ln in rep.links],
-        "real": [["controller", vr["controller"]["eps_ref"], 0.05], ["controller", vr["controller"]["psi_ref"], 0.1]],
-        "integer": [["controller", vr["controller"]["mode"], 2 if controller == "pid" else 1]],
-        "observe": [[c.split(".")[0], vr[c.split(".")[0]][c.split(".")[1]]] for c in cols]})
+    rows = run_libcosim(
+        tmp_path,
+        {
+            "step": step,
+            "steps": n,
+            "every": 1,
+            "slaves": {name: str(fmus[name].resolve()) for name in ("controller", "plant")},
+            "connections": [
+                [ln.src, vr[ln.src][ln.src_var], ln.dst, vr[ln.dst][ln.dst_var]] for ln in rep.links
+            ],
+            "real": [
+                ["controller", vr["controller"]["eps_ref"], 0.05],
+                ["controller", vr["controller"]["psi_ref"], 0.1],
+            ],
+            "integer": [["controller", vr["controller"]["mode"], 2 if controller == "pid" else 1]],
+            "observe": [[c.split(".")[0], vr[c.split(".")[0]][c.split(".")[1]]] for c in cols],
+        },
+    )
     mine = res.data[1:, [res.columns.index(c) for c in cols]]
     worst = float(np.max(np.abs(np.array(rows) - mine)))
     assert abs(res.df["plant.psi"].iloc[-1]) > 0.01, "the loop moved"
@@ -231,20 +256,22 @@ def test_bad_scenario_is_rejected_before_simulating(fmus, tmp_path, name, text, 
 def test_discard_mid_run_keeps_partial_results(heli_deg_fmu, tmp_path):
     sys_path = _write_system(tmp_path, SWAP.replace("@PLANT@", str(heli_deg_fmu)))
     csv = _short_csv(tmp_path, 5.0)
-    res = harness.run(csv, system=sys_path, set_values=["plant.fail_at=2.0"], out=tmp_path / "out",
-                      window=(0.0, 1.0))
+    res = harness.run(
+        csv, system=sys_path, set_values=["plant.fail_at=2.0"], out=tmp_path / "out", window=(0.0, 1.0)
+    )
     assert res.status == "incomplete"
     assert "plant: fmi2DoStep at t = 2 s returned Discard" in res.message
     assert "sensor fault injected" in res.message
     assert res.data[-1, 0] == pytest.approx(2.0) and len(res.data) == 201
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert man["status"] == "incomplete" and man["recorded_until"] == pytest.approx(2.0)
-    again = harness.run(csv, system=sys_path, window=(0.0, 1.0))   # no leaked instance: the next run works
+    again = harness.run(csv, system=sys_path, window=(0.0, 1.0))  # no leaked instance: the next run works
     assert again.ok
 
 
 def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch):
-    from fmpy.fmi1 import FMICallException, _FMU
+    from fmpy.fmi1 import _FMU, FMICallException
+
     original = _FMU._call
 
     def faulty(self, fname, *args):
@@ -261,13 +288,14 @@ def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert man["status"] == "failed"
     lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
-    assert len(lines) == 1 + 151   # header, t = 0 ... 1.5 s
+    assert len(lines) == 1 + 151  # header, t = 0 ... 1.5 s
     monkeypatch.setattr(_FMU, "_call", original)
     assert harness.run(csv, window=(0.0, 1.0)).ok
 
 
 def test_no_temporary_folders_left_behind(fmus, tmp_path, monkeypatch):
     import tempfile
+
     monkeypatch.setenv("TMPDIR", str(tmp_path))
     tempfile.tempdir = None
     try:

@@ -10,19 +10,29 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
+from conftest import ROOT
 from helicosim import harness
 from helicosim.harness.errors import ContractError, ScenarioError
-
-from conftest import ROOT
 
 
 @pytest.fixture(scope="module")
 def counter_fmu(tmp_path_factory):
     """TypedCounter.fmu built with pythonfmu's own builder, as a third party would."""
     dest = tmp_path_factory.mktemp("typed")
-    proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f",
-                           str(ROOT / "tests" / "data" / "typed_counter.py"), "-d", str(dest)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pythonfmu",
+            "build",
+            "-f",
+            str(ROOT / "tests" / "data" / "typed_counter.py"),
+            "-d",
+            str(dest),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     return dest / "TypedCounter.fmu"
 
@@ -45,7 +55,9 @@ def test_one_component_record_equals_fmpy_simulate_fmu(counter_fmu, tmp_path):
 
 
 def test_scenario_drives_integer_and_boolean_inputs_held_between_rows(counter_fmu, tmp_path):
-    sys_path = _system(tmp_path, counter_fmu, "[scenario]\ngain = ['counter.gain']\nenable = ['counter.enable']\n")
+    sys_path = _system(
+        tmp_path, counter_fmu, "[scenario]\ngain = ['counter.gain']\nenable = ['counter.enable']\n"
+    )
     csv = tmp_path / "typed.csv"
     csv.write_text("time,gain,enable\n0,2,true\n0.1,2,true\n0.1,3,false\n0.2,5,TRUE\n1,5,1\n")
     res = harness.run(csv, system=sys_path, window=(0.0, 1.0))
@@ -65,8 +77,12 @@ BAD_TYPED = [
 
 @pytest.mark.parametrize("text, where, what", [c[1:] for c in BAD_TYPED], ids=[c[0] for c in BAD_TYPED])
 def test_bad_typed_scenario_value_names_row_and_column(counter_fmu, tmp_path, text, where, what):
-    sys_path = _system(tmp_path, counter_fmu, "[scenario]\ngain = ['counter.gain']\nenable = ['counter.enable']\n",
-                       top="optional_columns = ['gain', 'enable']\n")
+    sys_path = _system(
+        tmp_path,
+        counter_fmu,
+        "[scenario]\ngain = ['counter.gain']\nenable = ['counter.enable']\n",
+        top="optional_columns = ['gain', 'enable']\n",
+    )
     csv = tmp_path / "bad.csv"
     csv.write_text(text)
     with pytest.raises(ScenarioError) as exc:
@@ -83,9 +99,11 @@ def test_check_reports_string_variables_as_not_supported(counter_fmu, tmp_path):
 
 
 def test_connections_between_types_are_checked(counter_fmu, tmp_path):
-    text = (f'step = 0.01\nconnections = ["a.count -> b.offset", "a.high -> b.enable", "a.count -> b.gain",'
-            f' "a.label -> b.gain"]\n[components.a]\nfmu = "{counter_fmu}"\n'
-            f'[components.b]\nfmu = "{counter_fmu}"\n')
+    text = (
+        f'step = 0.01\nconnections = ["a.count -> b.offset", "a.high -> b.enable", "a.count -> b.gain",'
+        f' "a.label -> b.gain"]\n[components.a]\nfmu = "{counter_fmu}"\n'
+        f'[components.b]\nfmu = "{counter_fmu}"\n'
+    )
     p = tmp_path / "pair.toml"
     p.write_text(text)
     with pytest.raises(ContractError) as exc:
@@ -98,8 +116,10 @@ def test_connections_between_types_are_checked(counter_fmu, tmp_path):
 
 
 def test_connected_integer_and_boolean_ports_carry_values(counter_fmu, tmp_path):
-    text = (f'step = 0.01\norder = ["a", "b"]\nconnections = ["a.count -> b.gain", "a.high -> b.enable"]\n'
-            f'[components.a]\nfmu = "{counter_fmu}"\n[components.b]\nfmu = "{counter_fmu}"\n')
+    text = (
+        f'step = 0.01\norder = ["a", "b"]\nconnections = ["a.count -> b.gain", "a.high -> b.enable"]\n'
+        f'[components.a]\nfmu = "{counter_fmu}"\n[components.b]\nfmu = "{counter_fmu}"\n'
+    )
     p = tmp_path / "pair.toml"
     p.write_text(text)
     res = harness.run(None, system=p, stop_time=0.2)

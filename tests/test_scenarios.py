@@ -19,14 +19,17 @@ def test_suite_entry(fmus, entry):
 
 def test_broken_controller_fails_the_suite(fmus, tmp_path):
     """The gravity compensation with the paper's sign (+G cos eps): the suite must say so."""
-    broken = [Entry(**{**e.__dict__, "set": {"controller.g": -9.81}, "stop_time": 60.0,
-                       "window": (40.0, 60.0)})
-              for e in ENTRIES if e.id in ("astw-paper-stabilization", "pid-paper-stabilization")]
+    broken = [
+        Entry(**{**e.__dict__, "set": {"controller.g": -9.81}, "stop_time": 60.0, "window": (40.0, 60.0)})
+        for e in ENTRIES
+        if e.id in ("astw-paper-stabilization", "pid-paper-stabilization")
+    ]
     results = run_entries(broken, out=tmp_path, jobs=2)
     for r in results:
         assert r["failures"], f"{r['id']} passed with a broken controller"
         assert any("max_abs_e_eps_deg" in f for f in r["failures"])
     from helicosim.harness.cli import main
+
     manifest = tmp_path / "broken.toml"
     manifest.write_text(f'''[[entry]]
 id = "broken-astw"

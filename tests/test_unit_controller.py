@@ -81,8 +81,8 @@ def test_astw_sign_of_zero_is_zero():
 @pytest.mark.parametrize("nu2", [0.2, 0.93, 3.0])
 def test_decoupling_identities(eps, nu1, nu2):
     u1, th = decouple(nu1, nu2, eps)
-    assert u1 * math.cos(eps) * math.sin(th) == pytest.approx(nu1, abs=1e-12)   # (6)
-    assert u1 * math.cos(th) == pytest.approx(nu2, abs=1e-12)                   # (6)
+    assert u1 * math.cos(eps) * math.sin(th) == pytest.approx(nu1, abs=1e-12)  # (6)
+    assert u1 * math.cos(th) == pytest.approx(nu2, abs=1e-12)  # (6)
     assert math.copysign(1, u1) == math.copysign(1, nu2)
 
 
@@ -100,11 +100,14 @@ def test_theta_filter_step_settling():
     assert t_settle == pytest.approx(0.58, abs=0.02)
 
 
-@pytest.mark.parametrize("omega, zeta, poles, tol", [
-    (0.6, 0.25, [-0.873 + 0.472j, -0.873 - 0.472j, -0.055], 1e-3),
-    (1.6, 0.15, [-2.358 + 1.313j, -2.358 - 1.313j, -0.084], 1e-3),
-    (6.0, 0.1, [-8.90 + 5.02j, -8.90 - 5.02j, -0.207], 5e-3),   # SPEC gives 2 decimals
-])
+@pytest.mark.parametrize(
+    "omega, zeta, poles, tol",
+    [
+        (0.6, 0.25, [-0.873 + 0.472j, -0.873 - 0.472j, -0.055], 1e-3),
+        (1.6, 0.15, [-2.358 + 1.313j, -2.358 - 1.313j, -0.084], 1e-3),
+        (6.0, 0.1, [-8.90 + 5.02j, -8.90 - 5.02j, -0.207], 5e-3),  # SPEC gives 2 decimals
+    ],
+)
 def test_pid_poles(omega, zeta, poles, tol):
     """Discrete PID loop on the nominal double integrator, eigenvalues mapped back by log/T."""
     law = PID(omega, zeta, a_i_max=1e9)
@@ -112,6 +115,7 @@ def test_pid_poles(omega, zeta, poles, tol):
     # state (x, x', I) with x'' = -(Kp x + Kd x') + Ki I, I' = -x, sampled at h
     A = np.array([[0, 1, 0], [-law.K_p, -law.K_d, law.K_i], [-1, 0, 0]], float)
     from scipy.linalg import expm
+
     Ad = expm(A * h)
     got = np.sort_complex(np.log(np.linalg.eigvals(Ad)) / h)
     want = np.sort_complex(np.array(poles))

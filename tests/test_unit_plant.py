@@ -16,7 +16,7 @@ def test_gravity_coefficient_and_sign():
     assert p.G == pytest.approx(0.6108, abs=1e-4)
     plant = HeliPlant(p)
     dd_eps, _, _ = plant.accelerations([0, 0, 0, 0, 0, 0], 0.0, 0.0)
-    assert dd_eps == pytest.approx(-0.590, abs=1e-3)   # the arm falls with the motors off
+    assert dd_eps == pytest.approx(-0.590, abs=1e-3)  # the arm falls with the motors off
 
 
 def test_rig_thrust_map_hovers_near_11_volts():

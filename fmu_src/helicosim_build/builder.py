@@ -158,12 +158,21 @@ def _build_in_process(script: Path, dest: Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="helicosim_build_") as tmp:
         staged = _stage_packages(Path(tmp) / "src")
         table = _load_table(script, Path(tmp) / "src")
-        raw = Path(FmuBuilder.build_FMU(script, dest=Path(tmp) / "out", project_files=staged,
-                                        needsExecutionTool=False, canGetAndSetFMUstate=True,
-                                        canSerializeFMUstate=True))
+        raw = Path(
+            FmuBuilder.build_FMU(
+                script,
+                dest=Path(tmp) / "out",
+                project_files=staged,
+                needsExecutionTool=False,
+                canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True,
+            )
+        )
         final = dest / raw.name
-        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final.with_suffix(".tmp"), "w",
-                                                           zipfile.ZIP_DEFLATED) as zout:
+        with (
+            zipfile.ZipFile(raw) as zin,
+            zipfile.ZipFile(final.with_suffix(".tmp"), "w", zipfile.ZIP_DEFLATED) as zout,
+        ):
             for item in zin.infolist():
                 data = zin.read(item.filename)
                 if "__pycache__" in item.filename:
@@ -178,4 +187,3 @@ def _build_in_process(script: Path, dest: Path) -> Path:
 def build_all(dest: Path | None = None) -> list[Path]:
     """Build every FMU of the project into ``dest`` (default :func:`helicosim.paths.fmu_dir`)."""
     return [build_fmu(script, dest) for script, _ in models()]
-

@@ -20,7 +20,7 @@ S = sgn(nu2) when nu2 < 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace, fields
+from dataclasses import dataclass, fields, replace
 
 from .filters import SecondOrderFilter
 from .laws import ASTW, PID, AxisLaw, sgn
@@ -34,7 +34,7 @@ ASTW_MODE, PID_MODE = 1, 2
 class ControllerParams:
     """Controller parameters; field names are the FMU parameter names (SPEC §3)."""
 
-    mode: int = ASTW_MODE            # 1 = ASTW, 2 = PID
+    mode: int = ASTW_MODE  # 1 = ASTW, 2 = PID
     # sliding variables (22) [1/s]
     lambda_psi: float = 2.0
     lambda_eps: float = 3.0
@@ -61,29 +61,29 @@ class ControllerParams:
     zeta_theta: float = 0.1
     a_i_max: float = 5.0
     # pitch reference filter (Fig. 4)
-    omega_f: float = 10.0            # [rad/s]
-    zeta_f: float = 1.0              # [1]
+    omega_f: float = 10.0  # [rad/s]
+    zeta_f: float = 1.0  # [1]
     theta_d_max: float = 30.0 * DEG  # [rad] saturation of theta_d*
     # rate estimation (step 9)
-    use_rate_inputs: bool = False    # True: use the rate inputs instead of the estimator
-    rate_cutoff: float = 10.0        # [Hz]
-    rate_zeta: float = 0.9           # [1]
+    use_rate_inputs: bool = False  # True: use the rate inputs instead of the estimator
+    rate_cutoff: float = 10.0  # [Hz]
+    rate_zeta: float = 0.9  # [1]
     # optional reference prefilter
     prefilter: bool = False
-    omega_pf: float = 1.0            # [rad/s]
-    zeta_pf: float = 1.0             # [1]
+    omega_pf: float = 1.0  # [rad/s]
+    zeta_pf: float = 1.0  # [1]
     # design model (Table I), used by (16), (24), (31)
-    K_F: float = 0.1188              # [N/V]
-    g: float = 9.81                  # [m/s2]
-    M_h: float = 1.426               # [kg]
-    M_w: float = 1.87                # [kg]
-    L_a: float = 0.660               # [m]
-    L_w: float = 0.470               # [m]
-    L_h: float = 0.178               # [m]
-    J_eps: float = 1.0348            # [kg.m2]
-    J_theta: float = 0.0451          # [kg.m2]
-    J_psi: float = 1.0348            # [kg.m2]
-    V_max: float = 24.0              # [V]
+    K_F: float = 0.1188  # [N/V]
+    g: float = 9.81  # [m/s2]
+    M_h: float = 1.426  # [kg]
+    M_w: float = 1.87  # [kg]
+    L_a: float = 0.660  # [m]
+    L_w: float = 0.470  # [m]
+    L_h: float = 0.178  # [m]
+    J_eps: float = 1.0348  # [kg.m2]
+    J_theta: float = 0.0451  # [kg.m2]
+    J_psi: float = 1.0348  # [kg.m2]
+    V_max: float = 24.0  # [V]
 
     @property
     def G(self) -> float:
@@ -91,7 +91,7 @@ class ControllerParams:
         return self.g * (self.M_h * self.L_a - self.M_w * self.L_w)
 
     @classmethod
-    def from_mapping(cls, values: dict) -> "ControllerParams":
+    def from_mapping(cls, values: dict) -> ControllerParams:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
@@ -123,38 +123,42 @@ class Outputs:
 
     Vf: float = 0.0
     Vb: float = 0.0
-    theta_d: float = 0.0       # [rad]
-    u1: float = 0.0            # [N] collective thrust demand (12)
-    u2: float = 0.0            # [N] differential thrust demand (24)
-    sigma_eps: float = 0.0     # [rad/s] (22)
+    theta_d: float = 0.0  # [rad]
+    u1: float = 0.0  # [N] collective thrust demand (12)
+    u2: float = 0.0  # [N] differential thrust demand (24)
+    sigma_eps: float = 0.0  # [rad/s] (22)
     sigma_theta: float = 0.0
     sigma_psi: float = 0.0
-    alpha_eps: float = 0.0     # [1] ASTW gain (21); 0 for PID
+    alpha_eps: float = 0.0  # [1] ASTW gain (21); 0 for PID
     alpha_theta: float = 0.0
     alpha_psi: float = 0.0
-    saturated: bool = False    # a motor voltage is at its limit
+    saturated: bool = False  # a motor voltage is at its limit
 
 
 def make_laws(p: ControllerParams) -> tuple[AxisLaw, AxisLaw, AxisLaw]:
     """(psi, eps, theta) laws for the selected mode."""
     if p.mode == ASTW_MODE:
-        return (ASTW(p.lambda_psi, p.c_alpha_psi, p.c_beta_psi, p.mu_psi, p.alpha_m_psi),
-                ASTW(p.lambda_eps, p.c_alpha_eps, p.c_beta_eps, p.mu_eps, p.alpha_m_eps),
-                ASTW(p.lambda_theta, p.c_alpha_theta, p.c_beta_theta, p.mu_theta, p.alpha_m_theta))
+        return (
+            ASTW(p.lambda_psi, p.c_alpha_psi, p.c_beta_psi, p.mu_psi, p.alpha_m_psi),
+            ASTW(p.lambda_eps, p.c_alpha_eps, p.c_beta_eps, p.mu_eps, p.alpha_m_eps),
+            ASTW(p.lambda_theta, p.c_alpha_theta, p.c_beta_theta, p.mu_theta, p.alpha_m_theta),
+        )
     if p.mode == PID_MODE:
-        return (PID(p.omega_psi, p.zeta_psi, p.a_i_max, p.lambda_psi),
-                PID(p.omega_eps, p.zeta_eps, p.a_i_max, p.lambda_eps),
-                PID(p.omega_theta, p.zeta_theta, p.a_i_max, p.lambda_theta))
+        return (
+            PID(p.omega_psi, p.zeta_psi, p.a_i_max, p.lambda_psi),
+            PID(p.omega_eps, p.zeta_eps, p.a_i_max, p.lambda_eps),
+            PID(p.omega_theta, p.zeta_theta, p.a_i_max, p.lambda_theta),
+        )
     raise ValueError(f"mode = {p.mode!r}: expected 1 (ASTW) or 2 (PID)")
 
 
 def decouple(nu1: float, nu2: float, eps: float) -> tuple[float, float]:
     """(u1, theta_d*) from the virtual controls (12)-(15)."""
     ce = math.cos(eps)
-    S = sgn(nu2)                                                  # (13)
-    u1 = S * math.sqrt(nu1 * nu1 / (ce * ce) + nu2 * nu2)         # (12)
+    S = sgn(nu2)  # (13)
+    u1 = S * math.sqrt(nu1 * nu1 / (ce * ce) + nu2 * nu2)  # (12)
     if nu2 != 0.0:
-        theta_star = math.atan(nu1 / (ce * nu2))                  # (15)
+        theta_star = math.atan(nu1 / (ce * nu2))  # (15)
     else:
         theta_star = sgn(nu1) * 0.5 * math.pi
     return u1, theta_star
@@ -168,12 +172,12 @@ def voltages(u1: float, u2: float, K_F: float) -> tuple[float, float]:
 class Autopilot:
     """The shared autopilot structure; the per-axis laws are pluggable (:mod:`.laws`)."""
 
-    def __init__(self, params: ControllerParams | None = None,
-                 laws: tuple[AxisLaw, AxisLaw, AxisLaw] | None = None):
+    def __init__(
+        self, params: ControllerParams | None = None, laws: tuple[AxisLaw, AxisLaw, AxisLaw] | None = None
+    ):
         self.p = params or ControllerParams()
         p = self.p
-        for name in ("K_F", "L_a", "L_h", "J_eps", "J_theta", "J_psi", "V_max",
-                     "theta_d_max", "rate_cutoff"):
+        for name in ("K_F", "L_a", "L_h", "J_eps", "J_theta", "J_psi", "V_max", "theta_d_max", "rate_cutoff"):
             v = getattr(p, name)
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"controller parameter {name} = {v!r} must be finite and > 0")
@@ -202,11 +206,9 @@ class Autopilot:
     # ------------------------------------------------------------------------------
     def _references(self, u: Inputs):
         if not self.p.prefilter:
-            return (u.eps_ref, u.eps_ref_dot, u.eps_ref_ddot,
-                    u.psi_ref, u.psi_ref_dot, u.psi_ref_ddot)
+            return (u.eps_ref, u.eps_ref_dot, u.eps_ref_ddot, u.psi_ref, u.psi_ref_dot, u.psi_ref_ddot)
         fe, fp = self.ref_filters
-        return (fe.y, fe.y_dot, fe.acceleration(u.eps_ref),
-                fp.y, fp.y_dot, fp.acceleration(u.psi_ref))
+        return (fe.y, fe.y_dot, fe.acceleration(u.eps_ref), fp.y, fp.y_dot, fp.acceleration(u.psi_ref))
 
     def _rates(self, u: Inputs):
         if self.p.use_rate_inputs:
@@ -223,39 +225,49 @@ class Autopilot:
         eps, th, psi = u.eps_meas, u.theta_meas, u.psi_meas
         a_psi = self.law_psi.output(psi - psi_d, dpsi - dpsi_d)
         a_eps = self.law_eps.output(eps - eps_d, deps - deps_d)
-        v1s = (p.J_psi / p.L_a) * (a_psi + ddpsi_d)                        # (24)
-        v2s = (p.J_eps / p.L_a) * (a_eps + ddeps_d)                        # (24)
-        nu1 = v1s                                                          # (16)
-        nu2 = v2s + (p.G / p.L_a) * math.cos(eps)                          # (16)
-        u1, theta_star = decouple(nu1, nu2, eps)                           # (12)-(15)
+        v1s = (p.J_psi / p.L_a) * (a_psi + ddpsi_d)  # (24)
+        v2s = (p.J_eps / p.L_a) * (a_eps + ddeps_d)  # (24)
+        nu1 = v1s  # (16)
+        nu2 = v2s + (p.G / p.L_a) * math.cos(eps)  # (16)
+        u1, theta_star = decouple(nu1, nu2, eps)  # (12)-(15)
         tf = self.theta_filter
         theta_cmd = saturate(theta_star, p.theta_d_max)
-        th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)   # Fig. 4
+        th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)  # Fig. 4
         a_th = self.law_theta.output(th - th_d, dth - dth_d)
-        u2 = (p.J_theta / p.L_h) * (a_th + ddth_d)                         # (24)
-        Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)                           # (31)
+        u2 = (p.J_theta / p.L_h) * (a_th + ddth_d)  # (24)
+        Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)  # (31)
         Vf, Vb = saturate(Vf_raw, p.V_max), saturate(Vb_raw, p.V_max)
         self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1)
-        return Outputs(Vf=Vf, Vb=Vb, theta_d=th_d, u1=u1, u2=u2,
-                       sigma_eps=self.law_eps.sigma, sigma_theta=self.law_theta.sigma,
-                       sigma_psi=self.law_psi.sigma,
-                       alpha_eps=self.law_eps.alpha, alpha_theta=self.law_theta.alpha,
-                       alpha_psi=self.law_psi.alpha,
-                       saturated=(Vf != Vf_raw) or (Vb != Vb_raw))
+        return Outputs(
+            Vf=Vf,
+            Vb=Vb,
+            theta_d=th_d,
+            u1=u1,
+            u2=u2,
+            sigma_eps=self.law_eps.sigma,
+            sigma_theta=self.law_theta.sigma,
+            sigma_psi=self.law_psi.sigma,
+            alpha_eps=self.law_eps.alpha,
+            alpha_theta=self.law_theta.alpha,
+            alpha_psi=self.law_psi.alpha,
+            saturated=(Vf != Vf_raw) or (Vb != Vb_raw),
+        )
 
     def _holds(self, Vf_raw: float, Vb_raw: float, nu1: float, nu2: float, u1: float):
         """Per axis (psi, eps, theta): hold the integrator if it pushes into a saturated motor."""
         V_max = self.p.V_max
-        sat = (1.0 if Vf_raw > V_max else (-1.0 if Vf_raw < -V_max else 0.0),
-               1.0 if Vb_raw > V_max else (-1.0 if Vb_raw < -V_max else 0.0))
+        sat = (
+            1.0 if Vf_raw > V_max else (-1.0 if Vf_raw < -V_max else 0.0),
+            1.0 if Vb_raw > V_max else (-1.0 if Vb_raw < -V_max else 0.0),
+        )
         if sat == (0.0, 0.0):
             return False, False, False
         S = sgn(nu2)
         # sign of d(V_f), d(V_b) per unit increase of each axis demand
         effect = {
-            "psi": (S * sgn(nu1), S * sgn(nu1)),      # via |nu1| in (12)
-            "eps": (1.0 if S != 0.0 else 0.0,) * 2,    # via nu2 in (12)
-            "theta": (1.0, -1.0),                      # via u2 in (31)
+            "psi": (S * sgn(nu1), S * sgn(nu1)),  # via |nu1| in (12)
+            "eps": (1.0 if S != 0.0 else 0.0,) * 2,  # via nu2 in (12)
+            "theta": (1.0, -1.0),  # via u2 in (31)
         }
         laws = {"psi": self.law_psi, "eps": self.law_eps, "theta": self.law_theta}
         holds = []

@@ -9,25 +9,48 @@ per communication point with the same columns as the harness (``plant.*``,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict
-from typing import Callable
 
 from .autopilot import Autopilot, ControllerParams, Inputs
 from .plant import HeliPlant, PlantParams
 
-PLANT_OUTPUTS = ("eps", "theta", "psi", "eps_dot", "theta_dot", "psi_dot",
-                 "eps_meas", "theta_meas", "psi_meas")
-CONTROLLER_OUTPUTS = ("Vf", "Vb", "theta_d", "u1", "u2", "sigma_eps", "sigma_theta",
-                      "sigma_psi", "alpha_eps", "alpha_theta", "alpha_psi")
-REFERENCE_INPUTS = ("eps_ref", "eps_ref_dot", "eps_ref_ddot",
-                    "psi_ref", "psi_ref_dot", "psi_ref_ddot")
+PLANT_OUTPUTS = (
+    "eps",
+    "theta",
+    "psi",
+    "eps_dot",
+    "theta_dot",
+    "psi_dot",
+    "eps_meas",
+    "theta_meas",
+    "psi_meas",
+)
+CONTROLLER_OUTPUTS = (
+    "Vf",
+    "Vb",
+    "theta_d",
+    "u1",
+    "u2",
+    "sigma_eps",
+    "sigma_theta",
+    "sigma_psi",
+    "alpha_eps",
+    "alpha_theta",
+    "alpha_psi",
+)
+REFERENCE_INPUTS = ("eps_ref", "eps_ref_dot", "eps_ref_ddot", "psi_ref", "psi_ref_dot", "psi_ref_ddot")
 DISTURBANCE_INPUTS = ("F_eps", "F_theta", "F_psi")
 
 
-def simulate(scenario: Callable[[float], dict], t_end: float, h: float = 0.01,
-             plant_params: PlantParams | None = None,
-             controller_params: ControllerParams | None = None,
-             t0: float = 0.0) -> dict[str, list[float]]:
+def simulate(
+    scenario: Callable[[float], dict],
+    t_end: float,
+    h: float = 0.01,
+    plant_params: PlantParams | None = None,
+    controller_params: ControllerParams | None = None,
+    t0: float = 0.0,
+) -> dict[str, list[float]]:
     """Run the closed loop from t0 to t_end with step h.
 
     ``scenario(t)`` returns the reference inputs (``eps_ref`` ...) and disturbance torques
@@ -48,9 +71,15 @@ def simulate(scenario: Callable[[float], dict], t_end: float, h: float = 0.01,
     def controller_inputs(t: float) -> Inputs:
         s = scenario(t)
         y = plant.outputs()
-        return Inputs(**{k: s.get(k, 0.0) for k in REFERENCE_INPUTS},
-                      eps_meas=y["eps_meas"], theta_meas=y["theta_meas"], psi_meas=y["psi_meas"],
-                      eps_dot=y["eps_dot"], theta_dot=y["theta_dot"], psi_dot=y["psi_dot"])
+        return Inputs(
+            **{k: s.get(k, 0.0) for k in REFERENCE_INPUTS},
+            eps_meas=y["eps_meas"],
+            theta_meas=y["theta_meas"],
+            psi_meas=y["psi_meas"],
+            eps_dot=y["eps_dot"],
+            theta_dot=y["theta_dot"],
+            psi_dot=y["psi_dot"],
+        )
 
     def record(t: float, out) -> None:
         cols["time"].append(t)

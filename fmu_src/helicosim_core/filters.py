@@ -21,7 +21,7 @@ def expm3(m: list[list[float]]) -> list[list[float]]:
     """Matrix exponential of a 3x3 matrix (scaling and squaring, Taylor order 16)."""
     norm = max(sum(abs(v) for v in row) for row in m)
     squarings = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0.5 else 0
-    scale = 2.0 ** -squarings
+    scale = 2.0**-squarings
     a = [[v * scale for v in row] for row in m]
     result = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
     term = [row[:] for row in result]
@@ -62,9 +62,7 @@ class SecondOrderFilter:
     def _transition(self, T: float):
         if self._T != T:
             w, z = self.omega, self.zeta
-            aug = [[0.0, T, 0.0],
-                   [-w * w * T, -2.0 * z * w * T, w * w * T],
-                   [0.0, 0.0, 0.0]]
+            aug = [[0.0, T, 0.0], [-w * w * T, -2.0 * z * w * T, w * w * T], [0.0, 0.0, 0.0]]
             self._phi = expm3(aug)
             self._T = T
         return self._phi

@@ -61,27 +61,32 @@ class ASTW(AxisLaw):
     """
 
     def __init__(self, lam: float, c_alpha: float, c_beta: float, mu: float, alpha_m: float):
-        for name, v in (("lam", lam), ("c_alpha", c_alpha), ("c_beta", c_beta),
-                        ("mu", mu), ("alpha_m", alpha_m)):
+        for name, v in (
+            ("lam", lam),
+            ("c_alpha", c_alpha),
+            ("c_beta", c_beta),
+            ("mu", mu),
+            ("alpha_m", alpha_m),
+        ):
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"ASTW parameter {name} = {v!r} must be finite and > 0")
         self.lam, self.c_alpha, self.c_beta, self.mu, self.alpha_m = lam, c_alpha, c_beta, mu, alpha_m
         self.reset()
 
     def reset(self) -> None:
-        self.alpha = self.alpha_m   # alpha(0) = alpha_m
+        self.alpha = self.alpha_m  # alpha(0) = alpha_m
         self.z = 0.0
         self.sigma = 0.0
 
     @property
     def beta(self) -> float:
-        return self.c_beta * self.alpha   # (21)
+        return self.c_beta * self.alpha  # (21)
 
     def output(self, e: float, e_dot: float) -> float:
-        self.sigma = e_dot + self.lam * e                                        # (22)
+        self.sigma = e_dot + self.lam * e  # (22)
         s = self.sigma
-        w = -self.alpha * math.sqrt(abs(s)) * sgn(s) + self.z                    # (20)
-        return w - self.lam * e_dot                                              # (24)
+        w = -self.alpha * math.sqrt(abs(s)) * sgn(s) + self.z  # (20)
+        return w - self.lam * e_dot  # (24)
 
     def integrator_direction(self) -> float:
         return -sgn(self.sigma)
@@ -89,8 +94,8 @@ class ASTW(AxisLaw):
     def commit(self, T_e: float, hold_integrator: bool) -> None:
         s = self.sigma
         if not hold_integrator:
-            self.z -= T_e * 0.5 * self.beta * sgn(s)                             # (20)
-        if self.alpha > self.alpha_m * (1.0 + ALPHA_ROUNDOFF):                   # (21)
+            self.z -= T_e * 0.5 * self.beta * sgn(s)  # (20)
+        if self.alpha > self.alpha_m * (1.0 + ALPHA_ROUNDOFF):  # (21)
             self.alpha += T_e * self.c_alpha * sgn(abs(s) - self.mu)
         else:
             self.alpha += T_e * self.alpha_m
@@ -116,24 +121,24 @@ class PID(AxisLaw):
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"PID parameter {name} = {v!r} must be finite and > 0")
         self.omega, self.zeta, self.a_i_max, self.lam = omega, zeta, a_i_max, lam
-        self.K_p = 3.0 * omega ** 2
+        self.K_p = 3.0 * omega**2
         self.K_d = 3.0 * omega
-        self.K_i = zeta * omega ** 3
+        self.K_i = zeta * omega**3
         self.alpha = 0.0
         self.reset()
 
     def reset(self) -> None:
-        self.integral = 0.0   # int e' dt [rad.s]
+        self.integral = 0.0  # int e' dt [rad.s]
         self.sigma = 0.0
         self._e = 0.0
 
     def output(self, e: float, e_dot: float) -> float:
         self._e = e
         self.sigma = e_dot + self.lam * e
-        return -(self.K_p * e + self.K_d * e_dot) + self.K_i * self.integral     # (32)
+        return -(self.K_p * e + self.K_d * e_dot) + self.K_i * self.integral  # (32)
 
     def integrator_direction(self) -> float:
-        return -sgn(self._e)   # int e' grows with e' = -e
+        return -sgn(self._e)  # int e' grows with e' = -e
 
     def commit(self, T_e: float, hold_integrator: bool) -> None:
         if hold_integrator:

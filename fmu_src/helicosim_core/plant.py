@@ -35,35 +35,35 @@ class PlantParams:
     Defaults are the ``paper`` set: Table I, every non-ideality off.
     """
 
-    K_F: float = 0.1188          # [N/V] propeller force-thrust constant (1), Table I
-    K_F2: float = 0.0            # [N/V2] quadratic thrust F = K_F2 V|V|; 0 = linear (1)
+    K_F: float = 0.1188  # [N/V] propeller force-thrust constant (1), Table I
+    K_F2: float = 0.0  # [N/V2] quadratic thrust F = K_F2 V|V|; 0 = linear (1)
     thrust_ratio_b: float = 1.0  # [1] back motor thrust / front motor thrust (mismatch)
-    g: float = 9.81              # [m/s2] gravity
-    M_h: float = 1.426           # [kg] helicopter body mass
-    M_w: float = 1.87            # [kg] counterweight mass
-    L_a: float = 0.660           # [m] travel axis to helicopter body
-    L_w: float = 0.470           # [m] travel axis to counterweight
-    L_h: float = 0.178           # [m] pitch axis to each motor
-    J_eps: float = 1.0348        # [kg.m2] inertia about the elevation axis
-    J_theta: float = 0.0451      # [kg.m2] inertia about the pitch axis
-    J_psi: float = 1.0348        # [kg.m2] inertia about the travel axis
-    V_max: float = 24.0          # [V] motor voltage limit (symmetric)
-    eps_min: float = -27.5 * DEG   # [rad] lower elevation stop
-    eps_max: float = 30.0 * DEG    # [rad] upper elevation stop
+    g: float = 9.81  # [m/s2] gravity
+    M_h: float = 1.426  # [kg] helicopter body mass
+    M_w: float = 1.87  # [kg] counterweight mass
+    L_a: float = 0.660  # [m] travel axis to helicopter body
+    L_w: float = 0.470  # [m] travel axis to counterweight
+    L_h: float = 0.178  # [m] pitch axis to each motor
+    J_eps: float = 1.0348  # [kg.m2] inertia about the elevation axis
+    J_theta: float = 0.0451  # [kg.m2] inertia about the pitch axis
+    J_psi: float = 1.0348  # [kg.m2] inertia about the travel axis
+    V_max: float = 24.0  # [V] motor voltage limit (symmetric)
+    eps_min: float = -27.5 * DEG  # [rad] lower elevation stop
+    eps_max: float = 30.0 * DEG  # [rad] upper elevation stop
     theta_min: float = -45.0 * DEG  # [rad] pitch stop
-    theta_max: float = 45.0 * DEG   # [rad] pitch stop
-    r_eps: float = 0.0           # [N.m.s/rad] viscous friction, elevation
-    r_theta: float = 0.0         # [N.m.s/rad] viscous friction, pitch
-    r_psi: float = 0.0           # [N.m.s/rad] viscous friction, travel
-    d_theta: float = 0.0         # [m] pitch pendulum offset
-    tau_m: float = 0.0           # [s] motor time constant; 0 = no lag
-    encoder_counts_eps: int = 0    # [1] counts/rev of the elevation encoder; 0 = ideal
+    theta_max: float = 45.0 * DEG  # [rad] pitch stop
+    r_eps: float = 0.0  # [N.m.s/rad] viscous friction, elevation
+    r_theta: float = 0.0  # [N.m.s/rad] viscous friction, pitch
+    r_psi: float = 0.0  # [N.m.s/rad] viscous friction, travel
+    d_theta: float = 0.0  # [m] pitch pendulum offset
+    tau_m: float = 0.0  # [s] motor time constant; 0 = no lag
+    encoder_counts_eps: int = 0  # [1] counts/rev of the elevation encoder; 0 = ideal
     encoder_counts_theta: int = 0  # [1] counts/rev of the pitch encoder; 0 = ideal
-    encoder_counts_psi: int = 0    # [1] counts/rev of the travel encoder; 0 = ideal
-    h_int: float = 1e-3          # [s] largest internal RK4 substep
-    eps0: float = -27.5 * DEG    # [rad] initial elevation (resting on the lower stop)
-    theta0: float = 0.0          # [rad] initial pitch
-    psi0: float = 0.0            # [rad] initial travel
+    encoder_counts_psi: int = 0  # [1] counts/rev of the travel encoder; 0 = ideal
+    h_int: float = 1e-3  # [s] largest internal RK4 substep
+    eps0: float = -27.5 * DEG  # [rad] initial elevation (resting on the lower stop)
+    theta0: float = 0.0  # [rad] initial pitch
+    psi0: float = 0.0  # [rad] initial travel
 
     @property
     def G(self) -> float:
@@ -77,8 +77,20 @@ class PlantParams:
             value = getattr(self, name)
             if not (value > 0.0 and math.isfinite(value)):
                 raise ValueError(f"parameter {name} = {value!r} must be finite and > 0")
-        nonneg = ("K_F", "K_F2", "thrust_ratio_b", "M_w", "L_w", "r_eps", "r_theta", "r_psi",
-                  "tau_m", "encoder_counts_eps", "encoder_counts_theta", "encoder_counts_psi")
+        nonneg = (
+            "K_F",
+            "K_F2",
+            "thrust_ratio_b",
+            "M_w",
+            "L_w",
+            "r_eps",
+            "r_theta",
+            "r_psi",
+            "tau_m",
+            "encoder_counts_eps",
+            "encoder_counts_theta",
+            "encoder_counts_psi",
+        )
         for name in nonneg:
             value = getattr(self, name)
             if not (value >= 0.0 and math.isfinite(value)):
@@ -95,7 +107,7 @@ class PlantParams:
             raise ValueError(f"parameter theta0 = {self.theta0!r} lies outside the pitch stops")
 
     @classmethod
-    def from_mapping(cls, values: dict) -> "PlantParams":
+    def from_mapping(cls, values: dict) -> PlantParams:
         """Build from a {name: value} mapping (e.g. a parameter-set file); unknown names raise."""
         known = {f.name: f.type for f in fields(cls)}
         unknown = sorted(set(values) - set(known))
@@ -140,7 +152,7 @@ class HeliPlant:
     def reset(self) -> None:
         p = self.p
         self.x = [p.eps0, 0.0, p.theta0, 0.0, p.psi0, 0.0, 0.0, 0.0]
-        self.Vf = self.Vb = 0.0              # [V] voltage commands
+        self.Vf = self.Vb = 0.0  # [V] voltage commands
         self.F_eps = self.F_theta = self.F_psi = 0.0  # [N.m] disturbance torques
 
     # -- model ---------------------------------------------------------------------
@@ -150,13 +162,14 @@ class HeliPlant:
         eps, deps, th, dth, dpsi = x[0], x[1], x[2], x[3], x[5]
         Ff = thrust(p, Vf)
         Fb = p.thrust_ratio_b * thrust(p, Vb)
-        u1 = Ff + Fb                                   # (5)
-        u2 = Ff - Fb                                   # (5)
+        u1 = Ff + Fb  # (5)
+        u2 = Ff - Fb  # (5)
         ce, st = math.cos(eps), math.sin(th)
         dd_eps = (-p.G * ce + p.L_a * math.cos(th) * u1 + self.F_eps - p.r_eps * deps) / p.J_eps  # (2)
-        dd_th = (p.L_h * u2 + self.F_theta - p.r_theta * dth
-                 - p.M_h * p.g * p.d_theta * ce * st) / p.J_theta                               # (3)
-        dd_psi = (p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi) / p.J_psi                  # (4)
+        dd_th = (
+            p.L_h * u2 + self.F_theta - p.r_theta * dth - p.M_h * p.g * p.d_theta * ce * st
+        ) / p.J_theta  # (3)
+        dd_psi = (p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi) / p.J_psi  # (4)
         return dd_eps, dd_th, dd_psi
 
     def derivatives(self, x: list[float]) -> list[float]:
@@ -215,8 +228,7 @@ class HeliPlant:
             k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)])
             k3 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k2)])
             k4 = f([xi + dt * ki for xi, ki in zip(x, k3)])
-            x = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+            x = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
             self._clamp_stops(x)
         self.x = x
 
@@ -225,8 +237,12 @@ class HeliPlant:
         """Output ports of SPEC §3: true angles and rates, encoder readings."""
         p, x = self.p, self.x
         return {
-            "eps": x[0], "theta": x[2], "psi": x[4],
-            "eps_dot": x[1], "theta_dot": x[3], "psi_dot": x[5],
+            "eps": x[0],
+            "theta": x[2],
+            "psi": x[4],
+            "eps_dot": x[1],
+            "theta_dot": x[3],
+            "psi_dot": x[5],
             "eps_meas": quantize(x[0], p.encoder_counts_eps),
             "theta_meas": quantize(x[2], p.encoder_counts_theta),
             "psi_meas": quantize(x[4], p.encoder_counts_psi),

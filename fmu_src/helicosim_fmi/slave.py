@@ -19,11 +19,10 @@ import math
 import pickle
 import traceback
 from dataclasses import dataclass
-from typing import Optional
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 
 @dataclass(frozen=True)
@@ -31,15 +30,15 @@ class Var:
     """One FMU variable. ``unit`` is an SI unit string of the unit table (``helicosim.build.units``)."""
 
     name: str
-    causality: str          # "input" | "output" | "parameter"
-    type: str               # "Real" | "Integer" | "Boolean"
+    causality: str  # "input" | "output" | "parameter"
+    type: str  # "Real" | "Integer" | "Boolean"
     start: float | int | bool
-    unit: Optional[str]
+    unit: str | None
     description: str
-    min: Optional[float] = None
-    max: Optional[float] = None
-    variability: Optional[str] = None   # default: continuous (Real in/out), fixed (parameter)
-    display_unit: Optional[str] = None  # e.g. "deg" for angles
+    min: float | None = None
+    max: float | None = None
+    variability: str | None = None  # default: continuous (Real in/out), fixed (parameter)
+    display_unit: str | None = None  # e.g. "deg" for angles
 
     @property
     def fmi_variability(self) -> str:
@@ -66,17 +65,20 @@ class TableSlave(Fmi2Slave):
         self.license = "MIT"
         for v in self.VARIABLES:
             setattr(self, v.name, _CAST[v.type](v.start))
-            self.register_variable(_TYPES[v.type](
-                v.name,
-                causality=getattr(Fmi2Causality, v.causality),
-                variability=getattr(Fmi2Variability, v.fmi_variability),
-                description=v.description + (f" [{v.unit}]" if v.unit else "")))
+            self.register_variable(
+                _TYPES[v.type](
+                    v.name,
+                    causality=getattr(Fmi2Causality, v.causality),
+                    variability=getattr(Fmi2Variability, v.fmi_variability),
+                    description=v.description + (f" [{v.unit}]" if v.unit else ""),
+                )
+            )
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self.model = None
         self.failed = False
         self._start_time = 0.0
-        self._next_time = None   # [s] where the next doStep must start
+        self._next_time = None  # [s] where the next doStep must start
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
@@ -115,7 +117,7 @@ class TableSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)   # bytes this FMU serialized for its importer
+        return pickle.loads(data)  # bytes this FMU serialized for its importer
 
     # -- FMI -----------------------------------------------------------------------
     def _fail(self, what: str, exc: BaseException | None = None) -> bool:
@@ -138,8 +140,10 @@ class TableSlave(Fmi2Slave):
                 if not math.isfinite(value):
                     raise ValueError(f"parameter {v.name} = {value!r} is not finite")
                 if v.min is not None and value < v.min or v.max is not None and value > v.max:
-                    raise ValueError(f"parameter {v.name} = {value!r} is outside "
-                                     f"[{v.min}, {v.max}] {v.unit or ''}".rstrip())
+                    raise ValueError(
+                        f"parameter {v.name} = {value!r} is outside "
+                        f"[{v.min}, {v.max}] {v.unit or ''}".rstrip()
+                    )
 
     def exit_initialization_mode(self):
         # pythonfmu turns an exception raised here into fmi2Fatal: invalid parameters are
@@ -179,8 +183,10 @@ class TableSlave(Fmi2Slave):
         # fmi2SetFMUstate, where the restored state's last step ended).
         expected = self._next_time
         if not math.isclose(current_time, expected, rel_tol=1e-9, abs_tol=1e-9 * step_size):
-            return self._fail(f"doStep at t = {current_time:.9g} s: the communication point "
-                              f"must be {expected:.9g} s, where the previous step ended")
+            return self._fail(
+                f"doStep at t = {current_time:.9g} s: the communication point "
+                f"must be {expected:.9g} s, where the previous step ended"
+            )
         try:
             self._check_inputs()
         except ValueError as exc:

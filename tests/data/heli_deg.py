@@ -40,9 +40,14 @@ class HeliDeg(TableSlave):
 
     def model_outputs(self, initial):
         y = self.model.outputs()
-        return {"elev_deg": y["eps"] * R2D, "pitch_deg": y["theta"] * R2D, "travel_deg": y["psi"] * R2D,
-                "elev_rate": y["eps_dot"] * R2D, "pitch_rate": y["theta_dot"] * R2D,
-                "travel_rate": y["psi_dot"] * R2D}
+        return {
+            "elev_deg": y["eps"] * R2D,
+            "pitch_deg": y["theta"] * R2D,
+            "travel_deg": y["psi"] * R2D,
+            "elev_rate": y["eps_dot"] * R2D,
+            "pitch_rate": y["theta_dot"] * R2D,
+            "travel_rate": y["psi_dot"] * R2D,
+        }
 
     def model_step(self, t, h):
         if self.fail_at >= 0 and t >= self.fail_at - 1e-12:
