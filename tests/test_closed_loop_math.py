@@ -32,6 +32,7 @@ def test_holds_zero_reference_from_rest(mode):
         assert worst < 1.0, f"{axis}: max |e| after 40 s = {worst:.3f} deg"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", [1, 2], ids=["astw", "pid"])
 def test_tracks_figure_eight(mode):
     f = scenario("tracking", with_gust=False)

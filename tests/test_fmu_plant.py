@@ -73,7 +73,7 @@ def test_hover_voltage_holds_level(slave_factory, plant_fmu):
     assert abs(a) < 1e-3
 
 
-@pytest.mark.parametrize("V, expected", [(0.0, -0.590), (24.0, 3.05)])
+@pytest.mark.parametrize("V, expected", [(0.0, -0.590), (24.0, 3.05)], ids=["motors-off", "full-voltage"])
 def test_elevation_acceleration(slave_factory, plant_fmu, V, expected):
     a = _accel(slave_factory, plant_fmu, {"Vf": V, "Vb": V, "eps0": 0.0})
     assert a == pytest.approx(expected, abs=0.005)

@@ -55,7 +55,8 @@ def _short_csv(tmp: Path, t_end=5.0, name="short.csv", **consts) -> Path:
 
 
 # -- the default closed loop against the FMU-free loop -----------------------------------
-@pytest.mark.parametrize("controller, mode", [("astw", 1), ("pid", 2)])
+@pytest.mark.slow
+@pytest.mark.parametrize("controller, mode", [("astw", 1), ("pid", 2)], ids=["astw", "pid"])
 def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
     csv = SCEN / "tracking_gust.csv"
     result = harness.run(csv, controller=controller, params="paper", out=tmp_path)
@@ -221,7 +222,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     mine = res.data[1:, [res.columns.index(c) for c in cols]]
     worst = float(np.max(np.abs(np.array(rows) - mine)))
     assert abs(res.df["plant.psi"].iloc[-1]) > 0.01, "the loop moved"
-    assert worst < 1e-6, f"largest deviation {worst:.3g}"
+    assert worst < 1e-9, f"largest deviation {worst:.3g} (measured: PID 4e-12, ASTW 4e-11)"
 
 
 # -- bad scenario CSVs -------------------------------------------------------------------

@@ -76,9 +76,11 @@ def test_astw_sign_of_zero_is_zero():
     assert law.z == 0.0
 
 
-@pytest.mark.parametrize("eps", np.linspace(-27.5, 30, 5) * math.pi / 180)
-@pytest.mark.parametrize("nu1", [-0.6, -0.05, 0.0, 0.3])
-@pytest.mark.parametrize("nu2", [0.2, 0.93, 3.0])
+@pytest.mark.parametrize(
+    "eps", np.linspace(-27.5, 30, 5) * math.pi / 180, ids=lambda e: f"eps={math.degrees(e):.1f}deg"
+)
+@pytest.mark.parametrize("nu1", [-0.6, -0.05, 0.0, 0.3], ids=lambda v: f"nu1={v}")
+@pytest.mark.parametrize("nu2", [0.2, 0.93, 3.0], ids=lambda v: f"nu2={v}")
 def test_decoupling_identities(eps, nu1, nu2):
     u1, th = decouple(nu1, nu2, eps)
     assert u1 * math.cos(eps) * math.sin(th) == pytest.approx(nu1, abs=1e-12)  # (6)
@@ -107,6 +109,7 @@ def test_theta_filter_step_settling():
         (1.6, 0.15, [-2.358 + 1.313j, -2.358 - 1.313j, -0.084], 1e-3),
         (6.0, 0.1, [-8.90 + 5.02j, -8.90 - 5.02j, -0.207], 5e-3),  # SPEC gives 2 decimals
     ],
+    ids=["travel", "elevation", "pitch"],
 )
 def test_pid_poles(omega, zeta, poles, tol):
     """Discrete PID loop on the nominal double integrator, eigenvalues mapped back by log/T."""
@@ -126,9 +129,9 @@ def test_pid_poles(omega, zeta, poles, tol):
 
 def test_voltages_round_trip_and_saturation_freezes_integrators():
     K_F = 0.1188
-    for u1, u2 in ((0.93, 0.0), (2.0, -0.5), (4.0, 1.2)):
+    for u1, u2 in ((0.93, 0.0), (2.0, -0.5), (4.0, 1.2), (8.0, 1.0)):
         Vf, Vb = voltages(u1, u2, K_F)
-        assert abs(Vf) <= 24 and abs(Vb) <= 24
+        assert (Vf, Vb) == ((u1 + u2) / (2 * K_F), (u1 - u2) / (2 * K_F))
         assert (Vf + Vb) * K_F == pytest.approx(u1, abs=1e-15)
         assert (Vf - Vb) * K_F == pytest.approx(u2, abs=1e-15)
     # a large elevation error saturates both motors upward: the elevation z must not grow
@@ -143,8 +146,9 @@ def test_voltages_round_trip_and_saturation_freezes_integrators():
     ap2 = Autopilot(ControllerParams(mode=2))
     for _ in range(400):
         ap2.step(u, T_E)
-    assert ap2.law_eps.integral == ap2.law_eps.integral  # finite
+    assert voltages(8.0, 1.0, K_F)[0] > 24.0, "(31) itself does not saturate: the autopilot does"
     held = ap2.law_eps.integral
+    assert math.isfinite(held) and held != 0.0, held
     ap2.step(u, T_E)
     assert ap2.law_eps.integral == held
 

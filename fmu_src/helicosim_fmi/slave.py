@@ -4,7 +4,7 @@ A model facade declares its interface once, as a table of :class:`Var` rows (nam
 causality, variability, type, start, unit, range, description). From that one table:
 
 - the slave registers its pythonfmu variables (value references follow table order);
-- ``harness.build`` completes the model description pythonfmu writes (units, ranges,
+- ``helicosim.build`` completes the model description pythonfmu writes (units, ranges,
   unit definitions, initial unknowns), reading the same table from the built FMU.
 
 The facade implements :meth:`TableSlave.make_model`, :meth:`TableSlave.model_outputs`
