@@ -143,14 +143,16 @@ def test_voltages_round_trip_and_saturation_freezes_integrators():
         z.append(ap.law_eps.z)
     assert out.saturated and out.Vf == 24.0 and out.Vb == 24.0
     assert z[-1] == z[200], "the integrator pushing into saturation holds"
-    ap2 = Autopilot(ControllerParams(mode=2))
-    for _ in range(400):
-        ap2.step(u, T_E)
     assert voltages(8.0, 1.0, K_F)[0] > 24.0, "(31) itself does not saturate: the autopilot does"
-    held = ap2.law_eps.integral
-    assert math.isfinite(held) and held != 0.0, held
-    ap2.step(u, T_E)
-    assert ap2.law_eps.integral == held
+    # PID: an unsaturated phase fills the integral, then saturation freezes it
+    ap2 = Autopilot(ControllerParams(mode=2))
+    for _ in range(100):
+        out = ap2.step(Inputs(eps_ref=0.0, eps_meas=-0.01), T_E)
+    filled = ap2.law_eps.integral
+    assert not out.saturated and math.isfinite(filled) and filled == pytest.approx(0.01, rel=1e-9)
+    for _ in range(400):
+        out = ap2.step(u, T_E)
+    assert out.saturated and ap2.law_eps.integral == filled, "the integral pushing into saturation holds"
 
 
 def test_prefilter_smooths_step_reference():
