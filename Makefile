@@ -4,7 +4,7 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-PIP    := $(BIN)/python -m pip install --quiet --disable-pip-version-check
+PIP    := $(BIN)/python -m pip install -qq --disable-pip-version-check
 FMUS   := build/fmus/Heli3Dof.fmu build/fmus/Heli3DofController.fmu
 FMU_SOURCES := $(wildcard fmu_src/*/*.py plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
 

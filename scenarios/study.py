@@ -317,6 +317,7 @@ table.data th {{ background: #446; color: #fff; padding: .35em .7em; text-align:
 table.data td {{ padding: .3em .7em; text-align: right; border-bottom: 1px solid #dde; }}
 table.data tr:nth-child(even) td {{ background: #f4f5fa; }}
 table.data td:first-child, table.data th:first-child {{ text-align: left; }}
+table.text td, table.text th {{ text-align: left; }}
 figure {{ margin: 1em 0 2em; }} figure img {{ max-width: 100%; border: 1px solid #ddd; }}
 figcaption {{ font-style: italic; color: #555; }}
 code {{ background: #f0f0f4; padding: 0 .25em; border-radius: 3px; }}
