@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
@@ -68,3 +69,43 @@ def test_substeps_land_exactly_on_the_interval():
         p.Vf, p.Vb = 5.0, 4.0
         p.advance(0.01)
     assert a.x[0] == pytest.approx(b.x[0], abs=1e-12)
+
+
+def _list_rk4(plant: HeliPlant, h: float) -> list[float]:
+    """The textbook list form of the RK4 substeps on HeliPlant.derivatives (the reference)."""
+    n = max(1, math.ceil(h / plant.p.h_int - 1e-9))
+    dt = h / n
+    x, f = list(plant.x), plant.derivatives
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)])
+        k3 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k2)])
+        k4 = f([xi + dt * ki for xi, ki in zip(x, k3)])
+        x = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        plant._clamp_stops(x)
+    return x
+
+
+@pytest.mark.parametrize("params", ["paper", "rig"])
+def test_scalar_rk4_is_bit_identical_to_the_list_form(params):
+    """advance() writes the RK4 out on scalars; it must give the list form's doubles exactly,
+    including take-off from the lower stop and pitch pushed into its stop."""
+    from conftest import load_params
+
+    plant = HeliPlant(PlantParams.from_mapping(load_params(params)))
+    plant.initialize()
+    rng = random.Random(7)
+    at_stop = set()
+    for k in range(400):
+        base = 1.0 if k < 20 else 12.0  # rest on the lower stop, then take off
+        plant.Vf = base + 12.0 * math.sin(0.05 * k) * (k >= 20) + rng.uniform(-1, 1)
+        plant.Vb = base - 12.0 * math.sin(0.05 * k) * (k >= 20) + rng.uniform(-1, 1)
+        if 150 < k < 200:  # full differential: pitch into its stop
+            plant.Vf, plant.Vb = 0.0, 24.0
+        plant.F_theta, plant.F_psi, plant.F_eps = rng.uniform(-0.02, 0.02), rng.uniform(-0.1, 0.1), 0.0
+        expected = _list_rk4(plant, 0.01)
+        plant.advance(0.01)
+        assert plant.x == expected, f"step {k}"
+        at_stop |= {"eps_min"} if plant.x[0] == plant.p.eps_min else set()
+        at_stop |= {"theta"} if plant.x[2] in (plant.p.theta_min, plant.p.theta_max) else set()
+    assert at_stop == {"eps_min", "theta"}, f"the run must rest on the stops: {at_stop}"

@@ -216,21 +216,102 @@ class HeliPlant:
             self.x[7] = saturate(self.Vb, p.V_max)
 
     def advance(self, h: float) -> None:
-        """Integrate over one communication interval of length h [s] by RK4 substeps."""
+        """Integrate over one communication interval of length h [s] by RK4 substeps.
+
+        The substeps are the classic RK4 of :meth:`derivatives` (stages k1..k4, then
+        x + dt/6 (k1 + 2 k2 + 2 k3 + k4), then the stops clamped), written out on scalar
+        locals: the same operations in the same order, so the same numbers, at a fraction
+        of the cost of the list form.
+        """
         if not h > 0.0:
             raise ValueError(f"step size {h!r} must be > 0")
-        n = max(1, math.ceil(h / self.p.h_int - 1e-9))
+        p = self.p
+        n = max(1, math.ceil(h / p.h_int - 1e-9))
         dt = h / n
-        x = self.x
-        f = self.derivatives
+        hdt = 0.5 * dt
+        dt6 = dt / 6.0
+        f = self._derivative_function()
+        eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
+        e, de, th, dth, ps, dps, vf, vb = self.x
         for _ in range(n):
-            k1 = f(x)
-            k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)])
-            k3 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k2)])
-            k4 = f([xi + dt * ki for xi, ki in zip(x, k3)])
-            x = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
-            self._clamp_stops(x)
-        self.x = x
+            a0, a1, a2, a3, a4, a5, a6, a7 = f(e, de, th, dth, dps, vf, vb)
+            b0, b1, b2, b3, b4, b5, b6, b7 = f(
+                e + hdt * a0, de + hdt * a1, th + hdt * a2, dth + hdt * a3, dps + hdt * a5, vf + hdt * a6,
+                vb + hdt * a7,
+            )  # fmt: skip
+            c0, c1, c2, c3, c4, c5, c6, c7 = f(
+                e + hdt * b0, de + hdt * b1, th + hdt * b2, dth + hdt * b3, dps + hdt * b5, vf + hdt * b6,
+                vb + hdt * b7,
+            )  # fmt: skip
+            d0, d1, d2, d3, d4, d5, d6, d7 = f(
+                e + dt * c0, de + dt * c1, th + dt * c2, dth + dt * c3, dps + dt * c5, vf + dt * c6,
+                vb + dt * c7,
+            )  # fmt: skip
+            e = e + dt6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            de = de + dt6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            th = th + dt6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            dth = dth + dt6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+            ps = ps + dt6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+            dps = dps + dt6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+            vf = vf + dt6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+            vb = vb + dt6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+            # the stops (_clamp_stops)
+            if e < eps_min:
+                e, de = eps_min, max(de, 0.0)
+            elif e > eps_max:
+                e, de = eps_max, min(de, 0.0)
+            if th < th_min:
+                th, dth = th_min, max(dth, 0.0)
+            elif th > th_max:
+                th, dth = th_max, min(dth, 0.0)
+        self.x = [e, de, th, dth, ps, dps, vf, vb]
+
+    def _derivative_function(self):
+        """:meth:`derivatives` for the inputs now held, as a function of scalars:
+        ``f(eps, eps', theta, theta', psi', V_f motor, V_b motor)`` -> the 8 derivatives.
+        Same operations in the same order as :meth:`derivatives` and :meth:`accelerations`."""
+        p = self.p
+        Vf_cmd = saturate(self.Vf, p.V_max)
+        Vb_cmd = saturate(self.Vb, p.V_max)
+        lag, tau = p.tau_m > 0.0, p.tau_m
+        quad, k2, kf, ratio = p.K_F2 > 0.0, p.K_F2, p.K_F, p.thrust_ratio_b
+        mG, L_a, L_h, J_eps, J_th, J_psi = -p.G, p.L_a, p.L_h, p.J_eps, p.J_theta, p.J_psi
+        r_eps, r_th, r_psi = p.r_eps, p.r_theta, p.r_psi
+        pend = p.M_h * p.g * p.d_theta
+        F_eps, F_th, F_psi = self.F_eps, self.F_theta, self.F_psi
+        eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
+        cos, sin = math.cos, math.sin
+
+        def f(e, de, th, dth, dps, vf, vb):
+            if lag:
+                Vf, Vb = vf, vb
+                dvf = (Vf_cmd - vf) / tau
+                dvb = (Vb_cmd - vb) / tau
+            else:
+                Vf, Vb, dvf, dvb = Vf_cmd, Vb_cmd, 0.0, 0.0
+            if quad:
+                Ff = k2 * Vf * abs(Vf)
+                Fb = ratio * (k2 * Vb * abs(Vb))
+            else:
+                Ff = kf * Vf
+                Fb = ratio * (kf * Vb)
+            u1 = Ff + Fb  # (5)
+            u2 = Ff - Fb  # (5)
+            ce, st = cos(e), sin(th)
+            dd_e = (mG * ce + L_a * cos(th) * u1 + F_eps - r_eps * de) / J_eps  # (2)
+            dd_th = (L_h * u2 + F_th - r_th * dth - pend * ce * st) / J_th  # (3)
+            dd_psi = (L_a * ce * st * u1 + F_psi - r_psi * dps) / J_psi  # (4)
+            if e <= eps_min and de <= 0.0 and dd_e < 0.0:
+                de, dd_e = 0.0, 0.0
+            elif e >= eps_max and de >= 0.0 and dd_e > 0.0:
+                de, dd_e = 0.0, 0.0
+            if th <= th_min and dth <= 0.0 and dd_th < 0.0:
+                dth, dd_th = 0.0, 0.0
+            elif th >= th_max and dth >= 0.0 and dd_th > 0.0:
+                dth, dd_th = 0.0, 0.0
+            return de, dd_e, dth, dd_th, dps, dd_psi, dvf, dvb
+
+        return f
 
     # -- outputs -------------------------------------------------------------------
     def outputs(self) -> dict[str, float]:
