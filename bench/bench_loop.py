@@ -1,28 +1,62 @@
-"""Benchmark: the harness's closed loop against a minimal raw fmpy loop on the same FMUs.
+"""Benchmark: the 200 s tracking run of the closed loop under several masters.
 
-    python bench/bench_loop.py [--seconds 200]
+    python bench/bench_loop.py [--seconds 200] [--repeats 3]      (make bench)
 
-Both loops run the default system (controller -> plant, Gauss-Seidel, 10 ms) for the
-same simulated time. The minimal loop calls fmi2SetReal / fmi2DoStep / fmi2GetReal with
-prebuilt ctypes arrays and records nothing; the harness also interpolates the scenario,
-converts units and records every output. Prints us per step, the real-time factor and
-the ratio harness / minimal, measured in this one run.
+Masters, on the same FMU pair (the pythonfmu Heli3DofController -> Heli3Dof, 10 ms,
+Gauss-Seidel, the shipped tracking_gust scenario):
+
+- ``raw``: a minimal fmpy loop: prebuilt ctypes arrays, the scenario sampled beforehand,
+  one fmi2SetReal / fmi2DoStep / fmi2GetReal per component and step, nothing recorded;
+- ``harness``: ``helicosim.harness.run`` (its stepping loop: inputs, steps, recording);
+- ``libcosim``: libcosimpy in a child process, the scenario set through an override
+  manipulator before each step.
+
+Each measures the CPU time of its stepping loop alone (``time.thread_time``: the FMUs run
+in the caller's thread), repeats are interleaved (raw, harness, libcosim, raw, ...) and the
+medians reported. Prints a short table, then one JSON line:
+``{"pythonfmu": {"raw": {"us_per_step": ..., "realtime_factor": ...}, ...}, "ratios": {...}}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
+import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from helicosim import harness
-from helicosim.harness.scenario import write_scenario
+from helicosim.harness.scenario import read_scenario
+from helicosim.scenarios import library
 
-ROOT = Path(__file__).resolve().parent.parent
+HERE = Path(__file__).resolve().parent
+SCENARIO = "tracking_gust"
+H = 0.01
+REFS = ["eps_ref", "eps_ref_dot", "eps_ref_ddot", "psi_ref", "psi_ref_dot", "psi_ref_ddot"]
+DIST = ["F_eps", "F_theta", "F_psi"]
+MEAS = ["eps_meas", "theta_meas", "psi_meas", "eps_dot", "theta_dot", "psi_dot"]
 
 
-def raw_loop(fmus: dict, seconds: float, h: float = 0.01) -> float:
+def fmu_paths() -> dict[str, Path]:
+    system = harness.api.load_system(harness.DEFAULT_SYSTEM)
+    return {name: comp.fmu for name, comp in system.components.items()}
+
+
+def scenario_grid(seconds: float) -> np.ndarray:
+    scen = read_scenario(library.path(SCENARIO), optional=REFS + DIST)
+    n = int(round(seconds / H))
+    grid = np.arange(n + 1) * H
+    rows = scen.sample(grid)
+    return rows[:, [scen.columns.index(c) for c in REFS + DIST]]
+
+
+def raw_loop(fmus: dict, seconds: float) -> float:
+    """CPU seconds of a minimal raw fmpy loop over ``seconds``."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
@@ -40,24 +74,31 @@ def raw_loop(fmus: dict, seconds: float, h: float = 0.01) -> float:
         f.enterInitializationMode()
         f.exitInitializationMode()
         inst[name] = f
-    meas = ["eps_meas", "theta_meas", "psi_meas", "eps_dot", "theta_dot", "psi_dot"]
-    p_out_vr = (fmi2ValueReference * 6)(*[vr["plant"][n] for n in meas])
-    c_in_vr = (fmi2ValueReference * 6)(*[vr["controller"][n] for n in meas])
+    rows = scenario_grid(seconds)
+    p_out_vr = (fmi2ValueReference * 6)(*[vr["plant"][n] for n in MEAS])
+    c_in_vr = (fmi2ValueReference * 12)(*[vr["controller"][n] for n in MEAS + REFS])
     c_out_vr = (fmi2ValueReference * 2)(vr["controller"]["Vf"], vr["controller"]["Vb"])
-    p_in_vr = (fmi2ValueReference * 2)(vr["plant"]["Vf"], vr["plant"]["Vb"])
+    p_in_vr = (fmi2ValueReference * 5)(*[vr["plant"][n] for n in ["Vf", "Vb"] + DIST])
+    c_in, p_in = (fmi2Real * 12)(), (fmi2Real * 5)()
     y, u = (fmi2Real * 6)(), (fmi2Real * 2)()
     c, p = inst["controller"], inst["plant"]
-    n = int(round(seconds / h))
-    t0 = time.perf_counter()
+    n = int(round(seconds / H))
+    t0 = time.thread_time()
+    p.fmi2GetReal(p.component, p_out_vr, 6, y)
     for k in range(n):
-        t = k * h
-        p.fmi2GetReal(p.component, p_out_vr, 6, y)
-        c.fmi2SetReal(c.component, c_in_vr, 6, y)
-        c.fmi2DoStep(c.component, t, h, 1)
+        t = k * H
+        row = rows[k].tolist()
+        c_in[0:6] = y
+        c_in[6:12] = row[0:6]
+        c.fmi2SetReal(c.component, c_in_vr, 12, c_in)
+        c.fmi2DoStep(c.component, t, H, 1)
         c.fmi2GetReal(c.component, c_out_vr, 2, u)
-        p.fmi2SetReal(p.component, p_in_vr, 2, u)
-        p.fmi2DoStep(p.component, t, h, 1)
-    elapsed = time.perf_counter() - t0
+        p_in[0:2] = u
+        p_in[2:5] = row[6:9]
+        p.fmi2SetReal(p.component, p_in_vr, 5, p_in)
+        p.fmi2DoStep(p.component, t, H, 1)
+        p.fmi2GetReal(p.component, p_out_vr, 6, y)
+    elapsed = time.thread_time() - t0
     for f in inst.values():
         f.terminate()
         f.freeInstance()
@@ -66,39 +107,84 @@ def raw_loop(fmus: dict, seconds: float, h: float = 0.01) -> float:
     return elapsed
 
 
+def harness_loop(seconds: float) -> float:
+    res = harness.run(SCENARIO, stop_time=seconds, window=(0.0, seconds))
+    assert res.ok, res.message
+    return res.manifest["loop_cpu_time_s"]
+
+
+def libcosim_loop(fmus: dict, seconds: float) -> float | None:
+    """CPU seconds of libcosim's loop, in a child process (None when libcosimpy is missing)."""
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError:
+        return None
+    spec = HERE / "_libcosim_spec.json"
+    spec.write_text(
+        json.dumps(
+            {
+                "fmus": {k: str(v) for k, v in fmus.items()},
+                "seconds": seconds,
+                "rows": scenario_grid(seconds).tolist(),
+                "refs": REFS,
+                "dist": DIST,
+                "meas": MEAS,
+            }
+        )
+    )
+    try:
+        proc = subprocess.run(
+            [sys.executable, str(HERE / "libcosim_loop.py"), str(spec)],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+    finally:
+        spec.unlink(missing_ok=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"libcosim loop failed: {proc.stderr[-2000:]}")
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=200.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-libcosim", action="store_true")
     a = ap.parse_args(argv)
-    out = ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    csv = out / "zero.csv"
-    write_scenario(csv, {"time": [0.0, a.seconds], "eps_ref": [0.0, 0.0], "psi_ref": [0.0, 0.0]})
-    fmus = {
-        "controller": ROOT / "build/fmus/Heli3DofController.fmu",
-        "plant": ROOT / "build/fmus/Heli3Dof.fmu",
-    }
-    n = int(round(a.seconds / 0.01))
-    raw_loop(fmus, 2.0)  # warm-up (imports, first instantiation)
-    t_raw = raw_loop(fmus, a.seconds)
-    t0 = time.perf_counter()
-    res = harness.run(csv, stop_time=a.seconds)
-    t_h = time.perf_counter() - t0
-    assert res.ok
-    print(f"simulated {a.seconds:g} s = {n} steps of 10 ms, two pythonfmu FMUs")
+    fmus = fmu_paths()
+    n = int(round(a.seconds / H))
+    raw_loop(fmus, 2.0)  # warm-up: imports, first instantiation
+    harness_loop(2.0)
+    times: dict[str, list[float]] = {"raw": [], "harness": [], "libcosim": []}
+    for _ in range(a.repeats):
+        times["raw"].append(raw_loop(fmus, a.seconds))
+        times["harness"].append(harness_loop(a.seconds))
+        if not a.no_libcosim:
+            t = libcosim_loop(fmus, a.seconds)
+            if t is not None:
+                times["libcosim"].append(t)
+    result: dict = {"pythonfmu": {}}
+    for master, ts in times.items():
+        if ts:
+            med = statistics.median(ts)
+            result["pythonfmu"][master] = {
+                "us_per_step": round(med * 1e6 / n, 2),
+                "realtime_factor": round(a.seconds / med, 1),
+                "repeats": len(ts),
+            }
+    r = result["pythonfmu"]
+    result["ratios"] = {"harness/raw": round(r["harness"]["us_per_step"] / r["raw"]["us_per_step"], 3)}
+    if "libcosim" in r:
+        result["ratios"]["libcosim/raw"] = round(r["libcosim"]["us_per_step"] / r["raw"]["us_per_step"], 3)
     print(
-        f"minimal raw fmpy loop : {t_raw * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_raw:6.1f}"
+        f"{SCENARIO}, {a.seconds:g} s = {n} steps of 10 ms, pythonfmu pair, CPU time, median of {a.repeats}"
     )
-    t_loop = res.manifest["loop_wall_time_s"]
-    print(
-        f"harness stepping loop : {t_loop * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_loop:6.1f}"
-    )
-    print(
-        f"harness whole run     : {t_h * 1e6 / n:8.1f} us/step, real-time factor {a.seconds / t_h:6.1f}"
-        "  (loading, contract check, initialization, metrics)"
-    )
-    print(f"ratio harness loop / minimal loop: {t_loop / t_raw:.3f}   (aim <= 1.2)")
-    print(f"ratio harness run  / minimal loop: {t_h / t_raw:.3f}")
+    print(f"{'master':<10} {'us/step':>9} {'x real time':>12}")
+    for master, v in r.items():
+        print(f"{master:<10} {v['us_per_step']:>9.1f} {v['realtime_factor']:>12.1f}")
+    print("  ".join(f"{k} = {v}" for k, v in result["ratios"].items()))
+    print(json.dumps(result))
     return 0
 
 

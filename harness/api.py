@@ -142,9 +142,10 @@ def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
     return check(load_system(system))
 
 
-def _check_span(system: System, t0: float, t_stop: float, window) -> None:
-    """Bad run spans and metric windows are input errors, found before anything runs."""
-    step_count(t0, t_stop, system.step)
+def _check_span(system: System, t0: float, t_stop: float, window) -> int:
+    """Bad run spans and metric windows are input errors, found before anything runs;
+    returns the number of steps."""
+    n = step_count(t0, t_stop, system.step)
     if window is not None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
@@ -155,6 +156,7 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> None:
             f"metric window [{win[0]:g}, {win[1]:g}] s lies outside the run "
             f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 (or window=) inside it"
         )
+    return n
 
 
 def run(
@@ -180,8 +182,8 @@ def run(
     if isinstance(set_values, list):
         set_values = dict(parse_assignment(s) for s in set_values)
     values = start_values(sys_, controller, params, set_values)
-    report = require(sys_)
-    problems = start_value_problems(report, sys_, values)
+    plan = require(sys_)
+    problems = start_value_problems(plan, sys_, values)
     if problems:
         raise ContractError(problems)
     scen = None
@@ -193,21 +195,21 @@ def run(
             sys_.optional_columns,
             t_start=t0,
             t_stop=stop_time,
-            types=report.scenario_types,
+            types=plan.scenario_types,
         )
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
     else:
         if stop_time is None:
-            de = next(iter(report.descriptions.values())).defaultExperiment
+            de = next(iter(plan.descriptions.values())).defaultExperiment
             stop_time = float(de.stopTime) if de is not None and de.stopTime else None
         if stop_time is None:
             raise HelicosimError("no scenario and no stop time given")
         t_stop = stop_time
-    _check_span(sys_, t0, t_stop, window)
-    rec: RunRecord = simulate(sys_, report, scen, t_stop, values, progress=progress)
+    n = _check_span(sys_, t0, t_stop, window)
+    rec: RunRecord = simulate(sys_, plan, scen, n, values, progress=progress)
     metrics = (
         compute_metrics(
-            rec.columns, rec.data, sys_.metrics, report.to_base, window, sys_.step, report.error_factor
+            rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
         )
         if len(rec.data)
         else {}
@@ -233,9 +235,9 @@ def run(
             name: {
                 "fmu": str(comp.fmu),
                 "sha256": _sha256(comp.fmu),
-                "guid": report.descriptions[name].guid,
-                "model": report.descriptions[name].modelName,
-                "generation_tool": report.descriptions[name].generationTool,
+                "guid": plan.descriptions[name].guid,
+                "model": plan.descriptions[name].modelName,
+                "generation_tool": plan.descriptions[name].generationTool,
             }
             for name, comp in sys_.components.items()
         },
@@ -244,6 +246,7 @@ def run(
         "warnings": rec.warnings,
         "wall_time_s": None,
         "loop_wall_time_s": round(rec.loop_seconds, 3),
+        "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
     }
     result = RunResult(
         columns=rec.columns,
@@ -262,13 +265,31 @@ def run(
     return result
 
 
+def format_csv_rows(data: np.ndarray) -> str:
+    """The rows of ``data`` as CSV text, each double in its shortest form that reads back
+    bit for bit (``repr``). Finite data goes through orjson's C float formatter (the same
+    shortest round-trip digits, about 6x faster than ``repr`` per value in Python); rows
+    with NaN or infinities, which JSON cannot hold, are formatted with ``repr``."""
+    if len(data) == 0:
+        return ""
+    finite = np.isfinite(data).all(axis=1)
+    if finite.all():
+        import orjson
+
+        text = orjson.dumps(np.ascontiguousarray(data, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
+        return text[2:-2].decode("ascii").replace("],[", "\n") + "\n"
+    return "".join(
+        format_csv_rows(data[i : i + 1]) if ok else ",".join(map(repr, data[i].tolist())) + "\n"
+        for i, ok in enumerate(finite)
+    )
+
+
 def write_results(result: RunResult, out: Path) -> None:
     """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json, manifest.json."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as f:
         f.write(",".join(result.columns) + "\n")
-        for row in result.data:
-            f.write(",".join(repr(float(x)) for x in row) + "\n")
+        f.write(format_csv_rows(result.data))
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
     (out / "manifest.json").write_text(json.dumps(result.manifest, indent=2, default=str) + "\n")
     result.out = out

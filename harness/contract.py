@@ -32,19 +32,29 @@ class Link:
 
 
 @dataclass
-class Report:
-    problems: list[str] = field(default_factory=list)
-    undriven_inputs: list[str] = field(default_factory=list)
-    unused_outputs: list[str] = field(default_factory=list)
+class Plan:
+    """What a run needs from the check: resolved links with their unit conversions, the
+    model descriptions, and the units, types and base-unit conversions of every variable."""
+
     links: list[Link] = field(default_factory=list)
-    scenario_links: dict[str, list[Link]] = field(default_factory=dict)
-    descriptions: dict = field(default_factory=dict)
+    scenario_links: dict[str, list[Link]] = field(default_factory=dict)  # column -> its inputs
+    descriptions: dict = field(default_factory=dict)  # component -> fmpy ModelDescription
     units: dict[str, str] = field(default_factory=dict)  # "comp.var" -> unit
     to_base: dict[str, tuple[float, float]] = field(default_factory=dict)  # "comp.var" -> (factor, offset)
     types: dict[str, str] = field(default_factory=dict)  # "comp.var" -> FMI type
-    unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
     error_factor: float = 1.0  # SI base unit -> metrics.error_unit
     scenario_types: dict[str, str] = field(default_factory=dict)  # column -> FMI type it drives
+
+
+@dataclass
+class Report:
+    """The problems a check found (and what it lists for information), beside the plan."""
+
+    problems: list[str] = field(default_factory=list)
+    undriven_inputs: list[str] = field(default_factory=list)
+    unused_outputs: list[str] = field(default_factory=list)
+    unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
+    plan: Plan = field(default_factory=Plan)
 
     @property
     def ok(self) -> bool:
@@ -57,8 +67,8 @@ class Report:
             lines += [f"  - {p}" for p in self.problems]
         else:
             lines.append(
-                f"contract OK: {len(self.links)} connection(s), "
-                f"{sum(len(v) for v in self.scenario_links.values())} scenario input(s)"
+                f"contract OK: {len(self.plan.links)} connection(s), "
+                f"{sum(len(v) for v in self.plan.scenario_links.values())} scenario input(s)"
             )
         if self.undriven_inputs:
             lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
@@ -116,19 +126,19 @@ def check(system: System) -> Report:
             continue
         if mds[name].coSimulation is None:
             rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface")
-    rep.descriptions = mds
+    rep.plan.descriptions = mds
     vars_ = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
     for c, md in mds.items():
         for v in md.modelVariables:
             key = f"{c}.{v.name}"
-            rep.types[key] = v.type
+            rep.plan.types[key] = v.type
             if v.type == "String":
                 if v.causality in ("input", "output"):
                     rep.unsupported.append(key)
                 continue
-            rep.units[key] = (v.unit or "") if v.type == "Real" else ""
+            rep.plan.units[key] = (v.unit or "") if v.type == "Real" else ""
             info = _unit_info(md, v.unit) if v.type == "Real" else None
-            rep.to_base[key] = (info[1], info[2]) if info else (1.0, 0.0)
+            rep.plan.to_base[key] = (info[1], info[2]) if info else (1.0, 0.0)
 
     def lookup(comp, var, role):
         if comp not in system.components:
@@ -194,12 +204,12 @@ def check(system: System) -> Report:
         if s is not None and d is not None:
             conv = conversion(conn.src, s, conn.dst, d, role)
             if conv:
-                rep.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
+                rep.plan.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
         if d is not None:
             drive(conn.dst, conn.dst_var, f"connection '{conn}'")
 
     for col, targets in system.scenario_inputs.items():
-        rep.scenario_links[col] = []
+        rep.plan.scenario_links[col] = []
         for comp, var in targets:
             role = f"scenario column '{col}' -> {comp}.{var}"
             d = lookup(comp, var, role)
@@ -214,7 +224,7 @@ def check(system: System) -> Report:
                     "drive Real, Integer, Boolean and Enumeration inputs"
                 )
                 continue
-            known = rep.scenario_types.setdefault(col, d.type)
+            known = rep.plan.scenario_types.setdefault(col, d.type)
             if known != d.type:
                 rep.problems.append(
                     f"{role}: the column drives a {known} input and {comp}.{var}, "
@@ -224,15 +234,15 @@ def check(system: System) -> Report:
             info = _unit_info(mds[comp], d.unit) if d.type == "Real" else None
             f, o = (info[1], info[2]) if info else (1.0, 0.0)
             # scenario values are in base units: value_in_unit = (base - o)/f
-            rep.scenario_links[col].append(Link("scenario", col, comp, var, 1.0 / f, -o / f))
+            rep.plan.scenario_links[col].append(Link("scenario", col, comp, var, 1.0 / f, -o / f))
             drive(comp, var, f"scenario column '{col}'")
 
     for comp_name, comp in system.components.items():
         start = {(comp_name, var): value for var, value in comp.start.items()}
-        rep.problems += start_value_problems(rep, system, start, f"components.{comp_name}.start")
+        rep.problems += start_value_problems(rep.plan, system, start, f"components.{comp_name}.start")
     for group, options in system.choices.items():
         for option, values in options.items():
-            rep.problems += start_value_problems(rep, system, values, f"choices.{group}.{option}")
+            rep.problems += start_value_problems(rep.plan, system, values, f"choices.{group}.{option}")
 
     scenario_cols = set(system.scenario_inputs)
     for role, col in system.metrics.columns():
@@ -252,7 +262,7 @@ def check(system: System) -> Report:
                 f"unit '{system.metrics.error_unit}' for the SI base unit of its errors"
             )
         else:
-            rep.error_factor = factor
+            rep.plan.error_factor = factor
 
     used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
     for c, md in mds.items():
@@ -267,7 +277,7 @@ def check(system: System) -> Report:
     return rep
 
 
-def start_value_problems(rep: Report, system: System, values, role: str = "start value") -> list[str]:
+def start_value_problems(plan: Plan, system: System, values, role: str = "start value") -> list[str]:
     """Problems of start values {(component, variable): value}: unknown names, wrong
     causality, values that do not fit the variable's type."""
     problems = []
@@ -279,7 +289,7 @@ def start_value_problems(rep: Report, system: System, values, role: str = "start
                 + ")"
             )
             continue
-        md = rep.descriptions.get(comp)
+        md = plan.descriptions.get(comp)
         if md is None:
             continue
         v = next((x for x in md.modelVariables if x.name == var), None)
@@ -307,12 +317,12 @@ def _fits(fmi_type: str, value) -> bool:
     return isinstance(value, str)
 
 
-def require(system: System) -> Report:
-    """:func:`check` and raise :class:`ContractError` listing every problem."""
+def require(system: System) -> Plan:
+    """:func:`check`, raise :class:`ContractError` listing every problem, return the plan."""
     rep = check(system)
     if rep.problems:
         raise ContractError(rep.problems)
-    return rep
+    return rep.plan
 
 
-__all__ = ["Link", "Report", "check", "require", "ContractError", "SystemFileError"]
+__all__ = ["Link", "Plan", "Report", "check", "require", "ContractError", "SystemFileError"]

@@ -47,7 +47,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
-from .contract import Report
+from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
 from .system import System
@@ -70,6 +70,7 @@ class RunRecord:
     log: dict[str, list[str]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
+    loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -103,7 +104,13 @@ _C_TYPES = {
 
 
 class PortGroup:
-    """Variables of one FMI C type (Real, Integer or Boolean) moved by one Get/Set call."""
+    """Variables of one FMI C type (Real, Integer or Boolean) moved by one Get/Set call.
+
+    As an input group it holds what drives each variable, compiled for the loop: scenario
+    rows already converted to the inputs' units (``scen_rows[k]`` fills the first
+    ``n_scen`` values), and connections as ``copies`` (identity: ``(i, array, j)``) and
+    ``scaled`` (``(i, array, j, gain, offset)``) from the sources' output arrays.
+    """
 
     def __init__(self, ctype: str, names: list[str], vrs: list[int]):
         self.ctype = ctype
@@ -112,10 +119,79 @@ class PortGroup:
         self.vr = (fmi2ValueReference * len(names))(*vrs)
         self.val = (elem * len(names))()
         self.view = np.ctypeslib.as_array(self.val) if names else np.empty(0)
-        self.sources: list[tuple] = []
+        self.n_scen = 0
+        self.scen_rows: list[list] = []
+        self.copies: list[tuple] = []
+        self.scaled: list[tuple] = []
 
     def __len__(self) -> int:
         return len(self.names)
+
+    def fill(self, k: int) -> None:
+        """Set the values of step k from the scenario and the sources' latest outputs."""
+        val = self.val
+        if self.n_scen:
+            val[0 : self.n_scen] = self.scen_rows[k]
+        for i, src, j in self.copies:
+            val[i] = src[j]
+        for i, src, j, gain, offset in self.scaled:
+            val[i] = gain * src[j] + offset
+
+
+@dataclass(frozen=True)
+class InputBinding:
+    """What drives one input: ``component.variable = gain * source + offset``, where the
+    source is a scenario column (``source == "scenario"``) or a component's output."""
+
+    component: str
+    variable: str
+    source: str
+    source_var: str
+    gain: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def from_scenario(self) -> bool:
+        return self.source == "scenario"
+
+    @property
+    def identity(self) -> bool:
+        return self.gain == 1.0 and self.offset == 0.0
+
+
+def bindings(plan: Plan, scenario_columns: list[str]) -> list[InputBinding]:
+    """Every driven input of a run: the scenario columns present, then the connections."""
+    out = []
+    for col in scenario_columns:
+        for ln in plan.scenario_links.get(col, []):
+            out.append(InputBinding(ln.dst, ln.dst_var, "scenario", col, ln.gain, ln.offset))
+    for ln in plan.links:
+        out.append(InputBinding(ln.dst, ln.dst_var, ln.src, ln.src_var, ln.gain, ln.offset))
+    return out
+
+
+class Recorder:
+    """The record, preallocated: row k holds t_k, every component's outputs at t_k and
+    the scenario row k (FMPy keeps the same split of input and recorder)."""
+
+    def __init__(self, grid: np.ndarray, instances: dict, scenario_columns: list[str], scen: np.ndarray):
+        self.columns = ["time"]
+        self.starts = []
+        for name, inst in instances.items():
+            self.starts.append((inst, len(self.columns)))
+            self.columns += [f"{name}.{v}" for v in inst.output_names]
+        first_scen = len(self.columns)
+        self.columns += [f"scenario.{c}" for c in scenario_columns]
+        self.data = np.full((len(grid), len(self.columns)), np.nan)
+        self.data[:, 0] = grid
+        self.data[:, first_scen:] = scen
+        self.rows = 0  # rows recorded
+
+    def record(self, k: int) -> None:
+        row = self.data[k]
+        for inst, start in self.starts:
+            inst.record_into(row, start)
+        self.rows = k + 1
 
 
 def _groups(variables, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
@@ -219,29 +295,52 @@ class Instance:
                 return g, g.names.index(name)
         raise KeyError(name)
 
-    def bind_inputs(self, names: list[str], sources: list[tuple]) -> None:
-        """Inputs and their sources ``(kind, array, index, gain, offset)``: kind 0 reads the
-        scenario row, kind 1 the ``array`` of a source's output group."""
-        variables = [self._vars[n] for n in names]
-        self.in_groups = _groups(variables)
-        by_name = dict(zip(names, sources, strict=True))
+    def bind_inputs(
+        self, driven: list[InputBinding], instances: dict, scen: np.ndarray, scenario_columns: list[str]
+    ) -> None:
+        """Compile this instance's input bindings into port groups (scenario-driven first)."""
+        mine = [b for b in driven if b.component == self.name]
+        mine.sort(key=lambda b: not b.from_scenario)
+        self.in_groups = _groups([self._vars[b.variable] for b in mine])
+        by_var = {b.variable: b for b in mine}
+        col = {c: i for i, c in enumerate(scenario_columns)}
         for g in self.in_groups:
-            g.sources = [by_name[n] for n in g.names]
+            scen_b = [by_var[n] for n in g.names if by_var[n].from_scenario]
+            g.n_scen = len(scen_b)
+            if scen_b:
+                block = np.column_stack(
+                    [
+                        scen[:, col[b.source_var]] * b.gain + b.offset
+                        if not b.identity
+                        else scen[:, col[b.source_var]]
+                        for b in scen_b
+                    ]
+                )
+                if g.ctype != "Real":
+                    block = block.astype(np.int64)
+                g.scen_rows = block.tolist()
+            for i, n in enumerate(g.names[g.n_scen :], start=g.n_scen):
+                b = by_var[n]
+                src_group, j = instances[b.source].output_source(b.source_var)
+                if g.ctype == "Real" and not b.identity:
+                    g.scaled.append((i, src_group.val, j, b.gain, b.offset))
+                else:
+                    g.copies.append((i, src_group.val, j))
 
-    def push_inputs(self, scen_row: np.ndarray, t: float) -> None:
+    def push_inputs(self, k: int, t: float) -> None:
+        """Set the inputs of step k (one fmi2Set* call per type)."""
         for g in self.in_groups:
-            val = g.val
+            g.fill(k)
             if g.ctype == "Real":
-                for i, (kind, src, idx, gain, offset) in enumerate(g.sources):
-                    x = scen_row[idx] if kind == 0 else src[idx]
-                    val[i] = gain * x + offset
-                self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, g.vr, len(g), val)
+                self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, g.vr, len(g), g.val)
+            elif g.ctype == "Integer":
+                self.call(
+                    "fmi2SetInteger", t, self.fmu.fmi2SetInteger, self.fmu.component, g.vr, len(g), g.val
+                )
             else:
-                for i, (kind, src, idx, _gain, _offset) in enumerate(g.sources):
-                    x = scen_row[idx] if kind == 0 else src[idx]
-                    val[i] = int(x) if g.ctype == "Integer" else (1 if x else 0)
-                fn = self.fmu.fmi2SetInteger if g.ctype == "Integer" else self.fmu.fmi2SetBoolean
-                self.call(f"fmi2Set{g.ctype}", t, fn, self.fmu.component, g.vr, len(g), val)
+                self.call(
+                    "fmi2SetBoolean", t, self.fmu.fmi2SetBoolean, self.fmu.component, g.vr, len(g), g.val
+                )
 
     def pull_outputs(self, t: float) -> None:
         for g in self.out_groups:
@@ -331,153 +430,142 @@ def step_count(t0: float, t_stop: float, h: float) -> int:
     return n
 
 
-def simulate(
-    system: System,
-    report: Report,
-    scenario: Scenario | None,
-    t_stop: float,
-    start_values: dict[tuple[str, str], object],
-    progress: bool = False,
-) -> RunRecord:
-    """Run the system from ``system.start_time`` to ``t_stop``; never raises for FMU failures.
+@dataclass
+class _Run:
+    """The mutable state of one run, shared by the steps of :func:`simulate`."""
 
-    A failure is returned as a record with ``status = 'failed'`` and the message; the rows
-    recorded before it are kept.
-    """
-    h = system.step
-    t0 = system.start_time
-    n = step_count(t0, t_stop, h)
-    grid = t0 + np.arange(n + 1) * h
-    scen_cols = scenario.columns if scenario is not None else []
-    scen = scenario.sample(grid) if scenario is not None else np.zeros((n + 1, 0))
+    instances: dict[str, Instance] = field(default_factory=dict)
+    recorder: Recorder | None = None
+    warnings: list[str] = field(default_factory=list)
+    status: str = "complete"
+    message: str = ""
+    loop_seconds: float = 0.0
+    loop_cpu_seconds: float = 0.0
 
-    instances: dict[str, Instance] = {}
-    columns = ["time"]
-    record = None
-    warnings: list[str] = []
-    status, message = "complete", ""
-    k_done = 0
-    loop_seconds = 0.0
+
+def _instantiate(system: System, plan: Plan, run: _Run) -> None:
+    for name, comp in system.components.items():
+        run.instances[name] = Instance(name, comp.fmu, plan.descriptions[name])
+
+
+def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_values: dict) -> None:
+    """Start values, setup, initialization mode; exit it in reverse order, each component
+    after its inputs are set from those initialized before it (the plant before the
+    controller), so row 0 holds consistent outputs."""
+    for name, inst in run.instances.items():
+        for (comp, var), value in start_values.items():
+            if comp == name:
+                inst.set_value(var, value)
+        inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment, startTime=t0, stopTime=t_stop)
+        inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
+        inst.initialized = True
+    for name in reversed(system.order):
+        inst = run.instances[name]
+        inst.push_inputs(0, t0)
+        inst.call("fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
+        inst.pull_outputs(t0)
+    run.recorder.record(0)
+
+
+def _discard_message(inst: Instance, t: float) -> str:
+    last = inst.last_message()
+    said = {
+        True: "the FMU says it terminated",
+        False: "the FMU did not terminate",
+        None: "the FMU cannot say whether it terminated",
+    }[inst.terminated()]
+    return f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})" + (
+        f"; last FMU message: {last}" if last else ""
+    )
+
+
+def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
+    """Steps 0..n-1: Gauss-Seidel in the declared order, or Jacobi; records row k+1."""
+    order = [run.instances[name] for name in system.order]
+    jacobi = system.coupling == "jacobi"
+    record = run.recorder.record
+    bar = _progress(n, progress)
+    wall, cpu = time.perf_counter(), time.thread_time()
     try:
-        for name, comp in system.components.items():
-            instances[name] = Instance(name, comp.fmu, report.descriptions[name])
-        slices = {}
-        for name, inst in instances.items():
-            start = len(columns)
-            columns += [f"{name}.{v}" for v in inst.output_names]
-            slices[name] = slice(start, len(columns))
-        scen_slice = slice(len(columns), len(columns) + len(scen_cols))
-        columns += [f"scenario.{c}" for c in scen_cols]
-        record = np.full((n + 1, len(columns)), np.nan)
-        record[:, 0] = grid
-        record[:, scen_slice] = scen
-
-        # inputs of each component: scenario columns and connections
-        col_index = {c: i for i, c in enumerate(scen_cols)}
-        per_comp: dict[str, tuple[list, list]] = {name: ([], []) for name in instances}
-        for col, links in report.scenario_links.items():
-            if col not in col_index:
-                continue
-            for ln in links:
-                per_comp[ln.dst][0].append(ln.dst_var)
-                per_comp[ln.dst][1].append((0, None, col_index[col], ln.gain, ln.offset))
-        for ln in report.links:
-            group, index = instances[ln.src].output_source(ln.src_var)
-            per_comp[ln.dst][0].append(ln.dst_var)
-            per_comp[ln.dst][1].append((1, group.val, index, ln.gain, ln.offset))
-        for name, (names, sources) in per_comp.items():
-            instances[name].bind_inputs(names, sources)
-
-        for name, inst in instances.items():
-            for (comp, var), value in start_values.items():
-                if comp == name:
-                    inst.set_value(var, value)
-            inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment, startTime=t0, stopTime=t_stop)
-            inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
-            inst.initialized = True
-        # exit initialization in reverse order: each after its inputs are set from the
-        # outputs of the components initialized before it (the plant before the controller)
-        for name in reversed(system.order):
-            inst = instances[name]
-            inst.push_inputs(scen[0], t0)
-            inst.call("fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
-            inst.pull_outputs(t0)
-        for name, inst in instances.items():
-            inst.record_into(record[0], slices[name].start)
-
-        order = [instances[name] for name in system.order]
-        jacobi = system.coupling == "jacobi"
-        bar = _progress(n, progress)
-        loop_start = time.perf_counter()
         for k in range(n):
             t = t0 + k * h
-            row = scen[k]
             if jacobi:
                 for inst in order:
-                    inst.push_inputs(row, t)
-            stop = None
+                    inst.push_inputs(k, t)
             for inst in order:
                 if not jacobi:
-                    inst.push_inputs(row, t)
+                    inst.push_inputs(k, t)
                 st = inst.do_step(t, h)
-                if st == 1:
-                    warnings.append(
+                if st:
+                    if st == 2:
+                        run.status, run.message = "incomplete", _discard_message(inst, t)
+                        return
+                    run.warnings.append(
                         f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: {inst.last_message()}"
                     )
-                elif st == 2:
-                    last = inst.last_message()
-                    term = inst.terminated()
-                    said = {
-                        True: "the FMU says it terminated",
-                        False: "the FMU did not terminate",
-                        None: "the FMU cannot say whether it terminated",
-                    }[term]
-                    stop = f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})" + (
-                        f"; last FMU message: {last}" if last else ""
-                    )
-                    break
                 if not jacobi:
                     inst.pull_outputs(t)
-            if stop:
-                status, message = "incomplete", stop
-                break
             if jacobi:
                 for inst in order:
                     inst.pull_outputs(t)
-            row_out = record[k + 1]
-            for name, inst in instances.items():
-                inst.record_into(row_out, slices[name].start)
-            k_done = k + 1
+            record(k + 1)
             if bar is not None and (k & 63) == 0:
                 bar.update(min(64, n - bar.n))
-        loop_seconds = time.perf_counter() - loop_start
+    finally:
+        run.loop_seconds = time.perf_counter() - wall
+        run.loop_cpu_seconds = time.thread_time() - cpu
         if bar is not None:
             bar.update(n - bar.n)
             bar.close()
+
+
+def simulate(
+    system: System,
+    plan: Plan,
+    scenario: Scenario | None,
+    n: int,
+    start_values: dict[tuple[str, str], object],
+    progress: bool = False,
+) -> RunRecord:
+    """Run the system for n steps from ``system.start_time``; never raises for FMU failures.
+
+    Plan -> bindings -> loop -> Recorder: the scenario is sampled on the grid once, each
+    instance compiles the bindings of its inputs, the loop steps, the recorder keeps every
+    row. A failure is returned as a record with ``status = 'failed'`` and the message; the
+    rows recorded before it are kept.
+    """
+    h, t0 = system.step, system.start_time
+    grid = t0 + np.arange(n + 1) * h
+    scen_cols = scenario.columns if scenario is not None else []
+    scen = scenario.sample(grid) if scenario is not None else np.zeros((n + 1, 0))
+    run = _Run()
+    try:
+        _instantiate(system, plan, run)
+        run.recorder = Recorder(grid, run.instances, scen_cols, scen)
+        driven = bindings(plan, scen_cols)
+        for inst in run.instances.values():
+            inst.bind_inputs(driven, run.instances, scen, scen_cols)
+        _initialize(system, run, t0, float(grid[-1]), start_values)
+        _step_loop(system, run, t0, h, n, progress)
     except SimulationError as exc:
-        status, message = "failed", str(exc)
+        run.status, run.message = "failed", str(exc)
     finally:
-        for inst in instances.values():
-            inst.close(terminate=status != "failed")
-    logs = {name: [m for _, m in inst.messages] for name, inst in instances.items()}
-    if record is None:
-        return RunRecord(
-            columns=columns,
-            data=np.empty((0, len(columns))),
-            status=status,
-            message=message,
-            warnings=warnings,
-            log=logs,
-        )
+        for inst in run.instances.values():
+            inst.close(terminate=run.status != "failed")
+    logs = {name: [m for _, m in inst.messages] for name, inst in run.instances.items()}
+    rec = run.recorder
+    columns = rec.columns if rec is not None else ["time"]
+    data = rec.data[: rec.rows] if rec is not None else np.empty((0, 1))
     return RunRecord(
         columns=columns,
-        data=record[: k_done + 1],
-        status=status,
-        message=message,
-        warnings=warnings,
+        data=data,
+        status=run.status,
+        message=run.message,
+        warnings=run.warnings,
         log=logs,
-        loop_seconds=loop_seconds,
-        units={c: report.units.get(c, "") for c in columns[1:]},
+        loop_seconds=run.loop_seconds,
+        loop_cpu_seconds=run.loop_cpu_seconds,
+        units={c: plan.units.get(c, "") for c in columns[1:]},
     )
 
 

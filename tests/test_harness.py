@@ -199,7 +199,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
     res = harness.run(csv, system=p, controller=controller, window=(0.0, 1.0))
     rep = harness.check_system(p)
-    vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.descriptions.items()}
+    vr = {c: {v.name: v.valueReference for v in md.modelVariables} for c, md in rep.plan.descriptions.items()}
     cols = [c for c in res.columns if c.split(".")[0] in vr]
     rows = run_libcosim(
         tmp_path,
@@ -209,7 +209,7 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
             "every": 1,
             "slaves": {name: str(fmus[name].resolve()) for name in ("controller", "plant")},
             "connections": [
-                [ln.src, vr[ln.src][ln.src_var], ln.dst, vr[ln.dst][ln.dst_var]] for ln in rep.links
+                [ln.src, vr[ln.src][ln.src_var], ln.dst, vr[ln.dst][ln.dst_var]] for ln in rep.plan.links
             ],
             "real": [
                 ["controller", vr["controller"]["eps_ref"], 0.05],

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from record_digests import CASES, DIGESTS, case_id, record_digest
 
 
