@@ -10,7 +10,7 @@ G = g (M_h L_a - M_w L_w) = +0.6108 N.m.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, fields
+from dataclasses import fields
 
 from helicosim_core.autopilot import Autopilot, ControllerParams, Inputs
 from helicosim_fmi.slave import TableSlave, Var
@@ -150,12 +150,16 @@ class Heli3DofController(TableSlave):
         return Autopilot(ControllerParams(**values))
 
     def _inputs_now(self) -> Inputs:
-        return Inputs(**{name: getattr(self, name) for name in _INPUT_NAMES})
+        return Inputs(*[getattr(self, name) for name in _INPUT_NAMES])
 
     def model_outputs(self, initial: bool) -> dict:
         out = self.model.compute(self._inputs_now()) if initial else self._last
-        d = asdict(out)
-        return {name: d[name] for name in _OUTPUT_NAMES}
+        return {name: getattr(out, name) for name in _OUTPUT_NAMES}
+
+    def model_publish(self, initial: bool) -> None:
+        out = self.model.compute(self._inputs_now()) if initial else self._last
+        for name in _OUTPUT_NAMES:
+            setattr(self, name, getattr(out, name))
 
     def model_step(self, current_time: float, step_size: float) -> None:
         self._last = self.model.step(self._inputs_now(), step_size)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from helicosim_core.plant import HeliPlant, PlantParams
+from helicosim_core.plant import HeliPlant, PlantParams, quantize
 from helicosim_fmi.slave import TableSlave, Var
 
 DEG = math.pi / 180.0
@@ -126,6 +126,21 @@ class Heli3Dof(TableSlave):
 
     def model_outputs(self, initial: bool) -> dict:
         return self.model.outputs()
+
+    def model_publish(self, initial: bool) -> None:
+        # the ports of HeliPlant.outputs(), set directly
+        x, p = self.model.x, self.model.p
+        self.eps, self.eps_dot, self.theta, self.theta_dot, self.psi, self.psi_dot = (
+            x[0],
+            x[1],
+            x[2],
+            x[3],
+            x[4],
+            x[5],
+        )
+        self.eps_meas = quantize(x[0], p.encoder_counts_eps)
+        self.theta_meas = quantize(x[2], p.encoder_counts_theta)
+        self.psi_meas = quantize(x[4], p.encoder_counts_psi)
 
     def model_step(self, current_time: float, step_size: float) -> None:
         self._copy_inputs(self.model)

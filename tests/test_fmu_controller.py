@@ -115,3 +115,47 @@ def test_plant_and_controller_in_one_process_and_in_libcosimpy(fmus, tmp_path):
     )
     eps, psi = rows[-1]
     assert abs(eps) < 1.0 * DEG and abs(psi) < 1.0 * DEG
+
+
+def test_wobbling_steps_give_the_outputs_of_exact_steps_without_new_exponentials(
+    slave_factory, controller_fmu
+):
+    """A master that keeps time in integer nanoseconds (as libcosim does) passes steps
+    t_{k+1} - t_k that differ from 0.01 s in the last bits. The controller treats them as
+    its sample time: the same outputs bit for bit, and no matrix exponential beyond the
+    first step's (theta_d filter and three rate estimators)."""
+    import sys
+
+    from fmpy.util import read_csv
+
+    rows = read_csv(str(controller_fmu_inputs()))[:1001]
+    names = [n for n in rows.dtype.names if n != "time"]
+    outs = ("Vf", "Vb", "theta_d", "alpha_eps", "alpha_theta", "alpha_psi", "sigma_psi")
+
+    def run(times, fixed=None):
+        s = slave_factory(controller_fmu, name=f"wobble{len(run.calls)}")
+        run.calls.append(s)
+        filters = sys.modules["helicosim_core.filters"].SecondOrderFilter  # the FMU's embedded module
+        before = filters.transitions
+        got, steps = [], set()
+        for k in range(len(times) - 1):
+            for n in names:
+                s.set(n, float(rows[n][k]))
+            h = fixed if fixed is not None else times[k + 1] - times[k]
+            steps.add(h)
+            assert s.fmu.fmi2DoStep(s.fmu.component, times[k], h, 1) == 0
+            got.append(s.get(*outs))
+        return got, filters.transitions - before, steps
+
+    run.calls = []
+    exact, n_exact, steps_exact = run([k * 0.01 for k in range(1001)], fixed=0.01)
+    wobbly, n_wobbly, steps_wobbly = run([(k * 10_000_000) * 1e-9 for k in range(1001)])
+    assert steps_exact == {0.01} and len(steps_wobbly) > 3, "the second master's steps wobble"
+    assert wobbly == exact
+    assert n_exact == n_wobbly == 4, (n_exact, n_wobbly)
+
+
+def controller_fmu_inputs():
+    from helicosim.paths import package_dir
+
+    return package_dir("helicosim.controller_fmu") / "Heli3DofController_in.csv"

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from .filters import SecondOrderFilter
+from .filters import T_REL_TOL, SecondOrderFilter
 from .laws import ASTW, PID, AxisLaw, sgn
 from .plant import saturate
 
@@ -194,6 +194,7 @@ class Autopilot:
         self.theta_filter.reset(0.0)
         self.initialized = False
         self._pending = None
+        self._T_e = None  # [s] the sample time in use
 
     def initialize(self, u: Inputs) -> None:
         """Start the estimators at the first measurement and the prefilter at the reference."""
@@ -293,6 +294,12 @@ class Autopilot:
         """
         if not (T_e > 0.0 and math.isfinite(T_e)):
             raise ValueError(f"sample time T_e = {T_e!r} must be finite and > 0")
+        # a sample time within T_REL_TOL of the previous one is the previous one: a master
+        # whose steps wobble in the last bits then gives the numbers of exact steps
+        if self._T_e is not None and abs(T_e - self._T_e) <= T_REL_TOL * self._T_e:
+            T_e = self._T_e
+        else:
+            self._T_e = T_e
         if not self.initialized:
             self.initialize(u)
         for f, y in zip(self.rate_est, (u.eps_meas, u.theta_meas, u.psi_meas)):

@@ -34,12 +34,21 @@ def expm3(m: list[list[float]]) -> list[list[float]]:
     return result
 
 
+#: Sample times within this relative distance of the cached one reuse its transition:
+#: masters that compute steps as t_{k+1} - t_k, or keep time in integer nanoseconds,
+#: pass steps that differ from h in the last bits.
+T_REL_TOL = 1e-9
+
+
 class SecondOrderFilter:
     """y'' = omega^2 (u - y) - 2 zeta omega y' with u held over each sample.
 
     Parameters: omega [rad/s] natural frequency, zeta [1] damping.
     State: ``y`` (unit of u) and ``y_dot`` (unit of u per second).
+    ``SecondOrderFilter.transitions`` counts the matrix exponentials computed (all filters).
     """
+
+    transitions = 0
 
     def __init__(self, omega: float, zeta: float):
         if not (omega > 0.0 and math.isfinite(omega)):
@@ -60,11 +69,12 @@ class SecondOrderFilter:
         return w * w * (u - self.y) - 2.0 * self.zeta * w * self.y_dot
 
     def _transition(self, T: float):
-        if self._T != T:
+        if self._T != T and not (self._T is not None and abs(T - self._T) <= T_REL_TOL * self._T):
             w, z = self.omega, self.zeta
             aug = [[0.0, T, 0.0], [-w * w * T, -2.0 * z * w * T, w * w * T], [0.0, 0.0, 0.0]]
             self._phi = expm3(aug)
             self._T = T
+            SecondOrderFilter.transitions += 1
         return self._phi
 
     def advance(self, u: float, T: float) -> None:

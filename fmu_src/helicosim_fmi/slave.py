@@ -130,6 +130,11 @@ class TableSlave(Fmi2Slave):
         return False
 
     def _publish(self, initial: bool) -> None:
+        """Write the model's outputs into the output attributes (the facade may override
+        :meth:`model_publish` to set them directly, without building a dict)."""
+        self.model_publish(initial)
+
+    def model_publish(self, initial: bool) -> None:
         for name, value in self.model_outputs(initial).items():
             setattr(self, name, value)
 
@@ -167,8 +172,12 @@ class TableSlave(Fmi2Slave):
             raise
 
     def _check_inputs(self) -> None:
-        for name in self._inputs:
-            value = getattr(self, name)
+        # one sum tells whether every input is finite (a NaN or an infinity makes it
+        # non-finite); only then, or on an overflow of the sum, look at each input
+        values = [getattr(self, name) for name in self._inputs]
+        if math.isfinite(sum(values)):
+            return
+        for name, value in zip(self._inputs, values):
             if not math.isfinite(value):
                 raise ValueError(f"input {name} = {value!r} is not finite")
 
