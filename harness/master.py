@@ -103,6 +103,10 @@ _C_TYPES = {
 }
 
 
+_SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Boolean": "fmi2SetBoolean"}
+_GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Boolean": "fmi2GetBoolean"}
+
+
 class PortGroup:
     """Variables of one FMI C type (Real, Integer or Boolean) moved by one Get/Set call.
 
@@ -327,33 +331,27 @@ class Instance:
                 else:
                     g.copies.append((i, src_group.val, j))
 
+    # The stepping loop calls the FMU's C functions directly (fmpy resolved them, with
+    # their argument types, in FMU2Slave._functions) and checks the status here: fmpy's
+    # per-call Python wrapper would add its own bookkeeping to every call of every step.
+    def _c(self, fname: str):
+        return self.fmu._functions[fname]
+
     def push_inputs(self, k: int, t: float) -> None:
         """Set the inputs of step k (one fmi2Set* call per type)."""
+        comp = self.fmu.component
         for g in self.in_groups:
             g.fill(k)
-            if g.ctype == "Real":
-                self.call("fmi2SetReal", t, self.fmu.fmi2SetReal, self.fmu.component, g.vr, len(g), g.val)
-            elif g.ctype == "Integer":
-                self.call(
-                    "fmi2SetInteger", t, self.fmu.fmi2SetInteger, self.fmu.component, g.vr, len(g), g.val
-                )
-            else:
-                self.call(
-                    "fmi2SetBoolean", t, self.fmu.fmi2SetBoolean, self.fmu.component, g.vr, len(g), g.val
-                )
+            status = self._c(_SET[g.ctype])(comp, g.vr, len(g), g.val)
+            if status > 1:
+                raise self._error(_SET[g.ctype], t, STATUS.get(status, str(status)))
 
     def pull_outputs(self, t: float) -> None:
+        comp = self.fmu.component
         for g in self.out_groups:
-            if g.ctype == "Real":
-                self.call("fmi2GetReal", t, self.fmu.fmi2GetReal, self.fmu.component, g.vr, len(g), g.val)
-            elif g.ctype == "Integer":
-                self.call(
-                    "fmi2GetInteger", t, self.fmu.fmi2GetInteger, self.fmu.component, g.vr, len(g), g.val
-                )
-            else:
-                self.call(
-                    "fmi2GetBoolean", t, self.fmu.fmi2GetBoolean, self.fmu.component, g.vr, len(g), g.val
-                )
+            status = self._c(_GET[g.ctype])(comp, g.vr, len(g), g.val)
+            if status > 1:
+                raise self._error(_GET[g.ctype], t, STATUS.get(status, str(status)))
 
     def record_into(self, row: np.ndarray, start: int) -> None:
         """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
@@ -363,12 +361,10 @@ class Instance:
 
     def do_step(self, t: float, h: float) -> int:
         """doStep; returns the FMI status (0 OK, 1 Warning, 2 Discard); raises on Error/Fatal."""
-        try:
-            return self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
-        except FMICallException as exc:
-            if exc.status == 2:
-                return 2
-            raise self._error("fmi2DoStep", t, STATUS.get(exc.status, str(exc.status))) from None
+        status = self._c("fmi2DoStep")(self.fmu.component, t, h, 1)
+        if status > 2:
+            raise self._error("fmi2DoStep", t, STATUS.get(status, str(status)))
+        return status
 
     def terminated(self) -> bool | None:
         """fmi2GetBooleanStatus(fmi2Terminated); None if the FMU does not answer."""

@@ -271,17 +271,21 @@ def test_discard_mid_run_keeps_partial_results(heli_deg_fmu, tmp_path):
 
 
 def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch):
-    from fmpy.fmi1 import _FMU, FMICallException
+    from fmpy.fmi2 import FMU2Slave
 
-    original = _FMU._call
+    original = FMU2Slave.instantiate
 
-    def faulty(self, fname, *args):
+    def instantiate(self, *args, **kwargs):
         # the plant's native doStep answers fmi2Error from t = 1.5 s on
-        if fname == "fmi2DoStep" and self.instanceName == "plant" and args[1] >= 1.5 - 1e-9:
-            raise FMICallException(function=fname, status=3)
-        return original(self, fname, *args)
+        result = original(self, *args, **kwargs)
+        if self.instanceName == "plant":
+            do_step = self._functions["fmi2DoStep"]
+            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
+                3 if t >= 1.5 - 1e-9 else do_step(c, t, h, flag)
+            )
+        return result
 
-    monkeypatch.setattr(_FMU, "_call", faulty)
+    monkeypatch.setattr(FMU2Slave, "instantiate", instantiate)
     csv = _short_csv(tmp_path, 5.0)
     with pytest.raises(SimulationError) as exc:
         harness.run(csv, out=tmp_path / "out", window=(0.0, 1.0))
@@ -290,7 +294,7 @@ def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch
     assert man["status"] == "failed"
     lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
     assert len(lines) == 1 + 151  # header, t = 0 ... 1.5 s
-    monkeypatch.setattr(_FMU, "_call", original)
+    monkeypatch.setattr(FMU2Slave, "instantiate", original)
     assert harness.run(csv, window=(0.0, 1.0)).ok
 
 
@@ -305,3 +309,23 @@ def test_no_temporary_folders_left_behind(fmus, tmp_path, monkeypatch):
         assert leftovers == []
     finally:
         tempfile.tempdir = None
+
+
+def test_results_csv_reads_back_bit_for_bit_with_fmpy(tmp_path):
+    """results.csv holds shortest round-trip doubles: fmpy's read_csv gives back every
+    recorded double exactly, also subnormals, -0.0, huge values and rows with NaN/inf."""
+    from fmpy.util import read_csv
+
+    from helicosim.harness.api import RunResult, write_results
+
+    rng = np.random.default_rng(3)
+    data = rng.standard_normal((500, 6)) * np.logspace(-300, 300, 6)
+    data[:, 0] = np.arange(500) * 0.01
+    data[1, 1], data[2, 2], data[3, 3], data[4, 4] = -0.0, 5e-324, 1.7976931348623157e308, 1e-7
+    data[5, 1], data[6, 2], data[7, 3] = np.nan, np.inf, -np.inf
+    cols = ["time", "a.x", "a.y", "b.z", "b.w", "c.v"]
+    write_results(RunResult(columns=cols, data=data, metrics={}, manifest={}, status="complete"), tmp_path)
+    back = read_csv(str(tmp_path / "results.csv"))
+    got = np.column_stack([back[c] for c in cols])
+    same = (got.view(np.uint64) == data.view(np.uint64)) | (np.isnan(got) & np.isnan(data))
+    assert same.all(), np.argwhere(~same)[:5]

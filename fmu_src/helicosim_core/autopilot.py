@@ -182,6 +182,9 @@ class Autopilot:
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"controller parameter {name} = {v!r} must be finite and > 0")
         self.law_psi, self.law_eps, self.law_theta = laws or make_laws(p)
+        # the design-model quotients of (24) and (16), computed once: J_psi/L_a, J_eps/L_a,
+        # G/L_a, J_theta/L_h
+        self._gains = (p.J_psi / p.L_a, p.J_eps / p.L_a, p.G / p.L_a, p.J_theta / p.L_h)
         self.theta_filter = SecondOrderFilter(p.omega_f, p.zeta_f)
         wc = 2.0 * math.pi * p.rate_cutoff
         self.rate_est = [SecondOrderFilter(wc, p.rate_zeta) for _ in range(3)]
@@ -226,16 +229,17 @@ class Autopilot:
         eps, th, psi = u.eps_meas, u.theta_meas, u.psi_meas
         a_psi = self.law_psi.output(psi - psi_d, dpsi - dpsi_d)
         a_eps = self.law_eps.output(eps - eps_d, deps - deps_d)
-        v1s = (p.J_psi / p.L_a) * (a_psi + ddpsi_d)  # (24)
-        v2s = (p.J_eps / p.L_a) * (a_eps + ddeps_d)  # (24)
+        k_psi, k_eps, g_comp, k_th = self._gains
+        v1s = k_psi * (a_psi + ddpsi_d)  # (24)
+        v2s = k_eps * (a_eps + ddeps_d)  # (24)
         nu1 = v1s  # (16)
-        nu2 = v2s + (p.G / p.L_a) * math.cos(eps)  # (16)
+        nu2 = v2s + g_comp * math.cos(eps)  # (16)
         u1, theta_star = decouple(nu1, nu2, eps)  # (12)-(15)
         tf = self.theta_filter
         theta_cmd = saturate(theta_star, p.theta_d_max)
         th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)  # Fig. 4
         a_th = self.law_theta.output(th - th_d, dth - dth_d)
-        u2 = (p.J_theta / p.L_h) * (a_th + ddth_d)  # (24)
+        u2 = k_th * (a_th + ddth_d)  # (24)
         Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)  # (31)
         Vf, Vb = saturate(Vf_raw, p.V_max), saturate(Vb_raw, p.V_max)
         self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1)

@@ -73,12 +73,31 @@ class TableSlave(Fmi2Slave):
                     description=v.description + (f" [{v.unit}]" if v.unit else ""),
                 )
             )
+        # value reference -> attribute name of the Real variables, for get_real / set_real
+        self._real_names = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self.model = None
         self.failed = False
         self._start_time = 0.0
         self._next_time = None  # [s] where the next doStep must start
+
+    # pythonfmu's get_real / set_real look up each variable object and call its lambda;
+    # these read and write the attributes through one table built at instantiation.
+    def get_real(self, vrs):
+        names = self._real_names
+        try:
+            return [float(getattr(self, names[vr])) for vr in vrs]
+        except KeyError as exc:
+            raise TypeError(f"Variable with valueReference={exc.args[0]} is not of type Real!") from None
+
+    def set_real(self, vrs, values):
+        names = self._real_names
+        try:
+            for vr, value in zip(vrs, values):
+                setattr(self, names[vr], value)
+        except KeyError as exc:
+            raise TypeError(f"Variable with valueReference={exc.args[0]} is not of type Real!") from None
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
