@@ -78,8 +78,28 @@ def _doc(name: str):
     return table[name]
 
 
+#: parameters that must be > 0 (Autopilot, the laws and filters check them): the declared
+#: min 0 is an exclusive bound
+_POSITIVE_PREFIXES = ("lambda_", "c_alpha_", "c_beta_", "mu_", "alpha_m_", "omega_", "zeta_")
+_POSITIVE = {
+    "K_F",
+    "L_a",
+    "L_h",
+    "J_eps",
+    "J_theta",
+    "J_psi",
+    "V_max",
+    "theta_d_max",
+    "rate_cutoff",
+    "rate_zeta",
+    "a_i_max",
+}
+
+
 def _param(f) -> Var:
     unit, doc, lo, hi = _doc(f.name)
+    if f.name in _POSITIVE or f.name.startswith(_POSITIVE_PREFIXES):
+        doc += "; must be > 0"
     kind = {"int": "Integer", "bool": "Boolean"}.get(
         f.type if isinstance(f.type, str) else f.type.__name__, "Real"
     )
@@ -119,17 +139,17 @@ VARIABLES = (
     _in("eps_dot", "rad/s", "Elevation rate (used only if use_rate_inputs)"),
     _in("theta_dot", "rad/s", "Pitch rate (used only if use_rate_inputs)"),
     _in("psi_dot", "rad/s", "Travel rate (used only if use_rate_inputs)"),
-    _out("Vf", "V", "Front motor voltage (31), saturated", -_P.V_max, _P.V_max),
-    _out("Vb", "V", "Back motor voltage (31), saturated", -_P.V_max, _P.V_max),
+    _out("Vf", "V", "Front motor voltage (31), saturated at +-V_max"),
+    _out("Vb", "V", "Back motor voltage (31), saturated at +-V_max"),
     _out("theta_d", "rad", "Filtered pitch reference theta_d (15), Fig. 4"),
     _out("u1", "N", "Collective thrust demand u1 (12)"),
     _out("u2", "N", "Differential thrust demand u2 (24)"),
     _out("sigma_eps", "rad/s", "Elevation sliding variable (22)"),
     _out("sigma_theta", "rad/s", "Pitch sliding variable (22)"),
     _out("sigma_psi", "rad/s", "Travel sliding variable (22)"),
-    _out("alpha_eps", "1", "Elevation ASTW gain alpha (21); 0 in PID mode", 0.0),
-    _out("alpha_theta", "1", "Pitch ASTW gain alpha (21); 0 in PID mode", 0.0),
-    _out("alpha_psi", "1", "Travel ASTW gain alpha (21); 0 in PID mode", 0.0),
+    _out("alpha_eps", "1", "Elevation ASTW gain alpha (21); 0 in PID mode"),
+    _out("alpha_theta", "1", "Pitch ASTW gain alpha (21); 0 in PID mode"),
+    _out("alpha_psi", "1", "Travel ASTW gain alpha (21); 0 in PID mode"),
 ) + tuple(_param(f) for f in fields(ControllerParams))
 
 _INPUT_NAMES = tuple(f.name for f in fields(Inputs))

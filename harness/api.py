@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import logging
 import math
 import platform
 import time
@@ -24,12 +25,15 @@ import numpy as np
 
 from helicosim.paths import default_system
 
-from .contract import Report, require, start_value_problems
+from . import outputs
+from .contract import Report, check, start_value_problems
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
+
+log = logging.getLogger("helicosim")
 
 DEFAULT_SYSTEM = default_system()
 
@@ -159,6 +163,60 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> int:
     return n
 
 
+#: the largest record a run may allocate [bytes]; a longer span is an input error
+MAX_RECORD_BYTES = 8 * 2**30
+
+
+def parse_assignments(texts: list[str]) -> dict:
+    """``--set`` arguments as {(component, variable): value}; a variable given twice is an error."""
+    out: dict = {}
+    for text in texts:
+        key, value = parse_assignment(text)
+        if key in out:
+            raise HelicosimError(f"--set {key[0]}.{key[1]} is given twice ({out[key]!r} and {value!r})")
+        out[key] = value
+    return out
+
+
+def _driven_override_problems(plan, overrides: dict, scenario_columns: list[str]) -> list[str]:
+    """--set on an input that a connection or a present scenario column drives."""
+    driven = {
+        (ln.dst, ln.dst_var): f"connection {ln.src}.{ln.src_var} -> {ln.dst}.{ln.dst_var}"
+        for ln in plan.links
+    }
+    for col in scenario_columns:
+        for ln in plan.scenario_links.get(col, []):
+            driven[(ln.dst, ln.dst_var)] = f"scenario column '{col}'"
+    return [
+        f"--set {c}.{v}: the input is driven by the {driven[(c, v)]}; its start value would be "
+        "overwritten at every step"
+        for (c, v) in overrides
+        if (c, v) in driven
+    ]
+
+
+def _scenario_range_problems(plan, scen) -> list[str]:
+    """Scenario values outside the declared range of an input they drive (hard min/max)."""
+    problems = []
+    for j, col in enumerate(scen.columns):
+        for ln in plan.scenario_links.get(col, []):
+            md = plan.descriptions[ln.dst]
+            v = next(x for x in md.modelVariables if x.name == ln.dst_var)
+            if v.min is None and v.max is None:
+                continue
+            values = scen.values[:, j] * ln.gain + ln.offset
+            lo = float(v.min) if v.min is not None else -math.inf
+            hi = float(v.max) if v.max is not None else math.inf
+            bad = np.nonzero((values < lo) | (values > hi))[0]
+            if len(bad):
+                i = int(bad[0])
+                problems.append(
+                    f"{scen.path}, row {i + 2}, column '{col}': value {scen.values[i, j]:g} "
+                    f"drives {ln.dst}.{ln.dst_var} outside its declared range [{lo:g}, {hi:g}]"
+                )
+    return problems
+
+
 def run(
     scenario: str | Path | None,
     system: str | Path = DEFAULT_SYSTEM,
@@ -170,19 +228,26 @@ def run(
     window: tuple[float, float] | None = None,
     progress: bool = False,
     raise_on_failure: bool = True,
+    force: bool = False,
 ) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
-    Raises :class:`HelicosimError` subclasses for bad input before anything is simulated,
-    and :class:`SimulationError` after writing the partial results of a failed run
-    (unless ``raise_on_failure`` is False).
+    Raises :class:`HelicosimError` subclasses for bad input before anything is simulated
+    (and before ``out`` is touched), and :class:`SimulationError` after writing the partial
+    results of a failed run (unless ``raise_on_failure`` is False). An interrupted run
+    (SIGINT, SIGTERM) returns with status ``interrupted`` and its partial record. ``out``
+    is written in a temporary folder beside it and moved into place at the end; a folder
+    that holds a complete run is replaced only with ``force``.
     """
     wall0 = time.perf_counter()
     sys_ = load_system(system)
     if isinstance(set_values, list):
-        set_values = dict(parse_assignment(s) for s in set_values)
+        set_values = parse_assignments(set_values)
     values = start_values(sys_, controller, params, set_values)
-    plan = require(sys_)
+    report = check(sys_)
+    if report.problems:
+        raise ContractError(report.problems)
+    plan = report.plan
     problems = start_value_problems(plan, sys_, values)
     if problems:
         raise ContractError(problems)
@@ -198,6 +263,9 @@ def run(
             types=plan.scenario_types,
         )
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
+        problems = _scenario_range_problems(plan, scen)
+        if problems:
+            raise ScenarioError("; ".join(problems[:3]))
     else:
         if stop_time is None:
             de = next(iter(plan.descriptions.values())).defaultExperiment
@@ -205,8 +273,37 @@ def run(
         if stop_time is None:
             raise HelicosimError("no scenario and no stop time given")
         t_stop = stop_time
+    problems = _driven_override_problems(plan, set_values or {}, scen.columns if scen else [])
+    if problems:
+        raise ContractError(problems)
     n = _check_span(sys_, t0, t_stop, window)
-    rec: RunRecord = simulate(sys_, plan, scen, n, values, progress=progress)
+    n_cols = (
+        1
+        + sum(
+            1
+            for md in plan.descriptions.values()
+            for v in md.modelVariables
+            if v.causality == "output" and v.type != "String"
+        )
+        + (len(scen.columns) if scen else 0)
+    )
+    if (n + 1) * n_cols * 8 > MAX_RECORD_BYTES:
+        raise HelicosimError(
+            f"the run [{t0:g}, {t_stop:g}] s needs {n:.4g} steps of {sys_.step:g} s: a "
+            f"record of {(n + 1) * n_cols * 8 / 2**30:.3g} GiB, more than the "
+            f"{MAX_RECORD_BYTES / 2**30:g} GiB a run may hold"
+        )
+    target = outputs.prepare(Path(out), force) if out is not None else None
+    warnings = [
+        f"input {name} is not driven by any connection or scenario column: it keeps its start value"
+        for name in report.undriven_inputs
+    ]
+    try:
+        rec: RunRecord = simulate(sys_, plan, scen, n, values, progress=progress)
+    except BaseException:
+        outputs.discard(target)
+        raise
+    warnings += rec.warnings
     metrics = (
         compute_metrics(
             rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
@@ -243,7 +340,7 @@ def run(
         },
         "units": rec.units,
         "versions": _versions(),
-        "warnings": rec.warnings,
+        "warnings": warnings,
         "wall_time_s": None,
         "loop_wall_time_s": round(rec.loop_seconds, 3),
         "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
@@ -255,11 +352,12 @@ def run(
         manifest=manifest,
         status=rec.status,
         message=rec.message,
-        warnings=rec.warnings,
+        warnings=warnings,
     )
     manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
-    if out is not None:
-        write_results(result, Path(out))
+    if target is not None:
+        outputs.commit(target, lambda folder: write_results(result, folder))
+        result.out = target.final
     if rec.status == "failed" and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
@@ -284,12 +382,29 @@ def format_csv_rows(data: np.ndarray) -> str:
     )
 
 
+def strict_json(obj) -> str:
+    """JSON text with every non-finite float as null (valid JSON: ``allow_nan=False``)."""
+
+    def clean(x):
+        if isinstance(x, float):
+            return x if math.isfinite(x) else None
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, (str, int, bool)) or x is None:
+            return x
+        return str(x)
+
+    return json.dumps(clean(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
 def write_results(result: RunResult, out: Path) -> None:
     """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json, manifest.json."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as f:
         f.write(",".join(result.columns) + "\n")
         f.write(format_csv_rows(result.data))
-    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, sort_keys=True) + "\n")
-    (out / "manifest.json").write_text(json.dumps(result.manifest, indent=2, default=str) + "\n")
+    (out / "metrics.json").write_text(strict_json(result.metrics))
+    (out / "manifest.json").write_text(strict_json(result.manifest))
     result.out = out

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .errors import ContractError, HelicosimError, SimulationError
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -147,6 +147,7 @@ def _parser() -> argparse.ArgumentParser:
         help="start value override (repeatable)",
     )
     r.add_argument("--out", default="out/run", help="output folder")
+    r.add_argument("--force", action="store_true", help="replace a complete run in --out")
     r.add_argument(
         "--stop-time", type=float, default=None, help="end of the run [s] (default: last CSV time)"
     )
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("helicosim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 def summary(metrics: dict, limit: int = 12) -> str:
@@ -249,7 +250,7 @@ def _dispatch(args) -> int:
         from .contract import check
         from .system import load_system
 
-        rep = check(load_system(args.system))
+        rep = check(load_system(args.system), load_binaries=True)
         print(rep.text())
         return EXIT_OK if rep.ok else EXIT_BAD_INPUT
     if args.command == "run":
@@ -266,9 +267,13 @@ def _dispatch(args) -> int:
             window=tuple(args.window) if args.window else None,
             progress=True,
             raise_on_failure=False,
+            force=args.force,
         )
         for w in result.warnings[:5]:
             print(f"warning: {w}", file=sys.stderr)
+        if result.status == "interrupted":
+            print(f"helicosim: run {result.message} (partial results in {result.out})", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if result.status != "complete":
             print(
                 f"helicosim: run {result.status}: {result.message} (partial results in {result.out})",

@@ -11,6 +11,7 @@ variable, and reported at once.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from fmpy import read_model_description
@@ -111,7 +112,61 @@ def _error_factor(mds: dict, unit: str) -> float | None:
     return None
 
 
-def check(system: System) -> Report:
+def _parameter_set_problems(rep: Report, system: System) -> None:
+    """Every parameter set of the system: file, TOML, names, causality, type and range."""
+    from .system import load_parameter_set
+
+    for name in system.parameter_sets:
+        try:
+            values = load_parameter_set(system, name)
+        except SystemFileError as exc:
+            rep.problems.append(f"parameter set '{name}': {exc}")
+            continue
+        rep.problems += start_value_problems(rep.plan, system, values, f"parameter set '{name}'")
+
+
+def binary_problems(system: System) -> list[str]:
+    """Load each FMU's binary for this platform in a child process (a crash there cannot
+    take the caller down); one problem per FMU whose binary is missing or does not load."""
+    import platform
+    import subprocess
+    import sys
+    import tempfile
+    import zipfile
+
+    folder = {"Linux": "linux64", "Darwin": "darwin64", "Windows": "win64"}.get(platform.system(), "")
+    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}.get(platform.system(), "")
+    problems = []
+    for name, comp in system.components.items():
+        if not comp.fmu.is_file():
+            continue
+        try:
+            md = read_model_description(str(comp.fmu))
+            ident = md.coSimulation.modelIdentifier
+        except Exception:  # noqa: BLE001 - reported by check() already
+            continue
+        member = f"binaries/{folder}/{ident}{suffix}"
+        with tempfile.TemporaryDirectory(prefix="helicosim_bin_") as tmp:
+            try:
+                with zipfile.ZipFile(comp.fmu) as z:
+                    if member not in z.namelist():
+                        problems.append(f"{name}: {comp.fmu.name} has no binary for this platform ({member})")
+                        continue
+                    z.extractall(tmp)
+            except (zipfile.BadZipFile, OSError) as exc:
+                problems.append(f"{name}: cannot unpack {comp.fmu}: {exc}")
+                continue
+            probe = "import ctypes, sys; ctypes.CDLL(sys.argv[1])"
+            proc = subprocess.run(
+                [sys.executable, "-c", probe, f"{tmp}/{member}"], capture_output=True, text=True
+            )
+            if proc.returncode != 0:
+                last = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
+                problems.append(f"{name}: the binary {member} of {comp.fmu.name} does not load: {last}")
+    return problems
+
+
+def check(system: System, load_binaries: bool = False) -> Report:
     """Check the system against its FMUs' model descriptions; never raises for mismatches."""
     rep = Report()
     mds = {}
@@ -264,6 +319,10 @@ def check(system: System) -> Report:
         else:
             rep.plan.error_factor = factor
 
+    _parameter_set_problems(rep, system)
+    if load_binaries:
+        rep.problems += binary_problems(system)
+
     used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
     for c, md in mds.items():
         for v in md.modelVariables:
@@ -302,7 +361,31 @@ def start_value_problems(plan: Plan, system: System, values, role: str = "start 
             )
         elif not _fits(v.type, values[(comp, var)]):
             problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} is not a valid {v.type}")
+        else:
+            problem = _range_problem(v, values[(comp, var)])
+            if problem:
+                problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} {problem}")
     return problems
+
+
+def _range_problem(v, value) -> str | None:
+    """Why a number does not fit a variable's declared range (None if it does)."""
+    if v.type not in ("Real", "Integer", "Enumeration") or isinstance(value, bool):
+        return None
+    x = float(value)
+    if not math.isfinite(x):
+        return "is not finite"
+    lo = float(v.min) if v.min is not None else -math.inf
+    hi = float(v.max) if v.max is not None else math.inf
+    if not lo <= x <= hi:
+        unit = f" {v.unit}" if getattr(v, "unit", None) else ""
+        return f"is outside its declared range [{lo:g}, {hi:g}]{unit}"
+    return None
+
+
+def value_range_problem(v, value) -> str | None:
+    """Public form of the range check, for values a scenario drives into an input."""
+    return _range_problem(v, value)
 
 
 def _fits(fmi_type: str, value) -> bool:

@@ -25,8 +25,11 @@ import ctypes
 import gc
 import logging
 import math
+import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -224,12 +227,21 @@ class Instance:
         self.output_names = [n for g in self.out_groups for n in g.names]
         self.in_groups: list[PortGroup] = []
         try:
-            self.fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=self.unzipdir,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=name,
-            )
+            cwd = os.getcwd()
+            try:
+                self.fmu = FMU2Slave(
+                    guid=md.guid,
+                    unzipDirectory=self.unzipdir,
+                    modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name,
+                )
+            except Exception as exc:  # noqa: BLE001 - fmpy: the shared library is missing, corrupt or foreign
+                # fmpy changes into the binaries folder to load the library and does not change
+                # back when the load fails: the process would be left in a folder removed below
+                os.chdir(cwd)
+                raise HelicosimError(
+                    f"{name}: cannot load the binary of {Path(fmu_path).name} for this platform: {exc}"
+                ) from None
             _LIVE[name] = self
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER
@@ -426,10 +438,16 @@ def step_count(t0: float, t_stop: float, h: float) -> int:
     return n
 
 
+#: An object with ``is_set()`` (a multiprocessing Event in suite workers): when set, runs
+#: stop as if interrupted. Checked before the loop and every 64 steps.
+EXTERNAL_STOP = None
+
+
 @dataclass
 class _Run:
     """The mutable state of one run, shared by the steps of :func:`simulate`."""
 
+    interrupted: str | None = None  # name of the signal that asked the run to stop
     instances: dict[str, Instance] = field(default_factory=dict)
     recorder: Recorder | None = None
     warnings: list[str] = field(default_factory=list)
@@ -485,6 +503,14 @@ def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress:
     try:
         for k in range(n):
             t = t0 + k * h
+            if (k & 63) == 0 and EXTERNAL_STOP is not None and EXTERNAL_STOP.is_set():
+                run.interrupted = run.interrupted or "the suite's stop request"
+            if run.interrupted:
+                run.status = "interrupted"
+                run.message = (
+                    f"interrupted by {run.interrupted} at t = {t:.6g} s (the steps before are recorded)"
+                )
+                return
             if jacobi:
                 for inst in order:
                     inst.push_inputs(k, t)
@@ -515,6 +541,29 @@ def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress:
             bar.close()
 
 
+def _catch_signals(run: _Run):
+    """Let SIGINT and SIGTERM set ``run.interrupted`` instead of raising: the handler may
+    run inside an FMU's embedded Python (pythonfmu shares this interpreter), where an
+    exception would fail the FMU. The loop stops before its next step, terminates and frees
+    the FMUs and keeps the record. Returns the function that restores the old handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    signals = [signal.SIGINT, signal.SIGTERM]
+    previous = {sig: signal.getsignal(sig) for sig in signals}
+
+    def handler(signum, frame):
+        run.interrupted = signal.Signals(signum).name
+
+    for sig in signals:
+        signal.signal(sig, handler)
+
+    def restore():
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+    return restore
+
+
 def simulate(
     system: System,
     plan: Plan,
@@ -535,6 +584,7 @@ def simulate(
     scen_cols = scenario.columns if scenario is not None else []
     scen = scenario.sample(grid) if scenario is not None else np.zeros((n + 1, 0))
     run = _Run()
+    restore = _catch_signals(run)
     try:
         _instantiate(system, plan, run)
         run.recorder = Recorder(grid, run.instances, scen_cols, scen)
@@ -548,6 +598,7 @@ def simulate(
     finally:
         for inst in run.instances.values():
             inst.close(terminate=run.status != "failed")
+        restore()
     logs = {name: [m for _, m in inst.messages] for name, inst in run.instances.items()}
     rec = run.recorder
     columns = rec.columns if rec is not None else ["time"]

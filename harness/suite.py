@@ -12,11 +12,12 @@ how much.
 
 from __future__ import annotations
 
-import json
 import math
 import os
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import threading
+from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -160,6 +161,16 @@ def evaluate(entry: Entry, metrics: dict) -> list[str]:
     return failures
 
 
+class Interrupted(HelicosimError):
+    """SIGINT or SIGTERM stopped a set of runs; ``results`` holds those that finished."""
+
+    def __init__(self, results: list[dict]):
+        self.results = results
+        super().__init__(
+            f"interrupted after {len(results)} finished entr{'y' if len(results) == 1 else 'ies'}"
+        )
+
+
 def run_entry(entry: Entry, out: Path | None) -> dict:
     """Run one entry in this process; returns a JSON-ready summary."""
     from .api import parse_assignment, run
@@ -172,6 +183,7 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
     }
     try:
         overrides = dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
+        # a suite owns its output folder: each entry's folder is replaced (atomically)
         res = run(
             entry.source,
             system=entry.system,
@@ -182,6 +194,7 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
             stop_time=entry.stop_time,
             window=entry.window,
             raise_on_failure=False,
+            force=True,
         )
     except HelicosimError as exc:
         return {
@@ -205,11 +218,27 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
     }
 
 
+_STOP = None  # in a worker: the parent's "stop" event
+
+
 def _run_entry_job(args):
+    if _STOP is not None and _STOP.is_set():
+        return None  # the suite was interrupted before this entry started
     return run_entry(*args)
 
 
+def _worker_init(stop):
+    # workers leave Ctrl-C to the parent between runs (a run catches it itself, see
+    # master._catch_signals); the parent forwards it to the runs in flight
+    global _STOP
+    from . import master
+
+    _STOP = master.EXTERNAL_STOP = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None, progress=None) -> list[dict]:
+    """Run the entries (in ``jobs`` processes); raises :class:`Interrupted` on SIGINT/SIGTERM."""
     if jobs is None:
         jobs = os.cpu_count() or 1
     if jobs < 1:
@@ -220,16 +249,75 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
             results.append(run_entry(e, out))
             if progress:
                 progress(results[-1])
+            if results[-1]["status"] == "interrupted":
+                raise Interrupted(results)
         return results
-    by_id = {}
-    with ProcessPoolExecutor(max_workers=min(jobs, len(entries)), mp_context=get_context("spawn")) as pool:
+    by_id: dict[str, dict] = {}
+    ctx = get_context("spawn")
+    stop = ctx.Event()
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, len(entries)), mp_context=ctx, initializer=_worker_init, initargs=(stop,)
+    )
+    restore = _sigterm_as_interrupt()
+    try:
         futures = {pool.submit(_run_entry_job, (e, out)): e.id for e in entries}
         for fut in as_completed(futures):
             r = fut.result()
             by_id[r["id"]] = r
             if progress:
                 progress(r)
+            if r["status"] == "interrupted":
+                raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        stop.set()
+        raise Interrupted(_stop(pool, futures, by_id)) from None
+    finally:
+        restore()
+        pool.shutdown(wait=False, cancel_futures=True)
     return [by_id[e.id] for e in entries]
+
+
+def _stop(pool: ProcessPoolExecutor, futures: dict, by_id: dict) -> list[dict]:
+    """Cancel what has not started; the runs in flight see the stop event within 64 steps
+    and keep their partial records. Wait for them at most 1 s; a worker still busy then
+    (stuck in an FMU) is ended."""
+    for fut in futures:
+        fut.cancel()
+    workers = list(getattr(pool, "_processes", {}).values())  # no public handle on the workers
+    pending = [f for f in futures if not f.cancelled()]
+    done, not_done = wait(pending, timeout=1.0)
+    for fut in done:
+        try:
+            r = fut.result()
+        except Exception:  # noqa: BLE001 - a worker that died has no result to keep
+            continue
+        if r is not None:
+            by_id[r["id"]] = r
+    if not_done:
+        for proc in workers:
+            if proc.is_alive():
+                proc.kill()
+    order = {fid: i for i, fid in enumerate(futures.values())}
+    return sorted(by_id.values(), key=lambda r: order[r["id"]])
+
+
+def _sigterm_as_interrupt():
+    """SIGTERM stops a suite as Ctrl-C does (main thread only); returns the restorer."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def strict_json(obj) -> str:
+    from .api import strict_json as dump
+
+    return dump(obj)
 
 
 def format_table(results: list[dict], table: dict[str, str]) -> str:
@@ -258,15 +346,29 @@ def run_suite(
     man = load_manifest(manifest)
     entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
-    results = run_entries(
-        entries,
-        out,
-        jobs,
-        progress=lambda r: print(f"  {'done' if not r['failures'] else 'FAIL'} {r['id']}", file=sys.stderr),
-    )
-    print(format_table(results, man.table))
+    interrupted = False
+    try:
+        results = run_entries(
+            entries,
+            out,
+            jobs,
+            progress=lambda r: print(
+                f"  {'done' if not r['failures'] else 'FAIL'} {r['id']}", file=sys.stderr
+            ),
+        )
+    except Interrupted as exc:
+        results, interrupted = exc.results, True
+    if results:
+        print(format_table(results, man.table))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "suite.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
+        (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))
         print(f"results in {out}")
+    if interrupted:
+        print(
+            f"helicosim: suite interrupted: {len(results)} of {len(entries)} entries recorded"
+            + (f" in {out / 'suite.json'}" if out else ""),
+            file=sys.stderr,
+        )
+        return 130
     return 1 if any(r["failures"] for r in results) else 0

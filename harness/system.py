@@ -334,7 +334,10 @@ def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], objec
     out = {}
     for comp, values in doc.items():
         if not isinstance(values, dict):
-            continue
+            raise SystemFileError(
+                f"{system.parameter_sets[name]}: '{comp}' must be a table [{comp}] of "
+                f"variable = value (parameter set {name!r})"
+            )
         for var, value in values.items():
             out[(comp, var)] = value
     return out

@@ -49,8 +49,14 @@ _PARAM_DOC = {
 }
 
 
+#: parameters that must be > 0 (HeliPlant.check): the declared min 0 is an exclusive bound
+_POSITIVE = {"g", "M_h", "L_a", "L_h", "J_eps", "J_theta", "J_psi", "V_max", "h_int"}
+
+
 def _param(f) -> Var:
     unit, doc, lo, hi = _PARAM_DOC[f.name]
+    if f.name in _POSITIVE:
+        doc += "; must be > 0"
     integer = f.type in (int, "int")
     return Var(
         f.name,
@@ -79,9 +85,9 @@ VARIABLES = (
         "output",
         "Real",
         _P.eps0,
-        description="Elevation angle (true)",
-        min=_P.eps_min,
-        max=_P.eps_max,
+        description="Elevation angle (true), within the stops eps_min..eps_max",
+        min=-0.5 * math.pi,  # what always holds: the stops themselves lie in [-pi/2, pi/2]
+        max=0.5 * math.pi,
         **_ANGLE,
     ),
     Var(
@@ -89,9 +95,9 @@ VARIABLES = (
         "output",
         "Real",
         0.0,
-        description="Pitch angle (true)",
-        min=_P.theta_min,
-        max=_P.theta_max,
+        description="Pitch angle (true), within the stops theta_min..theta_max",
+        min=-0.5 * math.pi,
+        max=0.5 * math.pi,
         **_ANGLE,
     ),
     Var("psi", "output", "Real", 0.0, description="Travel angle (true, unbounded)", **_ANGLE),

@@ -24,7 +24,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from helicosim.harness.suite import Entry, run_entries
+from helicosim.harness.api import strict_json
+from helicosim.harness.errors import HelicosimError
+from helicosim.harness.suite import Entry, Interrupted, run_entries
+from helicosim.harness.system import load_system
 from helicosim.paths import default_system, package_dir
 
 PAPER_TABLES = package_dir("helicosim.scenarios") / "data" / "paper_tables.csv"
@@ -332,6 +335,15 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None, param_sets
     t0 = time.perf_counter()
     out = Path(out)
     runs = out / "runs"
+    if jobs is not None and jobs < 1:
+        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    known = load_system(default_system()).parameter_sets
+    unknown = [p for p in param_sets if p not in known]
+    if unknown:
+        raise HelicosimError(
+            f"--params {' '.join(unknown)}: not a parameter set of the shipped system "
+            f"(known: {', '.join(known)})"
+        )
     entries = _entries(param_sets)
     print(
         f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "
@@ -339,15 +351,25 @@ def run_study(out: Path = Path("out/study"), jobs: int | None = None, param_sets
         file=sys.stderr,
     )
     done = []
-    results = run_entries(
-        entries,
-        runs,
-        jobs,
-        progress=lambda r: (
-            done.append(r),
-            print(f"  [{len(done)}/{len(entries)}] {r['id']}: {r['status']}", file=sys.stderr),
-        ),
-    )
+    try:
+        results = run_entries(
+            entries,
+            runs,
+            jobs,
+            progress=lambda r: (
+                done.append(r),
+                print(f"  [{len(done)}/{len(entries)}] {r['id']}: {r['status']}", file=sys.stderr),
+            ),
+        )
+    except Interrupted as exc:
+        runs.mkdir(parents=True, exist_ok=True)
+        (runs / "suite.json").write_text(strict_json({"interrupted": True, "entries": exc.results}))
+        print(
+            f"helicosim: study interrupted: {len(exc.results)} of {len(entries)} runs recorded in "
+            f"{runs / 'suite.json'}; no report written",
+            file=sys.stderr,
+        )
+        return 130
     bad = [r for r in results if r["status"] != "complete"]
     if bad:
         for r in bad:

@@ -17,6 +17,7 @@ SYSTEM = str(ROOT / "systems" / "closed_loop.toml")
 def csv(tmp_path):
     p = tmp_path / "s.csv"
     p.write_text("time,eps_ref,psi_ref\n0,0,0\n2,0,0\n")
+    (tmp_path / "huge.csv").write_text("time,eps_ref,psi_ref\n0,0,0\n1e300,0,0\n")
     return p
 
 
@@ -84,10 +85,84 @@ CASES = [
     ),
     ("check-missing-system", lambda c, t: ["check", str(t / "none.toml")], 2, "no such system file"),
     (
-        "bad-parameter-fails-init",
-        lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1", "--out", str(t / "o"), *W],
+        "parameter-below-declared-min",
+        lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1"],
+        2,
+        "plant.J_theta = -1 is outside its declared range [0, inf] kg.m2",
+    ),
+    (
+        "parameter-at-exclusive-bound-fails-init",
+        lambda c, t: ["run", str(c), "--set", "plant.J_theta=0", "--out", str(t / "o"), *W],
         1,
         "fmi2ExitInitializationMode",
+    ),
+    ("mass-negative", lambda c, t: ["run", str(c), "--set", "plant.M_h=-1"], 2, "plant.M_h = -1 is outside"),
+    (
+        "motor-lag-nan",
+        lambda c, t: ["run", str(c), "--set", "plant.tau_m=nan"],
+        2,
+        "plant.tau_m = nan is not finite",
+    ),
+    (
+        "mode-out-of-range",
+        lambda c, t: ["run", str(c), "--set", "controller.mode=3"],
+        2,
+        "controller.mode = 3 is outside its declared range [1, 2]",
+    ),
+    (
+        "substep-too-large",
+        lambda c, t: ["run", str(c), "--set", "plant.h_int=5"],
+        2,
+        "plant.h_int = 5 is outside its declared range [1e-06, 1] s",
+    ),
+    (
+        "set-twice",
+        lambda c, t: ["run", str(c), "--set", "plant.tau_m=0.1", "--set", "plant.tau_m=0.2"],
+        2,
+        "--set plant.tau_m is given twice",
+    ),
+    (
+        "set-connected-input",
+        lambda c, t: ["run", str(c), "--set", "controller.eps_meas=0.1"],
+        2,
+        "--set controller.eps_meas: the input is driven by the connection plant.eps_meas -> controller.eps_meas",
+    ),
+    (
+        "set-scenario-driven-input",
+        lambda c, t: ["run", str(c), "--set", "controller.psi_ref=0.1"],
+        2,
+        "--set controller.psi_ref: the input is driven by the scenario column 'psi_ref'",
+    ),
+    (
+        "out-is-a-file",
+        lambda c, t: ["run", str(c), *W, "--out", str(c)],
+        2,
+        "is an existing file, not a folder",
+    ),
+    (
+        "out-under-a-file",
+        lambda c, t: ["run", str(c), *W, "--out", str(c / "sub")],
+        2,
+        "is a file, not a folder",
+    ),
+    (
+        "out-not-a-run-folder",
+        lambda c, t: ["run", str(c), *W, "--out", str(t)],
+        2,
+        "exists and is not a helicosim run folder",
+    ),
+    ("huge-time-span", lambda c, t: ["run", str(t / "huge.csv")], 2, "needs 1e+302 steps of 0.01 s"),
+    (
+        "study-unknown-parameter-set",
+        lambda c, t: ["study", "--params", "moon", "--out", str(t / "s")],
+        2,
+        "--params moon: not a parameter set of the shipped system",
+    ),
+    (
+        "study-jobs-zero",
+        lambda c, t: ["study", "--jobs", "0", "--out", str(t / "s")],
+        2,
+        "--jobs 0: needs at least 1",
     ),
     (
         "real-start-not-a-number",

@@ -17,31 +17,40 @@ def test_suite_entry(fmus, entry):
     assert result["failures"] == [], "\n".join(result["failures"])
 
 
-def test_broken_controller_fails_the_suite(fmus, tmp_path):
-    """The gravity compensation with the paper's sign (+G cos eps): the suite must say so."""
+def test_miswired_loop_fails_the_suite(fmus, tmp_path):
+    """Front and back motor leads swapped in the system file (a wiring bug): the pitch loop
+    pushes the wrong way. The suite must fail the tracking entries on their metrics, not
+    because a run did not start."""
+    from helicosim.harness.system import load_system
+
+    text = ENTRIES[0].system.read_text()
+    text = text.replace('"controller.Vf -> plant.Vf"', '"controller.Vf -> plant.Vb"')
+    text = text.replace('"controller.Vb -> plant.Vb"', '"controller.Vb -> plant.Vf"')
+    swapped = tmp_path / "swapped.toml"
+    swapped.write_text(text.replace('"params/', f'"{ENTRIES[0].system.parent}/params/'))
+    assert len(load_system(swapped).connections) == 8
     broken = [
-        Entry(**{**e.__dict__, "set": {"controller.g": -9.81}, "stop_time": 60.0, "window": (40.0, 60.0)})
+        Entry(**{**e.__dict__, "system": swapped, "stop_time": 60.0, "window": (40.0, 60.0)})
         for e in ENTRIES
-        if e.id in ("astw-paper-stabilization", "pid-paper-stabilization")
+        if e.id in ("astw-paper-tracking", "pid-paper-tracking")
     ]
-    results = run_entries(broken, out=tmp_path, jobs=2)
+    results = run_entries(broken, out=tmp_path / "runs", jobs=2)
     for r in results:
-        assert r["failures"], f"{r['id']} passed with a broken controller"
-        assert any("max_abs_e_eps_deg" in f for f in r["failures"])
+        assert r["status"] == "complete", r["message"]
+        assert any(f.startswith("max_abs_e_theta_deg = ") for f in r["failures"]), r["failures"]
     from helicosim.harness.cli import main
 
     manifest = tmp_path / "broken.toml"
-    manifest.write_text(f'''[[entry]]
+    manifest.write_text(f"""[[entry]]
 id = "broken-astw"
-scenario = "{ENTRIES[0].scenario}"
-system = "{ENTRIES[0].system}"
+scenario = "tracking_gust"
+system = "{swapped}"
 controller = "astw"
 params = "paper"
 stop_time = 60.0
 window = [40.0, 60.0]
-set = {{ "controller.g" = -9.81 }}
-max = {{ max_abs_e_eps_deg = 5.0 }}
-''')
+max = {{ max_abs_e_theta_deg = 30.0 }}
+""")
     assert main(["suite", str(manifest), "--jobs", "1", "--out", str(tmp_path / "cli")]) == 1
 
 

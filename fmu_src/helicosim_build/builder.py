@@ -15,11 +15,13 @@ This is the one part of helicosim that reads the models' sources: the facades
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import shutil
 import subprocess
 import sys
 import tempfile
+import uuid
 import zipfile
 from pathlib import Path
 from xml.dom import minidom
@@ -85,6 +87,12 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
         v = by_name[sv.get("name")]
         if v.causality == "output":
             outputs.append(index)
+        if v.type == "Integer":
+            integer = sv.find("Integer")
+            if v.min is not None:
+                integer.set("min", str(int(v.min)))
+            if v.max is not None:
+                integer.set("max", str(int(v.max)))
         if v.type != "Real":
             continue
         real = sv.find("Real")
@@ -119,13 +127,21 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
         out_el = ET.SubElement(structure, "Outputs")
         init_el = ET.SubElement(structure, "InitialUnknowns")
         for i in outputs:
-            ET.SubElement(out_el, "Unknown", index=str(i))
+            # no output depends directly on an input: they change only in doStep (and at
+            # initialization, where InitialUnknowns keep the default: every input)
+            ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
             ET.SubElement(init_el, "Unknown", index=str(i))
     for el in root.iter():
         if el.text is not None and not el.text.strip():
             el.text = None
         if el.tail is not None and not el.tail.strip():
             el.tail = None
+    # reproducible: no build time, and a GUID derived from the content (the same sources
+    # give the same model description and GUID)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("guid", "")
+    digest = hashlib.sha256(ET.tostring(root, encoding="unicode").encode()).digest()
+    root.set("guid", "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}")
     text = ET.tostring(root, encoding="unicode")
     return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 

@@ -18,7 +18,7 @@ R2D = 180.0 / math.pi
 VARIABLES = (
     Var("u_front", "input", "Real", 0.0, "V", "front motor"),
     Var("u_back", "input", "Real", 0.0, "V", "back motor"),
-    Var("torque_pitch", "input", "Real", 0.0, "N.m", "pitch disturbance"),
+    Var("torque_pitch", "input", "Real", 0.0, "N.m", "pitch disturbance", min=-0.5, max=0.5),
     Var("torque_travel", "input", "Real", 0.0, "N.m", "travel disturbance"),
     Var("elev_deg", "output", "Real", -27.5, "deg", "elevation"),
     Var("pitch_deg", "output", "Real", 0.0, "deg", "pitch"),
