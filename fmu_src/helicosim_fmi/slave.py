@@ -15,12 +15,21 @@ error logging and the FMI status policy.
 from __future__ import annotations
 
 import copy
+import json
 import math
-import pickle
 import traceback
 from dataclasses import dataclass
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+
+# Every module of the math is imported now, while this FMU's resources folder exists: in a
+# Python host (fmpy) all pythonfmu FMUs share one sys.modules, so a submodule imported
+# later would be looked up in the folder of whichever FMU first loaded the package, which
+# the host may have removed since.
+try:  # inside an FMU the math is the top-level package helicosim_core
+    from helicosim_core import autopilot, closed_loop, filters, laws, plant  # noqa: F401
+except ImportError:  # installed: helicosim.core
+    from helicosim.core import autopilot, closed_loop, filters, laws, plant  # noqa: F401
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -50,6 +59,79 @@ class Var:
 
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+
+# -- serialized FMU state: data only -----------------------------------------------------
+#: The first bytes of every serialized state; bytes without them are not this FMU's state.
+STATE_MAGIC = b"HELICOSIM-FMU-STATE 1\n"
+
+
+def _state_classes() -> dict:
+    """The classes a serialized state may name (the models' state objects), by name."""
+    classes = (
+        plant.HeliPlant,
+        plant.PlantParams,
+        autopilot.Autopilot,
+        autopilot.ControllerParams,
+        autopilot.Outputs,
+        autopilot.Inputs,
+        laws.ASTW,
+        laws.PID,
+        filters.SecondOrderFilter,
+    )
+    return {c.__name__: c for c in classes}
+
+
+def _to_data(x):
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    if isinstance(x, list):
+        return [_to_data(v) for v in x]
+    if isinstance(x, tuple):
+        return {"__tuple__": [_to_data(v) for v in x]}
+    if isinstance(x, dict):
+        return {"__dict__": [[_to_data(k), _to_data(v)] for k, v in x.items()]}
+    name = type(x).__name__
+    if _state_classes().get(name) is type(x):
+        return {"__object__": name, "fields": {k: _to_data(v) for k, v in vars(x).items()}}
+    raise TypeError(f"FMU state holds a {type(x).__name__}, which has no data form")
+
+
+def _from_data(x, classes):
+    if isinstance(x, list):
+        return [_from_data(v, classes) for v in x]
+    if not isinstance(x, dict):
+        return x
+    if "__tuple__" in x:
+        return tuple(_from_data(v, classes) for v in x["__tuple__"])
+    if "__dict__" in x:
+        return {_from_data(k, classes): _from_data(v, classes) for k, v in x["__dict__"]}
+    cls = classes.get(x.get("__object__"))
+    if cls is None:
+        raise ValueError(f"the state names an unknown class {x.get('__object__')!r}")
+    obj = cls.__new__(cls)
+    obj.__dict__.update({k: _from_data(v, classes) for k, v in x["fields"].items()})
+    return obj
+
+
+def encode_state(state: dict) -> bytes:
+    """The FMU state as tagged JSON (data only, no code), floats exact (repr)."""
+    return STATE_MAGIC + json.dumps(_to_data(state), allow_nan=True).encode("utf-8")
+
+
+def decode_state(data: bytes) -> dict:
+    """Inverse of :func:`encode_state`; foreign bytes raise ValueError (nothing is executed)."""
+    data = bytes(data)
+    if not data.startswith(STATE_MAGIC):
+        raise ValueError("the bytes are not a serialized state of this FMU (format helicosim 1)")
+    try:
+        state = _from_data(json.loads(data[len(STATE_MAGIC) :].decode("utf-8")), _state_classes())
+    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise ValueError(f"the serialized state is damaged: {exc}") from None
+    if not isinstance(state, dict):
+        raise ValueError("the serialized state is not a table of variables")
+    return state
+
+
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
 
@@ -132,11 +214,11 @@ class TableSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        return encode_state(state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)  # bytes this FMU serialized for its importer
+        return decode_state(data)
 
     # -- FMI -----------------------------------------------------------------------
     def _fail(self, what: str, exc: BaseException | None = None) -> bool:
