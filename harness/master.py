@@ -50,6 +50,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
+from . import pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
@@ -242,6 +243,8 @@ class Instance:
                 raise HelicosimError(
                     f"{name}: cannot load the binary of {Path(fmu_path).name} for this platform: {exc}"
                 ) from None
+            # a pythonfmu binary without helicosim's C front: release its state at exit
+            pythonfmu_exit.watch(Path(self.fmu.dll._name), self.fmu.dll)
             _LIVE[name] = self
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER

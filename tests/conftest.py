@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -147,26 +146,3 @@ def run_libcosim(tmp_path, spec: dict) -> list[list[float]]:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
-# -- process exit ----------------------------------------------------------------------------
-# The suite loads and frees the pythonfmu FMUs some hundred times in this one process. In
-# about one full run in seven the interpreter then aborts while it shuts down, after every
-# test has finished and the summary is printed (glibc: "corrupted double-linked list",
-# exit code 134); no test or harness run has shown it. The session therefore ends with
-# os._exit and pytest's own exit status, skipping that teardown. Set
-# HELICOSIM_TEST_FULL_TEARDOWN=1 to exit normally (to study the abort).
-_EXIT_STATUS: list[int] = []
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT_STATUS.append(int(exitstatus))
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    if _EXIT_STATUS and os.environ.get("HELICOSIM_TEST_FULL_TEARDOWN") != "1":
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_EXIT_STATUS[-1])

@@ -230,6 +230,12 @@ class TableSlave(Fmi2Slave):
         self.failed = True
         return False
 
+    def _illegal(self, what: str) -> bool:
+        """Refuse an illegal call (the instance stays usable): logged in the category
+        ``helicosim.illegal``, which the FMU's C front turns into fmi2Error."""
+        self.log(f"{self.instance_name}: {what}", Fmi2Status.error, "helicosim.illegal")
+        return False
+
     def _publish(self, initial: bool) -> None:
         """Write the model's outputs into the output attributes (the facade may override
         :meth:`model_publish` to set them directly, without building a dict)."""
@@ -288,12 +294,12 @@ class TableSlave(Fmi2Slave):
         if self.model is None:
             return self._fail("doStep called before initialization")
         if not (step_size > 0.0 and math.isfinite(step_size)):
-            return self._fail(f"step size {step_size!r} must be finite and > 0")
+            return self._illegal(f"step size {step_size!r} must be finite and > 0")
         # FMI 2.0 fmi2DoStep: a step starts where the previous one ended (or, after
         # fmi2SetFMUstate, where the restored state's last step ended).
         expected = self._next_time
         if not math.isclose(current_time, expected, rel_tol=1e-9, abs_tol=1e-9 * step_size):
-            return self._fail(
+            return self._illegal(
                 f"doStep at t = {current_time:.9g} s: the communication point "
                 f"must be {expected:.9g} s, where the previous step ended"
             )

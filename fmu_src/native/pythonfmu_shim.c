@@ -1,0 +1,535 @@
+/* helicosim's FMI 2.0 front for a pythonfmu FMU.
+ *
+ * A pythonfmu FMU's binary (pythonfmu's prebuilt C++ wrapper around an embedded CPython)
+ * ships here as <id>_pythonfmu.so beside this library, <id>.so, which the host loads. This
+ * library forwards every fmi2* call to it and adds what the wrapper lacks:
+ *
+ * - the Python shared library is loaded first (RTLD_GLOBAL) when the host has none, so a
+ *   C host loads the FMU without LD_PRELOAD;
+ * - the FMI 2.0 state machine and argument checks, each refusal an fmi2Error with a logged
+ *   reason (the wrapper answers fmi2Fatal to any Python exception): the GUID at
+ *   fmi2Instantiate, unknown value references, variables of another type, setting an
+ *   output, a constant or a fixed parameter after initialization, parameter ranges at
+ *   fmi2ExitInitializationMode, doStep outside step mode or with h <= 0, calls in the wrong
+ *   state, serialized states of another format; fmi2FreeFMUstate sets the pointer to NULL;
+ * - a step the model rejects as illegal (wrong communication point) is fmi2Error, not
+ *   fmi2Discard: the model logs it in the category "helicosim.illegal";
+ * - at process exit, before the wrapper's static destructors, its interpreter state is
+ *   released through the wrapper's own onLibraryUnload (located in its ELF symbol table):
+ *   the wrapper otherwise writes into the freed state during _dl_fini.
+ *
+ * Both libraries stay loaded for the life of the process (this one is linked with
+ * -z nodelete; glibc never unloads the wrapper), so the exit handler always finds them.
+ *
+ * Model-specific data (GUID, variables, library names) comes from shim_model.h, generated
+ * by helicosim.build from the model description. C99, POSIX (dlfcn), glibc's <elf.h>.
+ */
+
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <elf.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+
+typedef struct {
+    fmi2ValueReference vr;
+    char type;        /* 'R' Real, 'I' Integer or Enumeration, 'B' Boolean, 'S' String */
+    char causality;   /* 'p' parameter, 'c' calculatedParameter, 'i' input, 'o' output, 'l' local */
+    char variability; /* 'k' constant, 'f' fixed, 't' tunable, 'd' discrete, 'c' continuous */
+    int has_min, has_max, min_exclusive;
+    double min, max;
+    const char *name;
+} ShimVar;
+
+#include "shim_model.h" /* SHIM_GUID, SHIM_WRAPPED, SHIM_PYTHON_LIB, SHIM_PYTHON_LIBDIR, SHIM_VARS */
+
+#define N_VARS (sizeof(SHIM_VARS) / sizeof(SHIM_VARS[0]))
+#define STATE_MAGIC "HELICOSIM-FMU-STATE 1\n"
+
+/* -- the wrapped library -------------------------------------------------------------- */
+typedef struct {
+    void *handle;
+    fmi2InstantiateTYPE *Instantiate;
+    fmi2FreeInstanceTYPE *FreeInstance;
+    fmi2SetDebugLoggingTYPE *SetDebugLogging;
+    fmi2SetupExperimentTYPE *SetupExperiment;
+    fmi2EnterInitializationModeTYPE *EnterInitializationMode;
+    fmi2ExitInitializationModeTYPE *ExitInitializationMode;
+    fmi2TerminateTYPE *Terminate;
+    fmi2ResetTYPE *Reset;
+    fmi2GetRealTYPE *GetReal;
+    fmi2GetIntegerTYPE *GetInteger;
+    fmi2GetBooleanTYPE *GetBoolean;
+    fmi2GetStringTYPE *GetString;
+    fmi2SetRealTYPE *SetReal;
+    fmi2SetIntegerTYPE *SetInteger;
+    fmi2SetBooleanTYPE *SetBoolean;
+    fmi2SetStringTYPE *SetString;
+    fmi2GetFMUstateTYPE *GetFMUstate;
+    fmi2SetFMUstateTYPE *SetFMUstate;
+    fmi2FreeFMUstateTYPE *FreeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *SerializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *SerializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *DeSerializeFMUstate;
+    fmi2DoStepTYPE *DoStep;
+    fmi2GetStatusTYPE *GetStatus;
+    fmi2GetRealStatusTYPE *GetRealStatus;
+    fmi2GetIntegerStatusTYPE *GetIntegerStatus;
+    fmi2GetBooleanStatusTYPE *GetBooleanStatus;
+    fmi2GetStringStatusTYPE *GetStringStatus;
+    void (*on_unload)(void); /* the wrapper's onLibraryUnload, NULL if not found */
+} Wrapped;
+
+static Wrapped W;
+static char load_error[1024];
+
+typedef enum { ST_INSTANTIATED, ST_INITIALIZATION, ST_STEP, ST_TERMINATED, ST_ERROR, ST_FATAL } State;
+static const char *STATE_NAME[] = {"instantiated", "initialization mode", "step mode", "terminated",
+                                   "error", "fatal"};
+
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;    /* the host's callbacks */
+    fmi2CallbackFunctions mine;    /* given to the wrapper: our logger in front of the host's */
+    char *name;
+    State state;
+    int illegal_logged;            /* the model logged a "helicosim.illegal" message */
+    int host_logging;              /* the host asked for debug messages (loggingOn) */
+} Shim;
+
+/* -- logging ---------------------------------------------------------------------------- */
+static void shim_log(Shim *s, fmi2Status status, const char *fmt, ...) {
+    char msg[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    if (s && s->host.logger)
+        s->host.logger(s->host.componentEnvironment, s->name, status,
+                       status == fmi2Error ? "logStatusError" : "logStatusWarning", "%s", msg);
+}
+
+/* The wrapper's log messages pass through here; the environment is our Shim. */
+static void relay_logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                         fmi2String category, fmi2String message, ...) {
+    Shim *s = (Shim *)env;
+    if (category && strcmp(category, "helicosim.illegal") == 0) s->illegal_logged = 1;
+    /* the wrapper always logs to us; the host gets warnings and errors always, the rest
+       when it asked for them */
+    if (s->host.logger && (s->host_logging || status >= fmi2Warning))
+        s->host.logger(s->host.componentEnvironment, instanceName, status, category, "%s", message);
+}
+
+/* -- loading ---------------------------------------------------------------------------- */
+static void *self_dir_path(char *out, size_t n, const char *file) {
+    Dl_info info;
+    if (!dladdr((void *)&fmi2Instantiate, &info) || !info.dli_fname) return NULL;
+    snprintf(out, n, "%s", info.dli_fname);
+    char *slash = strrchr(out, '/');
+    if (!slash) return NULL;
+    snprintf(slash + 1, n - (size_t)(slash + 1 - out), "%s", file);
+    return out;
+}
+
+/* The address of a local (non-exported) function of a loaded library, from its symbol table. */
+static void *local_symbol(const char *path, void *any_exported, const char *symbol) {
+    Dl_info info;
+    if (!dladdr(any_exported, &info)) return NULL;
+    int fd = open(path, O_RDONLY);
+    if (fd < 0) return NULL;
+    struct stat st;
+    void *found = NULL;
+    if (fstat(fd, &st) == 0 && (size_t)st.st_size > sizeof(Elf64_Ehdr)) {
+        unsigned char *map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+        if (map != MAP_FAILED) {
+            const Elf64_Ehdr *eh = (const Elf64_Ehdr *)map;
+            if (memcmp(eh->e_ident, ELFMAG, SELFMAG) == 0 && eh->e_ident[EI_CLASS] == ELFCLASS64 &&
+                eh->e_shoff + (size_t)eh->e_shnum * sizeof(Elf64_Shdr) <= (size_t)st.st_size) {
+                const Elf64_Shdr *sh = (const Elf64_Shdr *)(map + eh->e_shoff);
+                for (int i = 0; i < eh->e_shnum && !found; i++) {
+                    if (sh[i].sh_type != SHT_SYMTAB || sh[i].sh_link >= eh->e_shnum) continue;
+                    const Elf64_Sym *sym = (const Elf64_Sym *)(map + sh[i].sh_offset);
+                    const char *strtab = (const char *)(map + sh[sh[i].sh_link].sh_offset);
+                    size_t count = sh[i].sh_size / sizeof(Elf64_Sym);
+                    for (size_t k = 0; k < count; k++) {
+                        if (ELF64_ST_TYPE(sym[k].st_info) == STT_FUNC && sym[k].st_value &&
+                            strcmp(strtab + sym[k].st_name, symbol) == 0) {
+                            found = (char *)info.dli_fbase + sym[k].st_value;
+                            break;
+                        }
+                    }
+                }
+            }
+            munmap(map, (size_t)st.st_size);
+        }
+    }
+    close(fd);
+    return found;
+}
+
+static void release_at_exit(void) {
+    if (W.on_unload) W.on_unload(); /* while the wrapper's interpreter state is still alive */
+}
+
+static int load_wrapped(void) {
+    if (W.handle) return 1;
+    /* the Python C API: the host's (a Python process) or the Python shared library */
+    if (!dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        if (!dlopen(SHIM_PYTHON_LIB, RTLD_NOW | RTLD_GLOBAL) &&
+            !dlopen(SHIM_PYTHON_LIBDIR "/" SHIM_PYTHON_LIB, RTLD_NOW | RTLD_GLOBAL)) {
+            snprintf(load_error, sizeof load_error,
+                     "this FMU embeds Python: cannot load %s (%s); install that Python's shared "
+                     "library or add its folder to LD_LIBRARY_PATH",
+                     SHIM_PYTHON_LIB, dlerror());
+            return 0;
+        }
+    }
+    char path[4096];
+    if (!self_dir_path(path, sizeof path, SHIM_WRAPPED)) {
+        snprintf(load_error, sizeof load_error, "cannot locate this library's folder");
+        return 0;
+    }
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(load_error, sizeof load_error, "cannot load %s: %s", path, dlerror());
+        return 0;
+    }
+#define BIND(f)                                                                           \
+    if (!(*(void **)&W.f = dlsym(h, "fmi2" #f))) {                                        \
+        snprintf(load_error, sizeof load_error, "%s lacks fmi2" #f, path);                 \
+        return 0;                                                                         \
+    }
+    BIND(Instantiate) BIND(FreeInstance) BIND(SetDebugLogging) BIND(SetupExperiment)
+    BIND(EnterInitializationMode) BIND(ExitInitializationMode) BIND(Terminate) BIND(Reset)
+    BIND(GetReal) BIND(GetInteger) BIND(GetBoolean) BIND(GetString) BIND(SetReal) BIND(SetInteger)
+    BIND(SetBoolean) BIND(SetString) BIND(GetFMUstate) BIND(SetFMUstate) BIND(FreeFMUstate)
+    BIND(SerializedFMUstateSize) BIND(SerializeFMUstate) BIND(DeSerializeFMUstate) BIND(DoStep)
+    BIND(GetStatus) BIND(GetRealStatus) BIND(GetIntegerStatus) BIND(GetBooleanStatus)
+    BIND(GetStringStatus)
+#undef BIND
+    *(void **)&W.on_unload = local_symbol(path, *(void **)&W.GetReal, "_ZN12_GLOBAL__N_115onLibraryUnloadEv");
+    W.handle = h;
+    /* registered after the wrapper's static constructors: runs before their destructors */
+    atexit(release_at_exit);
+    return 1;
+}
+
+/* -- variables -------------------------------------------------------------------------- */
+static const ShimVar *find_var(fmi2ValueReference vr, char type) {
+    for (size_t i = 0; i < N_VARS; i++)
+        if (SHIM_VARS[i].vr == vr && SHIM_VARS[i].type == type) return &SHIM_VARS[i];
+    return NULL;
+}
+
+static const char *TYPE_NAME(char t) {
+    return t == 'R' ? "Real" : t == 'I' ? "Integer" : t == 'B' ? "Boolean" : "String";
+}
+
+static int check_get(Shim *s, const char *fn, char type, const fmi2ValueReference vr[], size_t nvr) {
+    if (s->state == ST_FATAL) {
+        shim_log(s, fmi2Error, "%s: the instance failed fatally; only fmi2FreeInstance is allowed", fn);
+        return 0;
+    }
+    for (size_t k = 0; k < nvr; k++) {
+        if (!find_var(vr[k], type)) {
+            shim_log(s, fmi2Error, "%s: no %s variable has value reference %u", fn, TYPE_NAME(type),
+                     (unsigned)vr[k]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static int check_set(Shim *s, const char *fn, char type, const fmi2ValueReference vr[], size_t nvr) {
+    if (!check_get(s, fn, type, vr, nvr)) return 0;
+    if (s->state == ST_TERMINATED || s->state == ST_ERROR) {
+        shim_log(s, fmi2Error, "%s called in state %s", fn, STATE_NAME[s->state]);
+        return 0;
+    }
+    for (size_t k = 0; k < nvr; k++) {
+        const ShimVar *v = find_var(vr[k], type);
+        if (v->causality == 'o' || v->causality == 'c' || v->causality == 'l') {
+            shim_log(s, fmi2Error, "%s: '%s' is an %s and cannot be set", fn, v->name,
+                     v->causality == 'o' ? "output" : v->causality == 'c' ? "calculated parameter" : "local variable");
+            return 0;
+        }
+        if (v->variability == 'k') {
+            shim_log(s, fmi2Error, "%s: '%s' is a constant", fn, v->name);
+            return 0;
+        }
+        if (v->variability == 'f' && s->state == ST_STEP) {
+            shim_log(s, fmi2Error, "%s: parameter '%s' is fixed: it cannot change after initialization", fn,
+                     v->name);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static fmi2Status track(Shim *s, fmi2Status st) {
+    if (st == fmi2Fatal) s->state = ST_FATAL;
+    else if (st == fmi2Error) s->state = ST_ERROR;
+    return st;
+}
+
+/* -- FMI 2.0 ---------------------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    Shim probe = {0};
+    if (functions) probe.host = *functions;
+    probe.name = (char *)(instanceName ? instanceName : "");
+    if (fmuType != fmi2CoSimulation) {
+        shim_log(&probe, fmi2Error, "fmi2Instantiate: this FMU supports co-simulation only");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, SHIM_GUID) != 0) {
+        shim_log(&probe, fmi2Error, "fmi2Instantiate: GUID %s does not match this FMU's %s (a model "
+                 "description of another build?)", fmuGUID ? fmuGUID : "(null)", SHIM_GUID);
+        return NULL;
+    }
+    if (!functions || !functions->logger) {
+        return NULL; /* FMI 2.0: the logger callback is required */
+    }
+    if (!load_wrapped()) {
+        shim_log(&probe, fmi2Error, "fmi2Instantiate: %s", load_error);
+        return NULL;
+    }
+    Shim *s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->host = *functions;
+    s->mine = *functions;
+    s->mine.logger = relay_logger;
+    s->mine.componentEnvironment = s;
+    s->name = strdup(instanceName ? instanceName : "");
+    s->host_logging = loggingOn;
+    /* pythonfmu's wrapper drops every message, errors too, unless logging is on */
+    s->inner = W.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible, fmi2True);
+    if (!s->inner) {
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    s->state = ST_INSTANTIATED;
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    if (!s) return;
+    if (s->state != ST_FATAL) W.FreeInstance(s->inner); /* after Fatal the wrapper's state is corrupt */
+    free(s->name);
+    free(s);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]) {
+    Shim *s = (Shim *)c;
+    s->host_logging = on; /* the wrapper keeps logging everything to the relay */
+    return fmi2OK;
+}
+
+static int in_state(Shim *s, const char *fn, int mask) {
+    if (mask & (1 << s->state)) return 1;
+    shim_log(s, fmi2Error, "%s called in state %s", fn, STATE_NAME[s->state]);
+    return 0;
+}
+#define S(x) (1 << (x))
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start,
+                               fmi2Boolean stopDef, fmi2Real stop) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2SetupExperiment", S(ST_INSTANTIATED))) return fmi2Error;
+    return track(s, W.SetupExperiment(s->inner, tolDef, tol, start, stopDef, stop));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2EnterInitializationMode", S(ST_INSTANTIATED))) return fmi2Error;
+    fmi2Status st = track(s, W.EnterInitializationMode(s->inner));
+    if (st <= fmi2Warning) s->state = ST_INITIALIZATION;
+    return st;
+}
+
+static int parameters_in_range(Shim *s) {
+    for (size_t i = 0; i < N_VARS; i++) {
+        const ShimVar *v = &SHIM_VARS[i];
+        if (v->causality != 'p' || (v->type != 'R' && v->type != 'I') || !(v->has_min || v->has_max)) continue;
+        double x;
+        if (v->type == 'R') {
+            fmi2Real r;
+            if (W.GetReal(s->inner, &v->vr, 1, &r) > fmi2Warning) return 1; /* let the model say */
+            x = r;
+        } else {
+            fmi2Integer k;
+            if (W.GetInteger(s->inner, &v->vr, 1, &k) > fmi2Warning) return 1;
+            x = k;
+        }
+        int bad = isnan(x) || (v->type == 'R' && !isfinite(x)) || (v->has_min && (v->min_exclusive ? x <= v->min : x < v->min)) ||
+                  (v->has_max && x > v->max);
+        if (bad) {
+            shim_log(s, fmi2Error, "fmi2ExitInitializationMode: parameter '%s' = %.17g is outside %s%.17g, %.17g]",
+                     v->name, x, v->min_exclusive ? "(" : "[", v->has_min ? v->min : -INFINITY,
+                     v->has_max ? v->max : INFINITY);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2ExitInitializationMode", S(ST_INITIALIZATION))) return fmi2Error;
+    if (!parameters_in_range(s)) return fmi2Error; /* the instance stays in initialization mode */
+    fmi2Status st = track(s, W.ExitInitializationMode(s->inner));
+    if (st <= fmi2Warning) s->state = ST_STEP;
+    return st;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2Terminate", S(ST_STEP) | S(ST_ERROR))) return fmi2Error;
+    fmi2Status st = track(s, W.Terminate(s->inner));
+    if (st <= fmi2Warning) s->state = ST_TERMINATED;
+    return st;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2Reset", ~S(ST_FATAL))) return fmi2Error;
+    fmi2Status st = track(s, W.Reset(s->inner));
+    if (st <= fmi2Warning) s->state = ST_INSTANTIATED;
+    return st;
+}
+
+#define GETTER(Kind, T, code)                                                                  \
+    fmi2Status fmi2Get##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) { \
+        Shim *s = (Shim *)c;                                                                   \
+        if (!check_get(s, "fmi2Get" #Kind, code, vr, nvr)) return fmi2Error;                   \
+        return track(s, W.Get##Kind(s->inner, vr, nvr, value));                                \
+    }
+#define SETTER(Kind, T, code)                                                                  \
+    fmi2Status fmi2Set##Kind(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
+        Shim *s = (Shim *)c;                                                                   \
+        if (!check_set(s, "fmi2Set" #Kind, code, vr, nvr)) return fmi2Error;                   \
+        return track(s, W.Set##Kind(s->inner, vr, nvr, value));                                \
+    }
+GETTER(Real, fmi2Real, 'R')
+GETTER(Integer, fmi2Integer, 'I')
+GETTER(Boolean, fmi2Boolean, 'B')
+GETTER(String, fmi2String, 'S')
+SETTER(Real, fmi2Real, 'R')
+SETTER(Integer, fmi2Integer, 'I')
+SETTER(Boolean, fmi2Boolean, 'B')
+SETTER(String, fmi2String, 'S')
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2GetFMUstate", ~(S(ST_FATAL) | S(ST_ERROR)))) return fmi2Error;
+    return track(s, W.GetFMUstate(s->inner, state));
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2SetFMUstate", ~S(ST_FATAL))) return fmi2Error;
+    if (!state) {
+        shim_log(s, fmi2Error, "fmi2SetFMUstate: the state is NULL");
+        return fmi2Error;
+    }
+    fmi2Status st = W.SetFMUstate(s->inner, state);
+    if (st <= fmi2Warning && s->state == ST_ERROR) s->state = ST_STEP; /* rolled back */
+    return track(s, st);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    Shim *s = (Shim *)c;
+    if (!state || !*state) return fmi2OK;
+    fmi2Status st = W.FreeFMUstate(s->inner, state);
+    *state = NULL;
+    return track(s, st);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    Shim *s = (Shim *)c;
+    return track(s, W.SerializedFMUstateSize(s->inner, state, size));
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    Shim *s = (Shim *)c;
+    return track(s, W.SerializeFMUstate(s->inner, state, bytes, size));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
+    Shim *s = (Shim *)c;
+    size_t n = strlen(STATE_MAGIC);
+    if (!bytes || size < n || memcmp(bytes, STATE_MAGIC, n) != 0) {
+        shim_log(s, fmi2Error, "fmi2DeSerializeFMUstate: the %zu bytes are not a state serialized by this "
+                 "FMU (format helicosim 1)", size);
+        return fmi2Error;
+    }
+    return track(s, W.DeSerializeFMUstate(s->inner, bytes, size, state));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
+                                        fmi2Real dz[]) {
+    shim_log((Shim *)c, fmi2Error, "fmi2GetDirectionalDerivative is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    shim_log((Shim *)c, fmi2Error, "fmi2SetRealInputDerivatives is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    shim_log((Shim *)c, fmi2Error, "fmi2GetRealOutputDerivatives is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    Shim *s = (Shim *)c;
+    if (!in_state(s, "fmi2DoStep", S(ST_STEP))) return fmi2Error;
+    if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
+        shim_log(s, fmi2Error, "fmi2DoStep: communication step size %.17g at t = %.17g must be finite and > 0", h, t);
+        return fmi2Error;
+    }
+    s->illegal_logged = 0;
+    fmi2Status st = W.DoStep(s->inner, t, h, noSetPrior);
+    if (st == fmi2Discard && s->illegal_logged) return fmi2Error; /* refused call: the instance stays usable */
+    return track(s, st);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    shim_log((Shim *)c, fmi2Error, "fmi2CancelStep is not supported (doStep is synchronous)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    return W.GetStatus(((Shim *)c)->inner, k, v);
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    return W.GetRealStatus(((Shim *)c)->inner, k, v);
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    return W.GetIntegerStatus(((Shim *)c)->inner, k, v);
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    return W.GetBooleanStatus(((Shim *)c)->inner, k, v);
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    return W.GetStringStatus(((Shim *)c)->inner, k, v);
+}

@@ -1,0 +1,37 @@
+"""Load, instantiate, step and free both FMUs N times in one process, then exit normally.
+
+    python tests/exercise_fmus.py N PLANT.fmu CONTROLLER.fmu
+
+The valgrind and stress tests (test_fmu_teardown.py) run this script in a child process.
+"""
+
+import sys
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from helicosim.harness.master import Instance
+
+
+def main() -> int:
+    n = int(sys.argv[1])
+    fmus = [Path(p) for p in sys.argv[2:]]
+    mds = [read_model_description(str(f)) for f in fmus]
+    for i in range(n):
+        insts = [Instance(f"x{i}_{j}", f, md) for j, (f, md) in enumerate(zip(fmus, mds, strict=True))]
+        for inst in insts:
+            inst.fmu.setupExperiment(startTime=0.0)
+            inst.fmu.enterInitializationMode()
+            inst.fmu.exitInitializationMode()
+            inst.initialized = True
+        for k in range(10):
+            for inst in insts:
+                assert inst.do_step(k * 0.01, 0.01) == 0
+        for inst in insts:
+            inst.close()
+    print("exercised", n)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
