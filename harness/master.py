@@ -419,6 +419,10 @@ class Instance:
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
         if self.unzipdir:
+            # pythonfmu's wrapper adds the FMU's resources folder to this interpreter's
+            # sys.path at every instantiation and never removes it
+            folder = str(Path(self.unzipdir).resolve())
+            sys.path[:] = [p for p in sys.path if not str(p).startswith(folder)]
             shutil.rmtree(self.unzipdir, ignore_errors=True)
             self.unzipdir = None
 

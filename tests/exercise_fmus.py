@@ -1,6 +1,9 @@
 """Load, instantiate, step and free both FMUs N times in one process, then exit normally.
 
-    python tests/exercise_fmus.py N PLANT.fmu CONTROLLER.fmu
+    python tests/exercise_fmus.py N PLANT.fmu CONTROLLER.fmu [--unprotected]
+
+--unprotected drops the harness's exit-time release of pythonfmu's interpreter state
+(helicosim.harness.pythonfmu_exit), which guards pythonfmu binaries without the C front.
 
 The valgrind and stress tests (test_fmu_teardown.py) run this script in a child process.
 """
@@ -15,7 +18,7 @@ from helicosim.harness.master import Instance
 
 def main() -> int:
     n = int(sys.argv[1])
-    fmus = [Path(p) for p in sys.argv[2:]]
+    fmus = [Path(p) for p in sys.argv[2:] if not p.startswith("--")]
     mds = [read_model_description(str(f)) for f in fmus]
     for i in range(n):
         insts = [Instance(f"x{i}_{j}", f, md) for j, (f, md) in enumerate(zip(fmus, mds, strict=True))]
@@ -30,6 +33,10 @@ def main() -> int:
         for inst in insts:
             inst.close()
     print("exercised", n)
+    if "--unprotected" in sys.argv:
+        from helicosim.harness import pythonfmu_exit
+
+        pythonfmu_exit._RELEASE.clear()
     return 0
 
 

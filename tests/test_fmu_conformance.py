@@ -202,3 +202,36 @@ def test_rebuild_gives_the_same_guid_and_declares_the_version(fmus, tmp_path):
     assert a.guid == b.guid and a.guid.startswith("{")
     root = ET.fromstring(zipfile.ZipFile(again).read("modelDescription.xml"))
     assert root.get("version") == __version__ and root.get("generationDateAndTime") is None
+
+
+# -- what the harness does about the pythonfmu wrapper's other defects ----------------------
+def test_harness_removes_the_resources_folders_the_wrapper_adds_to_sys_path(fmus):
+    """pythonfmu's wrapper appends the FMU's resources folder to sys.path at every
+    instantiation; the harness removes it when it frees the instance."""
+    import sys
+    from pathlib import Path
+
+    from helicosim.harness.master import Instance
+
+    md = read_model_description(str(fmus["plant"]))
+    before = list(sys.path)
+    for k in range(5):
+        inst = Instance(f"path{k}", fmus["plant"], md)
+        folder = str(Path(inst.unzipdir).resolve())
+        assert any(p.startswith(folder) for p in sys.path), "the wrapper added its resources folder"
+        inst.close()
+    assert sys.path == before
+
+
+def test_after_fatal_the_instance_is_not_freed_twice(fmus, tmp_path):
+    """After fmi2Fatal the wrapper would release its Python objects a second time in
+    fmi2FreeInstance: the C front does not forward that call (the instance leaks), the
+    harness abandons the instance, and the next run works."""
+    from helicosim import harness
+
+    csv = tmp_path / "s.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1,0,0\n")
+    # eps0 above the upper stop passes the declared range; the model refuses it (Fatal)
+    res = harness.run(csv, set_values=["plant.eps0=0.6"], window=(0, 1), raise_on_failure=False)
+    assert res.status == "failed" and "fmi2ExitInitializationMode" in res.message and "Fatal" in res.message
+    assert harness.run(csv, window=(0, 1)).ok

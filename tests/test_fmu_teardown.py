@@ -28,17 +28,19 @@ def fmu_invalid_accesses(log: str) -> list[str]:
     ]
 
 
-def _valgrind(fmus: list, tmp_path) -> str:
+def _valgrind(fmus: list, tmp_path, must_exit_cleanly: bool = True, *extra: str) -> str:
     env = {**os.environ, "PYTHONMALLOC": "malloc"}
     log = tmp_path / "valgrind.log"
     proc = subprocess.run(
-        ["valgrind", f"--log-file={log}", sys.executable, str(SCRIPT), "1", *map(str, fmus)],
+        ["valgrind", f"--log-file={log}", sys.executable, str(SCRIPT), "1", *map(str, fmus), *extra],
         capture_output=True,
         text=True,
         env=env,
         timeout=900,
     )
-    assert proc.returncode == 0 and "exercised 1" in proc.stdout, proc.stderr[-2000:]
+    assert "exercised 1" in proc.stdout, proc.stderr[-2000:]
+    if must_exit_cleanly:
+        assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     return log.read_text()
 
 
@@ -52,11 +54,13 @@ def test_valgrind_finds_no_invalid_access_in_the_fmu_binaries(fmus, tmp_path):
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_valgrind_finds_the_invalid_write_without_the_c_front(tmp_path):
-    """The same check on FMUs built without the C front: the defect is there (the test can fail)."""
+    """The same check on FMUs built without the C front, and without the harness's own
+    protection: the defect is there (the test can fail)."""
     from helicosim.build import build_fmu, models
 
     plain = [build_fmu(script, tmp_path / "plain", shim=False) for script, _ in models()]
-    bad = fmu_invalid_accesses(_valgrind(plain, tmp_path))
+    # the corrupted heap may also crash the process at exit (SIGSEGV under valgrind)
+    bad = fmu_invalid_accesses(_valgrind(plain, tmp_path, False, "--unprotected"))
     assert bad, "expected pythonfmu's invalid write at exit"
     assert any("finalizePythonInterpreter" in b or "onLibraryUnload" in b or "_dl_fini" in b for b in bad)
 

@@ -80,7 +80,7 @@ def test_closed_loop_matches_fmu_free_math(fmus, tmp_path, controller, mode):
         names,
         data,
         harness.api.load_system(SYSTEM).metrics,
-        error_factor=harness.check_system(SYSTEM).error_factor,
+        error_factor=harness.check_system(SYSTEM).plan.error_factor,
     )
     got = result.metrics
     for key, value in ref.items():
