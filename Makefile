@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install -qq --disable-pip-version-check
 FMUS   := build/fmus/Heli3Dof.fmu build/fmus/Heli3DofController.fmu
-FMU_SOURCES := $(wildcard fmu_src/*/*.py plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
+FMU_SOURCES := $(wildcard fmu_src/*/*.py fmu_src/native/*.c plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
 
 .PHONY: run test test-fast lint format fmus venv venv-test clean bench scenarios references
 

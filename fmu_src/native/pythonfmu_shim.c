@@ -225,6 +225,8 @@ static int load_wrapped(void) {
 
 /* -- variables -------------------------------------------------------------------------- */
 static const ShimVar *find_var(fmi2ValueReference vr, char type) {
+    /* pythonfmu numbers the variables 0, 1, ... in table order: look there first */
+    if (vr < N_VARS && SHIM_VARS[vr].vr == vr && SHIM_VARS[vr].type == type) return &SHIM_VARS[vr];
     for (size_t i = 0; i < N_VARS; i++)
         if (SHIM_VARS[i].vr == vr && SHIM_VARS[i].type == type) return &SHIM_VARS[i];
     return NULL;
