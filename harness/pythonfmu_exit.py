@@ -5,8 +5,9 @@ whose destructor runs at ``exit`` before the library's ELF destructor ``onLibrar
 resets the pointer, which then writes into the freed control block. helicosim's own FMUs
 put a C front in front of the wrapper that releases the state first; for any other
 pythonfmu FMU this process loads, :func:`watch` locates the wrapper's (non-exported)
-``onLibraryUnload`` in its ELF symbol table, and a Python ``atexit`` handler calls it
-while the state is still alive. A second call (the library's own, at ``_dl_fini``) then
+``onLibraryUnload`` in its ELF symbol table, marks the library undeletable (so its code is
+still mapped at exit), and a Python ``atexit`` handler calls it while the state is still
+alive. A second call (the library's own, at ``_dl_fini``) then
 finds an empty pointer and does nothing.
 """
 
@@ -18,6 +19,7 @@ import struct
 from pathlib import Path
 
 SYMBOL = b"_ZN12_GLOBAL__N_115onLibraryUnloadEv"
+_RTLD_NOW, _RTLD_NOLOAD, _RTLD_NODELETE = 0x2, 0x4, 0x1000  # glibc <dlfcn.h>
 _RELEASE: list = []  # ctypes function pointers, called at exit in reverse order
 _SEEN: set[str] = set()
 
@@ -73,6 +75,12 @@ def watch(library_path: Path, dll) -> bool:
         if not libdl.dladdr(exported, ctypes.byref(info)) or not info.dli_fbase:
             return False
     except (AttributeError, OSError):
+        return False
+    # keep the library mapped until exit (fmpy unloads it when it frees the instance, and
+    # only the first copy of the wrapper is undeletable): the exit call needs its code
+    libdl.dlopen.argtypes = [ctypes.c_char_p, ctypes.c_int]
+    libdl.dlopen.restype = ctypes.c_void_p
+    if not libdl.dlopen(str(library_path).encode(), _RTLD_NOW | _RTLD_NOLOAD | _RTLD_NODELETE):
         return False
     _SEEN.add(key)
     _RELEASE.append(ctypes.CFUNCTYPE(None)(info.dli_fbase + offset))
