@@ -223,15 +223,43 @@ def test_harness_removes_the_resources_folders_the_wrapper_adds_to_sys_path(fmus
     assert sys.path == before
 
 
-def test_after_fatal_the_instance_is_not_freed_twice(fmus, tmp_path):
-    """After fmi2Fatal the wrapper would release its Python objects a second time in
-    fmi2FreeInstance: the C front does not forward that call (the instance leaks), the
-    harness abandons the instance, and the next run works."""
+def test_parameters_the_model_refuses_are_an_error_and_can_be_corrected(probe):
+    """eps0 above the upper stop passes its declared range, but the model refuses it:
+    fmi2Error naming it, and the instance stays in initialization mode."""
+    p = probe()
+    assert p.set_real("eps0", 0.6) == OK
+    assert p.f["fmi2SetupExperiment"](p.c, 0, 0.0, 0.0, 0, 0.0) == OK
+    assert p.f["fmi2EnterInitializationMode"](p.c) == OK
+    assert p.f["fmi2ExitInitializationMode"](p.c) == ERROR
+    assert "initialization refused: parameter eps0 = 0.6 lies outside the elevation stops" in p.last()
+    assert p.set_real("eps0", 0.0) == OK
+    assert p.f["fmi2ExitInitializationMode"](p.c) == OK
+    assert p.step(0.0) == OK
+
+
+def test_after_fatal_the_harness_abandons_the_instance_and_the_next_run_works(fmus, tmp_path, monkeypatch):
+    """After fmi2Fatal pythonfmu's fmi2FreeInstance would release its Python objects a
+    second time: the harness calls nothing more on such an instance (the C front would not
+    forward fmi2FreeInstance either), and later runs are unaffected."""
+    from fmpy.fmi2 import FMU2Slave
+
     from helicosim import harness
 
+    original = FMU2Slave.instantiate
+
+    def instantiate(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        if self.instanceName == "plant":
+            do_step = self._functions["fmi2DoStep"]
+            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
+                4 if t >= 0.5 - 1e-9 else do_step(c, t, h, flag)
+            )
+        return result
+
+    monkeypatch.setattr(FMU2Slave, "instantiate", instantiate)
     csv = tmp_path / "s.csv"
     csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1,0,0\n")
-    # eps0 above the upper stop passes the declared range; the model refuses it (Fatal)
-    res = harness.run(csv, set_values=["plant.eps0=0.6"], window=(0, 1), raise_on_failure=False)
-    assert res.status == "failed" and "fmi2ExitInitializationMode" in res.message and "Fatal" in res.message
+    res = harness.run(csv, window=(0, 1), raise_on_failure=False)
+    assert res.status == "failed" and "plant: fmi2DoStep at t = 0.5 s returned Fatal" in res.message
+    monkeypatch.setattr(FMU2Slave, "instantiate", original)
     assert harness.run(csv, window=(0, 1)).ok

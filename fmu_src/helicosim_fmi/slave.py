@@ -258,12 +258,18 @@ class TableSlave(Fmi2Slave):
                     )
 
     def exit_initialization_mode(self):
-        # pythonfmu turns an exception raised here into fmi2Fatal: invalid parameters are
-        # fatal (the instance is unusable); a bad input only fails the next doStep.
+        # Parameters the model refuses (ValueError) are a refused call: logged as
+        # "helicosim.illegal", which the FMU's C front answers with fmi2Error while the
+        # instance stays in initialization mode (the master may correct them and retry).
+        # pythonfmu turns any other exception raised here into fmi2Fatal.
         self._next_time = self._start_time
         try:
             self._check_parameters()
             self.model = self.make_model()
+        except ValueError as exc:
+            self.model = None
+            self._illegal(f"initialization refused: {exc}")
+            return
         except Exception as exc:  # noqa: BLE001 - reported to the importer through the log
             self._fail("initialization failed", exc)
             raise

@@ -13,7 +13,8 @@
  *   fmi2ExitInitializationMode, doStep outside step mode or with h <= 0, calls in the wrong
  *   state, serialized states of another format; fmi2FreeFMUstate sets the pointer to NULL;
  * - a step the model rejects as illegal (wrong communication point) is fmi2Error, not
- *   fmi2Discard: the model logs it in the category "helicosim.illegal";
+ *   fmi2Discard, and so are parameters the model refuses at fmi2ExitInitializationMode:
+ *   the model logs them in the category "helicosim.illegal";
  * - at process exit, before the wrapper's static destructors, its interpreter state is
  *   released through the wrapper's own onLibraryUnload (located in its ELF symbol table):
  *   the wrapper otherwise writes into the freed state during _dl_fini.
@@ -394,7 +395,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Shim *s = (Shim *)c;
     if (!in_state(s, "fmi2ExitInitializationMode", S(ST_INITIALIZATION))) return fmi2Error;
     if (!parameters_in_range(s)) return fmi2Error; /* the instance stays in initialization mode */
-    fmi2Status st = track(s, W.ExitInitializationMode(s->inner));
+    s->illegal_logged = 0;
+    fmi2Status st = W.ExitInitializationMode(s->inner);
+    if (st <= fmi2Warning && s->illegal_logged) return fmi2Error; /* the model refused its parameters */
+    track(s, st);
     if (st <= fmi2Warning) s->state = ST_STEP;
     return st;
 }
