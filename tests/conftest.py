@@ -146,3 +146,38 @@ def run_libcosim(tmp_path, spec: dict) -> list[list[float]]:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="session")
+def counter_fmu(tmp_path_factory) -> Path:
+    """TypedCounter.fmu (tests/data/typed_counter.py) built with pythonfmu's own builder, as a
+    third party would: pythonfmu's binary without helicosim's C front."""
+    import subprocess
+
+    dest = tmp_path_factory.mktemp("typed")
+    script = ROOT / "tests" / "data" / "typed_counter.py"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return dest / "TypedCounter.fmu"
+
+
+def inject_do_step_status(monkeypatch, instance: str, t_from: float, status: int) -> None:
+    """Make the native doStep of instance ``instance`` answer ``status`` from ``t_from`` on."""
+    from fmpy.fmi2 import FMU2Slave
+
+    original = FMU2Slave.instantiate
+
+    def instantiate(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        if self.instanceName == instance:
+            do_step = self._functions["fmi2DoStep"]
+            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
+                status if t >= t_from - 1e-9 else do_step(c, t, h, flag)
+            )
+        return result
+
+    monkeypatch.setattr(FMU2Slave, "instantiate", instantiate)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import sysconfig
 import zipfile
 from pathlib import Path
@@ -24,28 +23,10 @@ SECONDS, H = 10.0, 0.01
 
 @pytest.fixture(scope="session")
 def c_host(tmp_path_factory) -> Path:
-    import fmpy
+    from helicosim.build.builder import zig_cc
 
     exe = tmp_path_factory.mktemp("host") / "fmi2_host"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "ziglang",
-            "cc",
-            "-target",
-            "x86_64-linux-gnu.2.17",
-            "-O1",
-            "-I",
-            str(Path(fmpy.__file__).parent / "c-code"),
-            str(HOST_SOURCE),
-            "-o",
-            str(exe),
-            "-ldl",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = zig_cc(["-O1", str(HOST_SOURCE), "-o", str(exe), "-ldl"])
     assert proc.returncode == 0, proc.stderr
     assert b"libpython" not in exe.read_bytes(), "the host must not link Python"
     return exe

@@ -24,6 +24,8 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
+from conftest import inject_do_step_status
+
 OK, DISCARD, ERROR = 0, 2, 3
 
 
@@ -241,25 +243,12 @@ def test_after_fatal_the_harness_abandons_the_instance_and_the_next_run_works(fm
     """After fmi2Fatal pythonfmu's fmi2FreeInstance would release its Python objects a
     second time: the harness calls nothing more on such an instance (the C front would not
     forward fmi2FreeInstance either), and later runs are unaffected."""
-    from fmpy.fmi2 import FMU2Slave
-
     from helicosim import harness
 
-    original = FMU2Slave.instantiate
-
-    def instantiate(self, *args, **kwargs):
-        result = original(self, *args, **kwargs)
-        if self.instanceName == "plant":
-            do_step = self._functions["fmi2DoStep"]
-            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
-                4 if t >= 0.5 - 1e-9 else do_step(c, t, h, flag)
-            )
-        return result
-
-    monkeypatch.setattr(FMU2Slave, "instantiate", instantiate)
+    inject_do_step_status(monkeypatch, "plant", 0.5, 4)  # the native doStep answers fmi2Fatal
     csv = tmp_path / "s.csv"
     csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1,0,0\n")
     res = harness.run(csv, window=(0, 1), raise_on_failure=False)
     assert res.status == "failed" and "plant: fmi2DoStep at t = 0.5 s returned Fatal" in res.message
-    monkeypatch.setattr(FMU2Slave, "instantiate", original)
+    monkeypatch.undo()
     assert harness.run(csv, window=(0, 1)).ok

@@ -83,26 +83,10 @@ def test_three_hundred_loads_in_one_process_exit_normally_ten_times_in_a_row(fmu
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_harness_protects_itself_from_a_third_party_pythonfmu_fmu(tmp_path):
+def test_harness_protects_itself_from_a_third_party_pythonfmu_fmu(counter_fmu, tmp_path):
     """A pythonfmu FMU without helicosim's C front, run by the harness: the harness releases
     the wrapper's state at exit (no invalid access); unprotected, valgrind finds the write."""
-    dest = tmp_path / "third"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pythonfmu",
-            "build",
-            "-f",
-            str(ROOT / "tests" / "data" / "typed_counter.py"),
-            "-d",
-            str(dest),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    fmu = dest / "TypedCounter.fmu"
+    fmu = counter_fmu
     found = {}
     for mode in ("protected", "--unprotected"):
         log = tmp_path / f"valgrind{mode}.log"

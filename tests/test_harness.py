@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, load_params
+from conftest import ROOT, inject_do_step_status, load_params
 from helicosim import harness
 from helicosim.core.autopilot import ControllerParams
 from helicosim.core.closed_loop import simulate as simulate_math
@@ -271,21 +271,7 @@ def test_discard_mid_run_keeps_partial_results(heli_deg_fmu, tmp_path):
 
 
 def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch):
-    from fmpy.fmi2 import FMU2Slave
-
-    original = FMU2Slave.instantiate
-
-    def instantiate(self, *args, **kwargs):
-        # the plant's native doStep answers fmi2Error from t = 1.5 s on
-        result = original(self, *args, **kwargs)
-        if self.instanceName == "plant":
-            do_step = self._functions["fmi2DoStep"]
-            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
-                3 if t >= 1.5 - 1e-9 else do_step(c, t, h, flag)
-            )
-        return result
-
-    monkeypatch.setattr(FMU2Slave, "instantiate", instantiate)
+    inject_do_step_status(monkeypatch, "plant", 1.5, 3)  # the native doStep answers fmi2Error
     csv = _short_csv(tmp_path, 5.0)
     with pytest.raises(SimulationError) as exc:
         harness.run(csv, out=tmp_path / "out", window=(0.0, 1.0))
@@ -294,7 +280,7 @@ def test_error_mid_run_names_component_function_time(fmus, tmp_path, monkeypatch
     assert man["status"] == "failed"
     lines = (tmp_path / "out" / "results.csv").read_text().splitlines()
     assert len(lines) == 1 + 151  # header, t = 0 ... 1.5 s
-    monkeypatch.setattr(FMU2Slave, "instantiate", original)
+    monkeypatch.undo()
     assert harness.run(csv, window=(0.0, 1.0)).ok
 
 

@@ -3,38 +3,12 @@ ports, alone in a one-component system and driven from a scenario."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from conftest import ROOT
 from helicosim import harness
 from helicosim.harness.errors import ContractError, ScenarioError
-
-
-@pytest.fixture(scope="module")
-def counter_fmu(tmp_path_factory):
-    """TypedCounter.fmu built with pythonfmu's own builder, as a third party would."""
-    dest = tmp_path_factory.mktemp("typed")
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pythonfmu",
-            "build",
-            "-f",
-            str(ROOT / "tests" / "data" / "typed_counter.py"),
-            "-d",
-            str(dest),
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    return dest / "TypedCounter.fmu"
 
 
 def _system(tmp_path, fmu, tables: str = "", top: str = ""):

@@ -195,38 +195,48 @@ def shim_header(md_xml: bytes, model_identifier: str) -> str:
     )
 
 
-def compile_shim(header: str, out: Path) -> None:
-    """Compile the C front for linux64 with the ``ziglang`` package's ``zig cc``."""
+def zig_cc(args: list[str]) -> subprocess.CompletedProcess:
+    """``zig cc`` of the ``ziglang`` package for x86_64 Linux (glibc 2.17 and later), with
+    fmpy's FMI headers on the include path; no fast-math, no contraction."""
     import fmpy
 
+    cmd = [
+        sys.executable,
+        "-m",
+        "ziglang",
+        "cc",
+        "-target",
+        "x86_64-linux-gnu.2.17",
+        "-std=c99",
+        "-ffp-contract=off",
+        "-I",
+        str(Path(fmpy.__file__).parent / "c-code"),
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True)
+
+
+def compile_shim(header: str, out: Path) -> None:
+    """Compile the C front for linux64 (a shared library that stays loaded: -z nodelete)."""
     source = package_dir("helicosim.native") / SHIM_SOURCE
     with tempfile.TemporaryDirectory(prefix="helicosim_shim_") as tmp:
         (Path(tmp) / "shim_model.h").write_text(header)
-        cmd = [
-            sys.executable,
-            "-m",
-            "ziglang",
-            "cc",
-            "-target",
-            "x86_64-linux-gnu.2.17",
-            "-shared",
-            "-fPIC",
-            "-O2",
-            "-std=c99",
-            "-ffp-contract=off",
-            "-Wl,-z,nodelete",
-            "-Wl,--build-id=none",
-            "-I",
-            str(Path(fmpy.__file__).parent / "c-code"),
-            "-I",
-            tmp,
-            str(source),
-            "-o",
-            str(out),
-            "-ldl",
-            "-lm",
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = zig_cc(
+            [
+                "-shared",
+                "-fPIC",
+                "-O2",
+                "-Wl,-z,nodelete",
+                "-Wl,--build-id=none",
+                "-I",
+                tmp,
+                str(source),
+                "-o",
+                str(out),
+                "-ldl",
+                "-lm",
+            ]
+        )
         if proc.returncode != 0:
             raise HelicosimError(
                 f"compiling {source.name} failed: {(proc.stderr or proc.stdout).strip()[-2000:]}"
