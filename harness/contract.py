@@ -383,11 +383,6 @@ def _range_problem(v, value) -> str | None:
     return None
 
 
-def value_range_problem(v, value) -> str | None:
-    """Public form of the range check, for values a scenario drives into an input."""
-    return _range_problem(v, value)
-
-
 def _fits(fmi_type: str, value) -> bool:
     """Whether a start value can be set as a variable of this FMI type."""
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
