@@ -26,7 +26,7 @@ import numpy as np
 from helicosim.paths import default_system
 
 from . import outputs
-from .contract import Report, check, start_value_problems
+from .contract import Report, check, declared_range, start_value_problems
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
@@ -205,8 +205,7 @@ def _scenario_range_problems(plan, scen) -> list[str]:
             if v.min is None and v.max is None:
                 continue
             values = scen.values[:, j] * ln.gain + ln.offset
-            lo = float(v.min) if v.min is not None else -math.inf
-            hi = float(v.max) if v.max is not None else math.inf
+            lo, hi = declared_range(v)
             bad = np.nonzero((values < lo) | (values > hi))[0]
             if len(bad):
                 i = int(bad[0])

@@ -368,6 +368,13 @@ def start_value_problems(plan: Plan, system: System, values, role: str = "start 
     return problems
 
 
+def declared_range(v) -> tuple[float, float]:
+    """(min, max) a variable declares; -inf/inf where it declares none."""
+    lo = float(v.min) if v.min is not None else -math.inf
+    hi = float(v.max) if v.max is not None else math.inf
+    return lo, hi
+
+
 def _range_problem(v, value) -> str | None:
     """Why a number does not fit a variable's declared range (None if it does)."""
     if v.type not in ("Real", "Integer", "Enumeration") or isinstance(value, bool):
@@ -375,8 +382,7 @@ def _range_problem(v, value) -> str | None:
     x = float(value)
     if not math.isfinite(x):
         return "is not finite"
-    lo = float(v.min) if v.min is not None else -math.inf
-    hi = float(v.max) if v.max is not None else math.inf
+    lo, hi = declared_range(v)
     if not lo <= x <= hi:
         unit = f" {v.unit}" if getattr(v, "unit", None) else ""
         return f"is outside its declared range [{lo:g}, {hi:g}]{unit}"

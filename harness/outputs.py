@@ -42,11 +42,10 @@ def prepare(out: Path, force: bool = False) -> Target:
     if out.exists() and not out.is_dir():
         raise HelicosimError(f"--out {out}: is an existing file, not a folder")
     if out.is_dir():
-        entries = [p for p in out.iterdir()]
         if _holds_complete_run(out):
             if not force:
                 raise HelicosimError(f"--out {out}: holds a complete run; pass --force to replace it")
-        elif entries and not (out / "manifest.json").is_file():
+        elif any(out.iterdir()) and not (out / "manifest.json").is_file():
             raise HelicosimError(
                 f"--out {out}: exists and is not a helicosim run folder (no manifest.json); "
                 "choose another folder"

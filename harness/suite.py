@@ -24,6 +24,7 @@ from pathlib import Path
 
 from helicosim.paths import default_system, package_dir
 
+from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
 from .system import read_toml
 
@@ -173,8 +174,6 @@ class Interrupted(HelicosimError):
 
 def run_entry(entry: Entry, out: Path | None) -> dict:
     """Run one entry in this process; returns a JSON-ready summary."""
-    from .api import parse_assignment, run
-
     base = {
         "id": entry.id,
         "scenario": entry.scenario,
@@ -312,12 +311,6 @@ def _sigterm_as_interrupt():
 
     signal.signal(signal.SIGTERM, handler)
     return lambda: signal.signal(signal.SIGTERM, previous)
-
-
-def strict_json(obj) -> str:
-    from .api import strict_json as dump
-
-    return dump(obj)
 
 
 def format_table(results: list[dict], table: dict[str, str]) -> str:

@@ -64,10 +64,16 @@ class Probe:
             self.c, (fmi2ValueReference * 1)(self.vr[name]), 1, (fmi2Real * 1)(value)
         )
 
-    def init(self):
+    def enter_initialization(self):
         assert self.f["fmi2SetupExperiment"](self.c, 0, 0.0, 0.0, 0, 0.0) == OK
         assert self.f["fmi2EnterInitializationMode"](self.c) == OK
-        assert self.f["fmi2ExitInitializationMode"](self.c) == OK, self.last()
+
+    def exit_initialization(self) -> int:
+        return self.f["fmi2ExitInitializationMode"](self.c)
+
+    def init(self):
+        self.enter_initialization()
+        assert self.exit_initialization() == OK, self.last()
 
     def step(self, t, h=0.01):
         return self.f["fmi2DoStep"](self.c, t, h, 1)
@@ -151,12 +157,11 @@ def test_calls_in_the_wrong_state_are_errors(probe):
 def test_bad_parameter_is_an_error_naming_it_at_exit_initialization(probe):
     p = probe()
     assert p.set_real("M_h", 0.0) == OK
-    assert p.f["fmi2SetupExperiment"](p.c, 0, 0.0, 0.0, 0, 0.0) == OK
-    assert p.f["fmi2EnterInitializationMode"](p.c) == OK
-    assert p.f["fmi2ExitInitializationMode"](p.c) == ERROR
+    p.enter_initialization()
+    assert p.exit_initialization() == ERROR
     assert "parameter 'M_h' = 0 is outside (0, inf]" in p.last()
     assert p.set_real("M_h", 1.426) == OK
-    assert p.f["fmi2ExitInitializationMode"](p.c) == OK, "fixed, the instance initializes"
+    assert p.exit_initialization() == OK, "fixed, the instance initializes"
 
 
 def test_free_fmu_state_sets_the_pointer_to_null(probe):
@@ -230,12 +235,11 @@ def test_parameters_the_model_refuses_are_an_error_and_can_be_corrected(probe):
     fmi2Error naming it, and the instance stays in initialization mode."""
     p = probe()
     assert p.set_real("eps0", 0.6) == OK
-    assert p.f["fmi2SetupExperiment"](p.c, 0, 0.0, 0.0, 0, 0.0) == OK
-    assert p.f["fmi2EnterInitializationMode"](p.c) == OK
-    assert p.f["fmi2ExitInitializationMode"](p.c) == ERROR
+    p.enter_initialization()
+    assert p.exit_initialization() == ERROR
     assert "initialization refused: parameter eps0 = 0.6 lies outside the elevation stops" in p.last()
     assert p.set_real("eps0", 0.0) == OK
-    assert p.f["fmi2ExitInitializationMode"](p.c) == OK
+    assert p.exit_initialization() == OK
     assert p.step(0.0) == OK
 
 

@@ -26,6 +26,23 @@ def _short(tmp_path, t_end=2.0):
     return p
 
 
+def _run_system(tmp_path, system):
+    """`helicosim run` of a 2 s scenario through ``system`` into tmp_path/o; the exit code."""
+    return main(
+        [
+            "run",
+            str(_short(tmp_path)),
+            "--system",
+            str(system),
+            "--window",
+            "0",
+            "2",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+
+
 def _cli(*args, **kwargs):
     return subprocess.Popen(
         [sys.executable, "-m", "helicosim", *args],
@@ -189,22 +206,7 @@ def test_corrupt_binary_is_found_by_check_and_is_an_input_error_for_run(fmus, tm
         "plant: the binary binaries/linux64/Heli3Dof.so of Heli3Dof.fmu does not load"
         in capsys.readouterr().out
     )
-    assert (
-        main(
-            [
-                "run",
-                str(_short(tmp_path)),
-                "--system",
-                str(p),
-                "--window",
-                "0",
-                "2",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
-        == 2
-    )
+    assert _run_system(tmp_path, p) == 2
     err = capsys.readouterr().err
     assert "plant: cannot load the binary of Heli3Dof.fmu for this platform" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
@@ -215,22 +217,7 @@ def test_undriven_input_is_a_warning_on_stderr_and_in_the_manifest(fmus, tmp_pat
     text = SYSTEM.read_text().replace('    "plant.psi_dot -> controller.psi_dot",\n', "")
     p = tmp_path / "system.toml"
     p.write_text(text.replace('"params/', f'"{ROOT}/systems/params/'))
-    assert (
-        main(
-            [
-                "run",
-                str(_short(tmp_path)),
-                "--system",
-                str(p),
-                "--window",
-                "0",
-                "2",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
-        == 0
-    )
+    assert _run_system(tmp_path, p) == 0
     warning = "input controller.psi_dot is not driven by any connection or scenario column"
     assert warning in capsys.readouterr().err
     assert any(warning in w for w in json.loads((tmp_path / "o" / "manifest.json").read_text())["warnings"])
