@@ -57,6 +57,7 @@ _KNOWN_TOP = {
     "metrics",
     "description",
     "start_time",
+    "extends",
 }
 
 
@@ -228,12 +229,59 @@ def _split_target(path: Path, key: str, text: str) -> tuple[str, str]:
     return comp, var
 
 
+def _absolute_paths(path: Path, doc: dict, variables: dict[str, str]) -> dict:
+    """``doc`` with its FMU and parameter-set paths made absolute (relative to ``path``)."""
+    doc = dict(doc)
+    comps = doc.get("components")
+    if isinstance(comps, dict):
+        doc["components"] = {
+            name: (
+                {**spec, "fmu": str(path.parent / expand(path, f"components.{name}.fmu", spec["fmu"], variables))}
+                if isinstance(spec, dict) and isinstance(spec.get("fmu"), str)
+                else spec
+            )
+            for name, spec in comps.items()
+        }
+    psets = doc.get("parameter_sets")
+    if isinstance(psets, dict):
+        doc["parameter_sets"] = {
+            name: str(path.parent / expand(path, f"parameter_sets.{name}", p, variables)) if isinstance(p, str) else p
+            for name, p in psets.items()
+        }
+    return doc
+
+
+def _read_with_base(path: Path, variables: dict[str, str], seen: tuple[Path, ...] = ()) -> dict:
+    """The system file's table; with ``extends = "other.toml"``, that file's table with this
+    one's keys over it (a component's ``fmu`` and ``start`` replace the base's; every other
+    key replaces the base's key whole)."""
+    doc = read_toml(path, "system file")
+    if "extends" not in doc:
+        return doc
+    parent = doc.pop("extends")
+    if not isinstance(parent, str):
+        raise SystemFileError(f"{path}: extends must be the path of a system file")
+    parent_path = (path.parent / expand(path, "extends", parent, variables)).resolve()
+    if parent_path in seen or parent_path == path.resolve():
+        raise SystemFileError(f"{path}: extends = {parent!r} makes a cycle")
+    base = _absolute_paths(parent_path, _read_with_base(parent_path, variables, (*seen, path.resolve())), variables)
+    merged = {**base, **{k: v for k, v in doc.items() if k != "components"}}
+    comps = dict(base.get("components") or {})
+    for name, spec in (doc.get("components") or {}).items():
+        if not isinstance(spec, dict) or not isinstance(comps.get(name), dict):
+            comps[name] = spec
+        else:
+            comps[name] = {**comps[name], **spec}
+    merged["components"] = comps
+    return merged
+
+
 def load_system(path: str | Path) -> System:
     """Parse a system TOML file; raise :class:`SystemFileError` naming file and key."""
     path = Path(path)
-    doc = read_toml(path, "system file")
-    base = path.parent
     variables = placeholders()
+    doc = _read_with_base(path, variables)
+    base = path.parent
     unknown = sorted(set(doc) - _KNOWN_TOP)
     if unknown:
         raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown)}")

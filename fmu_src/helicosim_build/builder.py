@@ -55,7 +55,9 @@ def _stage_packages(tmp: Path) -> list[Path]:
     return staged
 
 
-def _load_table(script: Path, packages_root: Path):
+def load_facade(script: Path, packages_root: Path):
+    """The facade module of ``script`` (its ``VARIABLES`` table and slave class), imported
+    with the staged packages of ``packages_root`` on the path."""
     sys.path.insert(0, str(packages_root))
     try:
         spec = importlib.util.spec_from_file_location(f"_helicosim_table_{script.stem}", script)
@@ -63,11 +65,47 @@ def _load_table(script: Path, packages_root: Path):
         spec.loader.exec_module(module)
     finally:
         sys.path.remove(str(packages_root))
-    return module.VARIABLES
+    return module
+
+
+def _load_table(script: Path, packages_root: Path):
+    return load_facade(script, packages_root).VARIABLES
 
 
 def _fmt(x: float) -> str:
     return repr(float(x))
+
+
+def unit_definitions(used) -> ET.Element:
+    """``<UnitDefinitions>`` of the units in ``used`` (the same element in FMI 2.0 and 3.0)."""
+    units_el = ET.Element("UnitDefinitions")
+    for name in sorted(used):
+        exps, factor, displays = UNITS[name]
+        unit_el = ET.SubElement(units_el, "Unit", name=name)
+        base = {k: str(e) for k, e in exps.items() if k in BASE}
+        if factor != 1.0:
+            base["factor"] = _fmt(factor)
+        ET.SubElement(unit_el, "BaseUnit", base)
+        for dname, dfactor in displays.items():
+            ET.SubElement(unit_el, "DisplayUnit", name=dname, factor=_fmt(dfactor))
+    return units_el
+
+
+def finish_xml(root: ET.Element, id_attribute: str) -> bytes:
+    """Pretty UTF-8 text of a model description, without build time, its GUID (or FMI 3.0
+    instantiation token, ``id_attribute``) derived from the content: the same sources give
+    the same model description and GUID."""
+    for el in root.iter():
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    root.attrib.pop("generationDateAndTime", None)
+    root.set(id_attribute, "")
+    digest = hashlib.sha256(ET.tostring(root, encoding="unicode").encode()).digest()
+    root.set(id_attribute, "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}")
+    text = ET.tostring(root, encoding="unicode")
+    return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 
 
 def complete_model_description(xml_bytes: bytes, table) -> bytes:
@@ -108,17 +146,7 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
         if v.max is not None:
             real.set("max", _fmt(v.max))
 
-    units_el = ET.Element("UnitDefinitions")
-    for name in sorted(used):
-        exps, factor, displays = UNITS[name]
-        unit_el = ET.SubElement(units_el, "Unit", name=name)
-        base = {k: str(e) for k, e in exps.items() if k in BASE}
-        if factor != 1.0:
-            base["factor"] = _fmt(factor)
-        ET.SubElement(unit_el, "BaseUnit", base)
-        for dname, dfactor in displays.items():
-            ET.SubElement(unit_el, "DisplayUnit", name=dname, factor=_fmt(dfactor))
-    root.insert(list(root).index(cosim) + 1, units_el)
+    root.insert(list(root).index(cosim) + 1, unit_definitions(used))
 
     structure = root.find("ModelStructure")
     for child in list(structure):
@@ -131,19 +159,7 @@ def complete_model_description(xml_bytes: bytes, table) -> bytes:
             # initialization, where InitialUnknowns keep the default: every input)
             ET.SubElement(out_el, "Unknown", index=str(i), dependencies="")
             ET.SubElement(init_el, "Unknown", index=str(i))
-    for el in root.iter():
-        if el.text is not None and not el.text.strip():
-            el.text = None
-        if el.tail is not None and not el.tail.strip():
-            el.tail = None
-    # reproducible: no build time, and a GUID derived from the content (the same sources
-    # give the same model description and GUID)
-    root.attrib.pop("generationDateAndTime", None)
-    root.set("guid", "")
-    digest = hashlib.sha256(ET.tostring(root, encoding="unicode").encode()).digest()
-    root.set("guid", "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}")
-    text = ET.tostring(root, encoding="unicode")
-    return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
+    return finish_xml(root, "guid")
 
 
 # -- the C front of the pythonfmu binary (fmu_src/native/pythonfmu_shim.c) -----------------
@@ -195,9 +211,9 @@ def shim_header(md_xml: bytes, model_identifier: str) -> str:
     )
 
 
-def zig_cc(args: list[str]) -> subprocess.CompletedProcess:
-    """``zig cc`` of the ``ziglang`` package for x86_64 Linux (glibc 2.17 and later), with
-    fmpy's FMI headers on the include path; no fast-math, no contraction."""
+def zig_cc(args: list[str], target: str = "x86_64-linux-gnu.2.17") -> subprocess.CompletedProcess:
+    """``zig cc`` of the ``ziglang`` package for ``target`` (default x86_64 Linux, glibc 2.17
+    and later), with fmpy's FMI headers on the include path; no fast-math, no contraction."""
     import fmpy
 
     cmd = [
@@ -206,7 +222,7 @@ def zig_cc(args: list[str]) -> subprocess.CompletedProcess:
         "ziglang",
         "cc",
         "-target",
-        "x86_64-linux-gnu.2.17",
+        target,
         "-std=c99",
         "-ffp-contract=off",
         "-I",
