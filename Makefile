@@ -5,8 +5,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install -qq --disable-pip-version-check
-FMUS   := build/fmus/Heli3Dof.fmu build/fmus/Heli3DofController.fmu
-FMU_SOURCES := $(wildcard fmu_src/*/*.py fmu_src/native/*.c plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
+FMUS   := $(foreach d,. native fmi3,build/fmus/$(d)/Heli3Dof.fmu build/fmus/$(d)/Heli3DofController.fmu)
+FMU_SOURCES := $(wildcard fmu_src/*/*.py fmu_src/native/*.[ch] plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
 
 .PHONY: run test test-fast lint format fmus venv venv-test clean bench scenarios references
 
@@ -29,7 +29,7 @@ venv: $(BIN)/.installed
 venv-test: $(BIN)/.installed-test
 
 $(FMUS) &: $(BIN)/.installed $(FMU_SOURCES)
-	@echo "[build] building the FMUs into build/fmus"
+	@echo "[build] building the FMUs into build/fmus (pythonfmu; native FMI 2.0 and 3.0 with zig cc)"
 	@$(BIN)/helicosim build --dest build/fmus
 
 fmus: $(FMUS)

@@ -334,6 +334,7 @@ def run(
                 "guid": plan.descriptions[name].guid,
                 "model": plan.descriptions[name].modelName,
                 "generation_tool": plan.descriptions[name].generationTool,
+                "fmi_version": plan.descriptions[name].fmiVersion,
             }
             for name, comp in sys_.components.items()
         },

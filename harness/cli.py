@@ -73,6 +73,16 @@ def _window_text() -> str:
     return f"{w[0]:g} {w[1]:g} s for the shipped system" if w else "the whole run when it has none"
 
 
+def _fmus_option(parser, text: str = "use the shipped system with these FMUs", default=None) -> None:
+    parser.add_argument(
+        "--fmus",
+        choices=("python", "native", "fmi3"),
+        default=default,
+        help=f"{text}: python (pythonfmu, FMI 2.0), native (C, FMI 2.0) or fmi3 (C, FMI 3.0)"
+        + (f" (default: {default})" if default else ""),
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     from helicosim import __version__
     from helicosim.paths import default_system, fmu_dir
@@ -90,10 +100,15 @@ def _parser() -> argparse.ArgumentParser:
 
     b = command(
         "build",
-        "build the plant and controller FMUs with pythonfmu",
-        "Build Heli3Dof.fmu and Heli3DofController.fmu (the folder ${fmus} in system files).",
+        "build the plant and controller FMUs (pythonfmu, native FMI 2.0 and FMI 3.0)",
+        "Build Heli3Dof.fmu and Heli3DofController.fmu into the folder ${fmus} of system files:\n"
+        "  ${fmus}/*.fmu         pythonfmu, FMI 2.0 (the host needs Python 3 and its shared library)\n"
+        "  ${fmus}/native/*.fmu  C, FMI 2.0, linux64 win64 darwin64 (no Python needed)\n"
+        "  ${fmus}/fmi3/*.fmu    C, FMI 3.0, x86_64/aarch64 Linux and macOS, x86_64 Windows\n"
+        "The native ones are cross-compiled with the ziglang package's zig cc.",
     )
     b.add_argument("--dest", "--out", dest="dest", default=str(fmu_dir()), help="output folder")
+    b.add_argument("--python-only", action="store_true", help="build only the pythonfmu FMUs")
 
     c = command(
         "check",
@@ -106,7 +121,8 @@ def _parser() -> argparse.ArgumentParser:
         "listed at once; undriven inputs, unconnected outputs and String variables\n"
         "(not supported) are listed too.",
     )
-    c.add_argument("system", nargs="?", default=str(default_system()), help="system TOML file")
+    c.add_argument("system", nargs="?", default=None, help=f"system TOML file (default: {default_system()})")
+    _fmus_option(c)
 
     r = command(
         "run",
@@ -120,7 +136,8 @@ def _parser() -> argparse.ArgumentParser:
         f"window ({_window_text()}) unless --window says.",
     )
     r.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
-    r.add_argument("--system", default=str(default_system()), help="system TOML file")
+    r.add_argument("--system", default=None, help=f"system TOML file (default: {default_system()})")
+    _fmus_option(r)
     shipped = _default_system()
     controllers = " | ".join(shipped.choices.get("controller", {})) if shipped else "?"
     psets = " | ".join(shipped.parameter_sets) if shipped else "?"
@@ -173,6 +190,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
+    _fmus_option(s, "run the entries on the shipped system with these FMUs")
 
     st = command(
         "study",
@@ -183,6 +201,7 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--out", default="out/study", help="output folder")
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
+    _fmus_option(st, "run the study on the shipped system with these FMUs", default="python")
 
     sc = command(
         "scenarios",
@@ -238,19 +257,28 @@ def summary(metrics: dict, limit: int = 12) -> str:
     return "\n".join(lines)
 
 
+def _system_of(args) -> str:
+    """--system, or the shipped system of the --fmus variant (not both)."""
+    from helicosim.paths import default_system
+
+    if args.system is not None and args.fmus is not None:
+        raise HelicosimError("give --system or --fmus, not both: --fmus picks a shipped system file")
+    return args.system if args.system is not None else str(default_system(args.fmus or "python"))
+
+
 def _dispatch(args) -> int:
     if args.command == "build":
         from helicosim.build import build_all
 
         print(f"building the FMUs into {args.dest} ...", file=sys.stderr)
-        for path in build_all(Path(args.dest)):
+        for path in build_all(Path(args.dest), native=not args.python_only):
             print(path)
         return EXIT_OK
     if args.command == "check":
         from .contract import check
         from .system import load_system
 
-        rep = check(load_system(args.system), load_binaries=True)
+        rep = check(load_system(_system_of(args)), load_binaries=True)
         print(rep.text())
         return EXIT_OK if rep.ok else EXIT_BAD_INPUT
     if args.command == "run":
@@ -258,7 +286,7 @@ def _dispatch(args) -> int:
 
         result = run(
             args.csv,
-            system=args.system,
+            system=_system_of(args),
             controller=args.controller,
             params=args.params,
             set_values=args.set_values,
@@ -291,11 +319,11 @@ def _dispatch(args) -> int:
     if args.command == "suite":
         from .suite import run_suite
 
-        return run_suite(args.manifest, jobs=args.jobs, out=Path(args.out))
+        return run_suite(args.manifest, jobs=args.jobs, out=Path(args.out), fmus=args.fmus)
     if args.command == "study":
         from helicosim.scenarios.study import run_study
 
-        return run_study(out=Path(args.out), jobs=args.jobs, param_sets=args.params)
+        return run_study(out=Path(args.out), jobs=args.jobs, param_sets=args.params, fmus=args.fmus)
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 

@@ -77,8 +77,8 @@ class Report:
             lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
         if self.unsupported:
             lines.append(
-                "String variables are not supported (not recorded, not driven): "
-                + ", ".join(self.unsupported)
+                "variables of a type not supported (not recorded, not driven): "
+                + ", ".join(f"{k} ({self.plan.types.get(k, '?')})" for k in self.unsupported)
             )
         return "\n".join(lines)
 
@@ -125,17 +125,45 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
         rep.problems += start_value_problems(rep.plan, system, values, f"parameter set '{name}'")
 
 
+#: FMI 3.0 variable types -> the FMI 2.0 names the harness works with (the master calls the
+#: FMI 3.0 functions of each); other FMI 3.0 types are listed as not supported
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+#: variable types the master records and drives
+SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+
+
+def read_description(path):
+    """fmpy's model description of an FMI 2.0 or 3.0 FMU; FMI 3.0 Float64, Int32 and Boolean
+    variables carry the type names Real, Integer and Boolean (``fmiVersion`` tells which
+    API the master calls)."""
+    md = read_model_description(str(path))
+    if str(md.fmiVersion).startswith("3"):
+        for v in md.modelVariables:
+            v.type = FMI3_TYPES.get(v.type, v.type)
+    return md
+
+
+def binary_platform(md) -> tuple[str, str]:
+    """(binaries folder, library suffix) of this platform for the FMU's FMI version."""
+    import platform
+
+    system, machine = platform.system(), platform.machine().lower()
+    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}.get(system, "")
+    if str(md.fmiVersion).startswith("3"):
+        arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
+        os_name = {"Linux": "linux", "Darwin": "darwin", "Windows": "windows"}.get(system, system.lower())
+        return f"{arch}-{os_name}", suffix
+    return {"Linux": "linux64", "Darwin": "darwin64", "Windows": "win64"}.get(system, ""), suffix
+
+
 def binary_problems(system: System) -> list[str]:
     """Load each FMU's binary for this platform in a child process (a crash there cannot
     take the caller down); one problem per FMU whose binary is missing or does not load."""
-    import platform
     import subprocess
     import sys
     import tempfile
     import zipfile
 
-    folder = {"Linux": "linux64", "Darwin": "darwin64", "Windows": "win64"}.get(platform.system(), "")
-    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}.get(platform.system(), "")
     problems = []
     for name, comp in system.components.items():
         if not comp.fmu.is_file():
@@ -145,6 +173,7 @@ def binary_problems(system: System) -> list[str]:
             ident = md.coSimulation.modelIdentifier
         except Exception:  # noqa: BLE001 - reported by check() already
             continue
+        folder, suffix = binary_platform(md)
         member = f"binaries/{folder}/{ident}{suffix}"
         with tempfile.TemporaryDirectory(prefix="helicosim_bin_") as tmp:
             try:
@@ -175,7 +204,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
             rep.problems.append(f"{name}: FMU file not found: {comp.fmu} (run 'helicosim build'?)")
             continue
         try:
-            mds[name] = read_model_description(str(comp.fmu))
+            mds[name] = read_description(comp.fmu)
         except Exception as exc:  # noqa: BLE001 - any unreadable FMU is a user-facing problem
             rep.problems.append(f"{name}: cannot read the model description of {comp.fmu}: {exc}")
             continue
@@ -187,7 +216,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
         for v in md.modelVariables:
             key = f"{c}.{v.name}"
             rep.plan.types[key] = v.type
-            if v.type == "String":
+            if v.type not in SUPPORTED_TYPES:
                 if v.causality in ("input", "output"):
                     rep.unsupported.append(key)
                 continue
@@ -223,9 +252,9 @@ def check(system: System, load_binaries: bool = False) -> Report:
                 f"but {dst_c}.{dst_v.name} is {dst_v.type}"
             )
             return None
-        if src_v.type == "String":
+        if src_v.type not in SUPPORTED_TYPES:
             rep.problems.append(
-                f"{role}: {src_c}.{src_v.name} is a String; String connections are not supported"
+                f"{role}: {src_c}.{src_v.name} is a {src_v.type}; {src_v.type} connections are not supported"
             )
             return None
         if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
@@ -273,9 +302,9 @@ def check(system: System, load_binaries: bool = False) -> Report:
             if d.causality != "input":
                 rep.problems.append(f"{role}: {comp}.{var} is not an input (causality {d.causality})")
                 continue
-            if d.type == "String":
+            if d.type not in SUPPORTED_TYPES:
                 rep.problems.append(
-                    f"{role}: {comp}.{var} is a String input; scenario columns "
+                    f"{role}: {comp}.{var} is a {d.type} input; scenario columns "
                     "drive Real, Integer, Boolean and Enumeration inputs"
                 )
                 continue
@@ -307,8 +336,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
                 rep.problems.append(f"{role}: {col}: '{var}' is not a [scenario] column")
             continue
         v = lookup(comp, var, role)
-        if v is not None and v.type == "String":
-            rep.problems.append(f"{role}: {col} is a String variable; metrics need numbers")
+        if v is not None and v.type not in SUPPORTED_TYPES:
+            rep.problems.append(f"{role}: {col} is a {v.type} variable; metrics need numbers")
     if system.metrics.error_unit and system.metrics.errors:
         factor = _error_factor(mds, system.metrics.error_unit)
         if factor is None:
@@ -327,7 +356,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
     for c, md in mds.items():
         for v in md.modelVariables:
             key = f"{c}.{v.name}"
-            if v.type == "String":
+            if v.type not in SUPPORTED_TYPES:
                 continue
             if v.causality == "input" and key not in driven:
                 rep.undriven_inputs.append(key)

@@ -1,4 +1,5 @@
-"""The co-simulation master: fixed-step Gauss-Seidel or Jacobi on fmpy's FMU2Slave.
+"""The co-simulation master: fixed-step Gauss-Seidel or Jacobi on fmpy's FMU2Slave or
+FMU3Slave (FMI 2.0 and FMI 3.0 co-simulation FMUs, mixed freely in one system).
 
 One communication step from t_k = t0 + k h to t_{k+1}:
 
@@ -48,6 +49,7 @@ from fmpy.fmi2 import (
     fmi2Real,
     fmi2ValueReference,
 )
+from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
 from . import pythonfmu_exit
@@ -107,8 +109,44 @@ _C_TYPES = {
 }
 
 
-_SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Boolean": "fmi2SetBoolean"}
-_GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Boolean": "fmi2GetBoolean"}
+@dataclass(frozen=True)
+class Api:
+    """The C functions and value types of one FMI version, by port group type (Real,
+    Integer, Boolean: FMI 3.0's Float64, Int32, Boolean)."""
+
+    version: int
+    set: dict[str, str]
+    get: dict[str, str]
+    elem: dict[str, type]
+    do_step: str
+    instantiate: str
+
+    @property
+    def counted(self) -> bool:
+        """FMI 3.0 get/set functions take the number of values after the values."""
+        return self.version == 3
+
+
+FMI2 = Api(
+    2,
+    {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Boolean": "fmi2SetBoolean"},
+    {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Boolean": "fmi2GetBoolean"},
+    {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean},
+    "fmi2DoStep",
+    "fmi2Instantiate",
+)
+FMI3 = Api(
+    3,
+    {"Real": "fmi3SetFloat64", "Integer": "fmi3SetInt32", "Boolean": "fmi3SetBoolean"},
+    {"Real": "fmi3GetFloat64", "Integer": "fmi3GetInt32", "Boolean": "fmi3GetBoolean"},
+    {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool},
+    "fmi3DoStep",
+    "fmi3InstantiateCoSimulation",
+)
+
+
+def api_of(md) -> Api:
+    return FMI3 if str(md.fmiVersion).startswith("3") else FMI2
 
 
 class PortGroup:
@@ -120,13 +158,15 @@ class PortGroup:
     ``scaled`` (``(i, array, j, gain, offset)``) from the sources' output arrays.
     """
 
-    def __init__(self, ctype: str, names: list[str], vrs: list[int]):
+    def __init__(self, ctype: str, names: list[str], vrs: list[int], api: Api = FMI2):
         self.ctype = ctype
         self.names = names
-        elem = _C_TYPES[ctype][1]
+        elem = api.elem[ctype]
         self.vr = (fmi2ValueReference * len(names))(*vrs)
         self.val = (elem * len(names))()
         self.view = np.ctypeslib.as_array(self.val) if names else np.empty(0)
+        # the arguments of the get/set call after the instance
+        self.args = (self.vr, len(names), self.val) + ((len(names),) if api.counted else ())
         self.n_scen = 0
         self.scen_rows: list[list] = []
         self.copies: list[tuple] = []
@@ -202,12 +242,14 @@ class Recorder:
         self.rows = k + 1
 
 
-def _groups(variables, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
+def _groups(variables, api: Api = FMI2, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
     by_type: dict[str, list] = {c: [] for c in ctypes_order}
     for v in variables:
         by_type[_C_TYPES[v.type][0]].append(v)
     return [
-        PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs]) for c, vs in by_type.items() if vs
+        PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs], api)
+        for c, vs in by_type.items()
+        if vs
     ]
 
 
@@ -217,6 +259,7 @@ class Instance:
     def __init__(self, name: str, fmu_path: Path, md, logging_on: bool = True):
         self.name = name
         self.md = md
+        self.api = api_of(md)
         self.messages: list[tuple[int, str]] = []
         self.fmu = None
         self.unzipdir = extract(str(fmu_path))
@@ -224,13 +267,13 @@ class Instance:
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
         outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in _C_TYPES]
-        self.out_groups = _groups(outputs)
+        self.out_groups = _groups(outputs, self.api)
         self.output_names = [n for g in self.out_groups for n in g.names]
         self.in_groups: list[PortGroup] = []
         try:
             cwd = os.getcwd()
             try:
-                self.fmu = FMU2Slave(
+                self.fmu = (FMU3Slave if self.api.version == 3 else FMU2Slave)(
                     guid=md.guid,
                     unzipDirectory=self.unzipdir,
                     modelIdentifier=md.coSimulation.modelIdentifier,
@@ -246,6 +289,16 @@ class Instance:
             # a pythonfmu binary without helicosim's C front: release its state at exit
             pythonfmu_exit.watch(Path(self.fmu.dll._name), self.fmu.dll)
             _LIVE[name] = self
+            if self.api.version == 3:
+                # FMI 3.0's logger has no instance name: one callback per instance
+                self.call(
+                    "fmi3InstantiateCoSimulation",
+                    None,
+                    self.fmu.instantiate,
+                    loggingOn=logging_on,
+                    logMessage=self._log3,
+                )
+                return
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = _LOGGER
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -259,6 +312,9 @@ class Instance:
             raise
 
     # -- logging ---------------------------------------------------------------------
+    def _log3(self, env, status, category, message):
+        _route_log(env, self.name.encode(), status, category, message)
+
     def last_message(self, n: int = 2) -> str:
         """First lines of the last n non-OK log messages (or the last message), oldest first."""
         bad = [text for status, text in self.messages if status >= 1][-n:]
@@ -289,23 +345,39 @@ class Instance:
         """Set one variable by name (start values before initialization, or inputs)."""
         v = self._vars[name]
         vr = [v.valueReference]
+        v3 = self.api.version == 3
         try:
             if v.type == "Real":
-                self.call("fmi2SetReal", None, self.fmu.setReal, vr, [float(value)])
+                fn = self.fmu.setFloat64 if v3 else self.fmu.setReal
+                self.call(self.api.set["Real"], None, fn, vr, [float(value)])
             elif v.type in ("Integer", "Enumeration"):
                 if float(value) != int(value):
                     raise ValueError
-                self.call("fmi2SetInteger", None, self.fmu.setInteger, vr, [int(value)])
+                fn = self.fmu.setInt32 if v3 else self.fmu.setInteger
+                self.call(self.api.set["Integer"], None, fn, vr, [int(value)])
             elif v.type == "Boolean":
-                self.call("fmi2SetBoolean", None, self.fmu.setBoolean, vr, [bool(value)])
+                self.call(self.api.set["Boolean"], None, self.fmu.setBoolean, vr, [bool(value)])
             elif v.type == "String":
-                self.call("fmi2SetString", None, self.fmu.setString, vr, [str(value)])
+                self.call(f"fmi{self.api.version}SetString", None, self.fmu.setString, vr, [str(value)])
         except (TypeError, ValueError):
             raise SimulationError(
                 f"{self.name}.{name}: start value {value!r} is not a valid {v.type}",
                 component=self.name,
-                function="fmi2Set",
+                function=f"fmi{self.api.version}Set",
             ) from None
+
+    def enter_initialization(self, t0: float, t_stop: float) -> None:
+        if self.api.version == 3:
+            self.call(
+                "fmi3EnterInitializationMode",
+                t0,
+                self.fmu.enterInitializationMode,
+                startTime=t0,
+                stopTime=t_stop,
+            )
+            return
+        self.call("fmi2SetupExperiment", t0, self.fmu.setupExperiment, startTime=t0, stopTime=t_stop)
+        self.call("fmi2EnterInitializationMode", t0, self.fmu.enterInitializationMode)
 
     def output_source(self, name: str) -> tuple[PortGroup, int]:
         """(group, index) where the latest value of output ``name`` is held."""
@@ -320,7 +392,7 @@ class Instance:
         """Compile this instance's input bindings into port groups (scenario-driven first)."""
         mine = [b for b in driven if b.component == self.name]
         mine.sort(key=lambda b: not b.from_scenario)
-        self.in_groups = _groups([self._vars[b.variable] for b in mine])
+        self.in_groups = _groups([self._vars[b.variable] for b in mine], self.api)
         by_var = {b.variable: b for b in mine}
         col = {c: i for i, c in enumerate(scenario_columns)}
         for g in self.in_groups:
@@ -353,20 +425,22 @@ class Instance:
         return self.fmu._functions[fname]
 
     def push_inputs(self, k: int, t: float) -> None:
-        """Set the inputs of step k (one fmi2Set* call per type)."""
+        """Set the inputs of step k (one fmi2Set* / fmi3Set* call per type)."""
         comp = self.fmu.component
+        names = self.api.set
         for g in self.in_groups:
             g.fill(k)
-            status = self._c(_SET[g.ctype])(comp, g.vr, len(g), g.val)
+            status = self._c(names[g.ctype])(comp, *g.args)
             if status > 1:
-                raise self._error(_SET[g.ctype], t, STATUS.get(status, str(status)))
+                raise self._error(names[g.ctype], t, STATUS.get(status, str(status)))
 
     def pull_outputs(self, t: float) -> None:
         comp = self.fmu.component
+        names = self.api.get
         for g in self.out_groups:
-            status = self._c(_GET[g.ctype])(comp, g.vr, len(g), g.val)
+            status = self._c(names[g.ctype])(comp, *g.args)
             if status > 1:
-                raise self._error(_GET[g.ctype], t, STATUS.get(status, str(status)))
+                raise self._error(names[g.ctype], t, STATUS.get(status, str(status)))
 
     def record_into(self, row: np.ndarray, start: int) -> None:
         """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
@@ -376,13 +450,28 @@ class Instance:
 
     def do_step(self, t: float, h: float) -> int:
         """doStep; returns the FMI status (0 OK, 1 Warning, 2 Discard); raises on Error/Fatal."""
-        status = self._c("fmi2DoStep")(self.fmu.component, t, h, 1)
+        if self.api.version == 3:
+            status = self._c("fmi3DoStep")(self.fmu.component, t, h, True, *self._step3)
+        else:
+            status = self._c("fmi2DoStep")(self.fmu.component, t, h, 1)
         if status > 2:
-            raise self._error("fmi2DoStep", t, STATUS.get(status, str(status)))
+            raise self._error(self.api.do_step, t, STATUS.get(status, str(status)))
         return status
 
+    @property
+    def _step3(self) -> tuple:
+        """The output arguments of fmi3DoStep (event handling needed, terminate simulation,
+        early return, last successful time), made once."""
+        if not hasattr(self, "_step3_args"):
+            self._step3_flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
+            self._step3_args = tuple(ctypes.byref(x) for x in self._step3_flags)
+        return self._step3_args
+
     def terminated(self) -> bool | None:
-        """fmi2GetBooleanStatus(fmi2Terminated); None if the FMU does not answer."""
+        """fmi2GetBooleanStatus(fmi2Terminated), or the terminateSimulation flag of the last
+        fmi3DoStep; None if the FMU does not answer."""
+        if self.api.version == 3:
+            return bool(self._step3_flags[1].value) if hasattr(self, "_step3_flags") else None
         n = len(self.messages)
         try:
             value = ctypes.c_int(0)
@@ -407,9 +496,10 @@ class Instance:
                 except Exception as exc:  # noqa: BLE001 - cleanup must go on
                     log.warning("%s: fmi2Terminate failed during cleanup: %s", self.name, exc)
             try:
-                self.fmu.fmi2FreeInstance(self.fmu.component)
+                # not fmpy's freeInstance(): it also unloads the library, before the collection below
+                getattr(self.fmu, f"fmi{self.api.version}FreeInstance")(self.fmu.component)
             except Exception as exc:  # noqa: BLE001
-                log.warning("%s: fmi2FreeInstance failed during cleanup: %s", self.name, exc)
+                log.warning("%s: freeing the instance failed during cleanup: %s", self.name, exc)
             self.fmu.component = None
             # An FMU that embeds Python (pythonfmu) leaves its freed model objects in
             # reference cycles; collect them while its library is still loaded; a later
@@ -477,13 +567,12 @@ def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_value
         for (comp, var), value in start_values.items():
             if comp == name:
                 inst.set_value(var, value)
-        inst.call("fmi2SetupExperiment", t0, inst.fmu.setupExperiment, startTime=t0, stopTime=t_stop)
-        inst.call("fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
+        inst.enter_initialization(t0, t_stop)
         inst.initialized = True
     for name in reversed(system.order):
         inst = run.instances[name]
         inst.push_inputs(0, t0)
-        inst.call("fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
+        inst.call(f"fmi{inst.api.version}ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
         inst.pull_outputs(t0)
     run.recorder.record(0)
 
@@ -495,7 +584,7 @@ def _discard_message(inst: Instance, t: float) -> str:
         False: "the FMU did not terminate",
         None: "the FMU cannot say whether it terminated",
     }[inst.terminated()]
-    return f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Discard ({said})" + (
+    return f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Discard ({said})" + (
         f"; last FMU message: {last}" if last else ""
     )
 
@@ -530,7 +619,7 @@ def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress:
                         run.status, run.message = "incomplete", _discard_message(inst, t)
                         return
                     run.warnings.append(
-                        f"{inst.name}: fmi2DoStep at t = {t:.6g} s returned Warning: {inst.last_message()}"
+                        f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Warning: {inst.last_message()}"
                     )
                 if not jacobi:
                     inst.pull_outputs(t)

@@ -85,7 +85,7 @@ def _bounds(path: Path, i: int, key: str, value) -> dict[str, float]:
     return {k: float(v) for k, v in value.items()}
 
 
-def load_manifest(path: str | Path | None = None) -> Manifest:
+def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Manifest:
     path = Path(path or default_manifest())
     doc = read_toml(path, "suite manifest")
     unknown_top = sorted(set(doc) - {"defaults", "entry", "table"})
@@ -113,6 +113,8 @@ def load_manifest(path: str | Path | None = None) -> Manifest:
         seen.add(merged["id"])
         csv = (path.parent / merged["csv"]).resolve() if "csv" in merged else None
         system = (path.parent / merged["system"]).resolve() if "system" in merged else default_system()
+        if fmus is not None and system == default_system().resolve():
+            system = default_system(fmus)  # the shipped loop on the chosen FMU variant
         window = merged.get("window")
         if window is not None and (not isinstance(window, list) or len(window) != 2):
             raise SystemFileError(f"{path}: entry[{i}].window must be [T0, T1] in seconds")
@@ -332,11 +334,16 @@ def format_table(results: list[dict], table: dict[str, str]) -> str:
 
 
 def run_suite(
-    manifest: str | Path | None = None, jobs: int | None = None, out: Path | None = Path("out/suite")
+    manifest: str | Path | None = None,
+    jobs: int | None = None,
+    out: Path | None = Path("out/suite"),
+    fmus: str | None = None,
 ) -> int:
+    """Run a suite manifest; ``fmus`` (python | native | fmi3) runs the entries on the
+    shipped system with that FMU variant instead."""
     if jobs is not None and jobs < 1:
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
-    man = load_manifest(manifest)
+    man = load_manifest(manifest, fmus)
     entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False

@@ -236,7 +236,10 @@ def _absolute_paths(path: Path, doc: dict, variables: dict[str, str]) -> dict:
     if isinstance(comps, dict):
         doc["components"] = {
             name: (
-                {**spec, "fmu": str(path.parent / expand(path, f"components.{name}.fmu", spec["fmu"], variables))}
+                {
+                    **spec,
+                    "fmu": str(path.parent / expand(path, f"components.{name}.fmu", spec["fmu"], variables)),
+                }
                 if isinstance(spec, dict) and isinstance(spec.get("fmu"), str)
                 else spec
             )
@@ -245,7 +248,9 @@ def _absolute_paths(path: Path, doc: dict, variables: dict[str, str]) -> dict:
     psets = doc.get("parameter_sets")
     if isinstance(psets, dict):
         doc["parameter_sets"] = {
-            name: str(path.parent / expand(path, f"parameter_sets.{name}", p, variables)) if isinstance(p, str) else p
+            name: str(path.parent / expand(path, f"parameter_sets.{name}", p, variables))
+            if isinstance(p, str)
+            else p
             for name, p in psets.items()
         }
     return doc
@@ -264,7 +269,9 @@ def _read_with_base(path: Path, variables: dict[str, str], seen: tuple[Path, ...
     parent_path = (path.parent / expand(path, "extends", parent, variables)).resolve()
     if parent_path in seen or parent_path == path.resolve():
         raise SystemFileError(f"{path}: extends = {parent!r} makes a cycle")
-    base = _absolute_paths(parent_path, _read_with_base(parent_path, variables, (*seen, path.resolve())), variables)
+    base = _absolute_paths(
+        parent_path, _read_with_base(parent_path, variables, (*seen, path.resolve())), variables
+    )
     merged = {**base, **{k: v for k, v in doc.items() if k != "components"}}
     comps = dict(base.get("components") or {})
     for name, spec in (doc.get("components") or {}).items():

@@ -48,5 +48,18 @@ def fmu_dir() -> Path:
     return cache_dir() / "fmus" / __version__
 
 
-def default_system() -> Path:
-    return package_dir("helicosim.systems") / "closed_loop.toml"
+#: the shipped closed loop on each FMU variant: pythonfmu (FMI 2.0), native C FMI 2.0 and 3.0
+SYSTEM_VARIANTS = {
+    "python": "closed_loop.toml",
+    "native": "closed_loop_native.toml",
+    "fmi3": "closed_loop_fmi3.toml",
+}
+
+
+def default_system(fmus: str = "python") -> Path:
+    """The shipped system file of an FMU variant (``python``, ``native`` or ``fmi3``)."""
+    if fmus not in SYSTEM_VARIANTS:
+        from helicosim.harness.errors import HelicosimError
+
+        raise HelicosimError(f"--fmus {fmus!r}: expected one of {', '.join(SYSTEM_VARIANTS)}")
+    return package_dir("helicosim.systems") / SYSTEM_VARIANTS[fmus]

@@ -51,8 +51,8 @@ METRIC_COLS = [
 ]
 
 
-def _entries(param_sets) -> list[Entry]:
-    system = default_system()
+def _entries(param_sets, fmus: str = "python") -> list[Entry]:
+    system = default_system(fmus)
     return [
         Entry(id=f"{c}-{p}-{label}", scenario=name, system=system, controller=c, params=p)
         for p in param_sets
@@ -331,20 +331,23 @@ code {{ background: #f0f0f4; padding: 0 .25em; border-radius: 3px; }}
 """
 
 
-def run_study(out: Path = Path("out/study"), jobs: int | None = None, param_sets=("rig", "paper")) -> int:
+def run_study(
+    out: Path = Path("out/study"), jobs: int | None = None, param_sets=("rig", "paper"), fmus: str = "python"
+) -> int:
+    """The paper study on the shipped system with the FMU variant ``fmus`` (python | native | fmi3)."""
     t0 = time.perf_counter()
     out = Path(out)
     runs = out / "runs"
     if jobs is not None and jobs < 1:
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
-    known = load_system(default_system()).parameter_sets
+    known = load_system(default_system(fmus)).parameter_sets
     unknown = [p for p in param_sets if p not in known]
     if unknown:
         raise HelicosimError(
             f"--params {' '.join(unknown)}: not a parameter set of the shipped system "
             f"(known: {', '.join(known)})"
         )
-    entries = _entries(param_sets)
+    entries = _entries(param_sets, fmus)
     print(
         f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "
         f"{', '.join(param_sets)}) ...",

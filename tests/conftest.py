@@ -14,15 +14,29 @@ ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = fmu_dir()
 
 
+#: FMU variant -> its folder under the FMU folder (pythonfmu; native C FMI 2.0 and 3.0)
+VARIANTS = {"python": ".", "native": "native", "fmi3": "fmi3"}
+
+
 @pytest.fixture(scope="session")
-def fmus() -> dict[str, Path]:
-    """Paths of Heli3Dof.fmu and Heli3DofController.fmu, building them if absent."""
-    plant, ctrl = FMU_DIR / "Heli3Dof.fmu", FMU_DIR / "Heli3DofController.fmu"
-    if not (plant.is_file() and ctrl.is_file()):
+def variant_fmus() -> dict[str, dict[str, Path]]:
+    """{variant: {"plant": Heli3Dof.fmu, "controller": Heli3DofController.fmu}} for the
+    pythonfmu, native FMI 2.0 and FMI 3.0 builds, building them if any is absent."""
+    out = {
+        v: {"plant": FMU_DIR / d / "Heli3Dof.fmu", "controller": FMU_DIR / d / "Heli3DofController.fmu"}
+        for v, d in VARIANTS.items()
+    }
+    if not all(p.is_file() for pair in out.values() for p in pair.values()):
         from helicosim.build import build_all
 
         build_all(FMU_DIR)
-    return {"plant": plant, "controller": ctrl}
+    return {v: {k: p.resolve() for k, p in pair.items()} for v, pair in out.items()}
+
+
+@pytest.fixture(scope="session")
+def fmus(variant_fmus) -> dict[str, Path]:
+    """Paths of the pythonfmu Heli3Dof.fmu and Heli3DofController.fmu."""
+    return variant_fmus["python"]
 
 
 @pytest.fixture(scope="session")

@@ -328,6 +328,23 @@ def _build_in_process(script: Path, dest: Path, shim: bool = True) -> Path:
     return final
 
 
-def build_all(dest: Path | None = None) -> list[Path]:
-    """Build every FMU of the project into ``dest`` (default :func:`helicosim.paths.fmu_dir`)."""
-    return [build_fmu(script, dest) for script, _ in models()]
+def build_native_fmus(dest: Path | None = None) -> list[Path]:
+    """Build the native FMUs into ``dest/native`` (FMI 2.0) and ``dest/fmi3`` (FMI 3.0), in a
+    fresh interpreter (the facades' tables are imported to write them)."""
+    dest = Path(dest) if dest is not None else fmu_dir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim.build", "--native", str(dest.resolve())],
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode != 0:
+        detail = (proc.stderr or proc.stdout).strip().splitlines()
+        raise HelicosimError(f"building the native FMUs failed: {detail[-1] if detail else 'no output'}")
+    return [Path(line) for line in proc.stdout.split()]
+
+
+def build_all(dest: Path | None = None, native: bool = True) -> list[Path]:
+    """Build every FMU of the project into ``dest`` (default :func:`helicosim.paths.fmu_dir`):
+    the pythonfmu FMUs, then (``native``) the native FMI 2.0 and FMI 3.0 FMUs."""
+    built = [build_fmu(script, dest) for script, _ in models()]
+    return built + (build_native_fmus(dest) if native else [])

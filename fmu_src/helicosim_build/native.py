@@ -168,7 +168,9 @@ _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 def model_description_fmi3(facade: Facade) -> bytes:
     """The FMI 3.0 model description of the native FMU, from the facade's table."""
-    root = ET.Element("fmiModelDescription", fmiVersion="3.0", instantiationToken="", **_common_attributes(facade))
+    root = ET.Element(
+        "fmiModelDescription", fmiVersion="3.0", instantiationToken="", **_common_attributes(facade)
+    )
     ET.SubElement(
         root,
         "CoSimulation",
