@@ -51,9 +51,17 @@ def run_c_host(
     vr = {v.name: v.valueReference for v in md.modelVariables}
     ident = md.coSimulation.modelIdentifier
     if md.fmiVersion.startswith("3"):
-        binary, token, resources = unzip / "binaries" / "x86_64-linux" / f"{ident}.so", md.guid, f"{unzip}/resources/"
+        binary, token, resources = (
+            unzip / "binaries" / "x86_64-linux" / f"{ident}.so",
+            md.guid,
+            f"{unzip}/resources/",
+        )
     else:
-        binary, token, resources = unzip / "binaries" / "linux64" / f"{ident}.so", md.guid, (unzip / "resources").as_uri()
+        binary, token, resources = (
+            unzip / "binaries" / "linux64" / f"{ident}.so",
+            md.guid,
+            (unzip / "resources").as_uri(),
+        )
     lines = [str(binary), token, resources, repr(H), str(len(rows))]
     lines += [f"in {len(inputs)} " + " ".join(str(vr[i]) for i in inputs)]
     lines += [f"out {len(outputs)} " + " ".join(str(vr[o]) for o in outputs)]

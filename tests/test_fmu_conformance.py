@@ -1,7 +1,7 @@
-"""FMU tier, FMI 2.0 conformance probed call by call through fmpy's low-level API: each
-refused call returns fmi2Error (not Fatal or Discard) with a logged reason, and the
-instance stays usable; the model descriptions declare no direct feedthrough and are
-reproducible."""
+"""FMU tier, FMI 2.0 conformance probed call by call through fmpy's low-level API, on the
+pythonfmu FMUs and on the native FMI 2.0 ones alike: each refused call returns fmi2Error
+(not Fatal or Discard) with a logged reason, and the instance stays usable; the model
+descriptions declare no direct feedthrough and are reproducible."""
 
 from __future__ import annotations
 
@@ -84,12 +84,12 @@ class Probe:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-@pytest.fixture
-def probe(fmus):
+@pytest.fixture(params=["python", "native"])
+def probe(request, variant_fmus):
     made = []
 
     def make(which="plant", **kw):
-        p = Probe(fmus[which], **kw)
+        p = Probe(variant_fmus[request.param][which], **kw)
         made.append(p)
         return p
 
@@ -186,16 +186,17 @@ def test_foreign_state_bytes_are_rejected_without_running_them(probe, tmp_path):
     state = ctypes.c_void_p()
     buf = (ctypes.c_char * len(data)).from_buffer_copy(data)
     assert p.f["fmi2DeSerializeFMUstate"](p.c, buf, len(data), ctypes.byref(state)) == ERROR
-    assert "are not a state serialized by this FMU (format helicosim 1)" in p.last()
+    assert "are not a state serialized by this FMU (format helicosim" in p.last()
     assert not marker.exists()
     assert p.step(0.0) == OK
 
 
+@pytest.mark.parametrize("variant", ["python", "native", "fmi3"])
 @pytest.mark.parametrize("which", ["plant", "controller"])
-def test_no_output_depends_directly_on_an_input(fmus, which):
+def test_no_output_depends_directly_on_an_input(variant_fmus, which, variant):
     """What OMSimulator reads to find algebraic loops: every output's dependencies are empty."""
-    root = ET.fromstring(zipfile.ZipFile(fmus[which]).read("modelDescription.xml"))
-    unknowns = root.findall("ModelStructure/Outputs/Unknown")
+    root = ET.fromstring(zipfile.ZipFile(variant_fmus[variant][which]).read("modelDescription.xml"))
+    unknowns = root.findall("ModelStructure/Outputs/Unknown") or root.findall("ModelStructure/Output")
     assert unknowns and all(u.get("dependencies") == "" for u in unknowns)
 
 

@@ -67,7 +67,9 @@ def test_bad_typed_scenario_value_names_row_and_column(counter_fmu, tmp_path, te
 def test_check_reports_string_variables_as_not_supported(counter_fmu, tmp_path):
     rep = harness.check_system(_system(tmp_path, counter_fmu))
     assert rep.ok
-    assert "variables of a type not supported (not recorded, not driven): counter.label (String)" in rep.text()
+    assert (
+        "variables of a type not supported (not recorded, not driven): counter.label (String)" in rep.text()
+    )
     res = harness.run(None, system=_system(tmp_path, counter_fmu), stop_time=0.1)
     assert "counter.label" not in res.columns
 

@@ -172,9 +172,9 @@ static int glue_parameters_in_range(Instance *inst, const char *fn) {
         int bad = isnan(x) || (v->type == 'R' && !isfinite(x)) ||
                   (v->has_min && (v->min_exclusive ? x <= v->min : x < v->min)) || (v->has_max && x > v->max);
         if (bad) {
-            glue_log(inst, S_ERROR, "%s: parameter '%s' = %.17g is outside %s%.17g, %.17g]", fn, v->name, x,
-                     v->min_exclusive ? "(" : "[", v->has_min ? v->min : -INFINITY,
-                     v->has_max ? v->max : INFINITY);
+            glue_log(inst, S_ERROR, "%s: parameter '%s' = %s is outside %s%s, %s]", fn, v->name, NUM(x),
+                     v->min_exclusive ? "(" : "[", NUM(v->has_min ? v->min : -INFINITY),
+                     NUM(v->has_max ? v->max : INFINITY));
             return 0;
         }
     }
@@ -207,8 +207,8 @@ static int glue_exit_initialization(Instance *inst, const char *fn) {
     inst->state = ST_STEP;
     const VarInfo *bad = glue_bad_input(c);
     if (bad) {
-        glue_log(inst, S_WARNING, "%s: at initialization: input %s = %.17g is not finite", fn, bad->name,
-                 c->v[bad->vr]);
+        glue_log(inst, S_WARNING, "%s: at initialization: input %s = %s is not finite", fn, bad->name,
+                 NUM(c->v[bad->vr]));
         return S_WARNING;
     }
     model_publish_initial(MODEL_OF(c), c->v);
@@ -227,7 +227,7 @@ static int glue_do_step(Instance *inst, const char *fn, double t, double h) {
     if (!glue_in_state(inst, fn, S(ST_STEP))) return S_ERROR;
     Core *c = inst->core;
     if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
-        glue_log(inst, S_ERROR, "%s: communication step size %.17g at t = %.17g must be finite and > 0", fn, h, t);
+        glue_log(inst, S_ERROR, "%s: communication step size %s at t = %s must be finite and > 0", fn, NUM(h), NUM(t));
         return S_ERROR;
     }
     if (c->failed) {
@@ -249,8 +249,8 @@ static int glue_do_step(Instance *inst, const char *fn, double t, double h) {
     const VarInfo *bad = glue_bad_input(c);
     if (bad) {
         c->failed = 1;
-        glue_log(inst, S_ERROR, "%s: doStep at t = %.6g s rejected: input %s = %.17g is not finite", fn, t,
-                 bad->name, c->v[bad->vr]);
+        glue_log(inst, S_ERROR, "%s: doStep at t = %.6g s rejected: input %s = %s is not finite", fn, t,
+                 bad->name, NUM(c->v[bad->vr]));
         return S_DISCARD;
     }
     char msg[MODEL_MSG_SIZE] = "";

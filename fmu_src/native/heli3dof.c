@@ -68,7 +68,7 @@ int model_setup(void *state, const double *v, char *msg) {
         {"J_theta", m->J_theta}, {"J_psi", m->J_psi}, {"V_max", m->V_max}, {"h_int", m->h_int}};
     for (size_t i = 0; i < sizeof positive / sizeof positive[0]; i++)
         if (!(positive[i].value > 0.0 && isfinite(positive[i].value)))
-            FAIL("parameter %s = %.17g must be finite and > 0", positive[i].name, positive[i].value);
+            FAIL("parameter %s = %s must be finite and > 0", positive[i].name, NUM(positive[i].value));
     const struct { const char *name; double value; } nonneg[] = {
         {"K_F", m->K_F}, {"K_F2", m->K_F2}, {"thrust_ratio_b", m->thrust_ratio_b}, {"M_w", m->M_w},
         {"L_w", m->L_w}, {"r_eps", m->r_eps}, {"r_theta", m->r_theta}, {"r_psi", m->r_psi},
@@ -76,14 +76,14 @@ int model_setup(void *state, const double *v, char *msg) {
         {"encoder_counts_theta", m->encoder_counts_theta}, {"encoder_counts_psi", m->encoder_counts_psi}};
     for (size_t i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
         if (!(nonneg[i].value >= 0.0 && isfinite(nonneg[i].value)))
-            FAIL("parameter %s = %.17g must be finite and >= 0", nonneg[i].name, nonneg[i].value);
+            FAIL("parameter %s = %s must be finite and >= 0", nonneg[i].name, NUM(nonneg[i].value));
     if (isnan(m->d_theta)) FAIL("parameter d_theta is NaN");
     if (!(m->eps_min < m->eps_max)) FAIL("parameter eps_min must be below eps_max");
     if (!(m->theta_min < m->theta_max)) FAIL("parameter theta_min must be below theta_max");
     if (!(m->eps_min <= m->eps0 && m->eps0 <= m->eps_max))
-        FAIL("parameter eps0 = %.17g lies outside the elevation stops", m->eps0);
+        FAIL("parameter eps0 = %s lies outside the elevation stops", NUM(m->eps0));
     if (!(m->theta_min <= m->theta0 && m->theta0 <= m->theta_max))
-        FAIL("parameter theta0 = %.17g lies outside the pitch stops", m->theta0);
+        FAIL("parameter theta0 = %s lies outside the pitch stops", NUM(m->theta0));
     m->mG = -(m->g * (m->M_h * m->L_a - m->M_w * m->L_w));
     m->pend = m->M_h * m->g * m->d_theta;
     /* HeliPlant.reset, then the facade's make_model: the inputs now, HeliPlant.initialize */
@@ -152,7 +152,7 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
     (void)t;
     m->Vf = v[VR_Vf], m->Vb = v[VR_Vb];
     m->F_eps = v[VR_F_eps], m->F_theta = v[VR_F_theta], m->F_psi = v[VR_F_psi];
-    if (!(h > 0.0)) FAIL("step size %.17g must be > 0", h);
+    if (!(h > 0.0)) FAIL("step size %s must be > 0", NUM(h));
     /* HeliPlant.advance: n = max(1, ceil(h / h_int - 1e-9)) RK4 substeps of h / n */
     double nn = ceil(h / m->h_int - 1e-9);
     long n = nn < 1.0 ? 1 : (long)nn;

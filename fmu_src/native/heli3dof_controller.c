@@ -185,7 +185,7 @@ static double saturate(double value, double limit) {
 
 #define FAIL(...) do { snprintf(msg, MODEL_MSG_SIZE, __VA_ARGS__); return 1; } while (0)
 #define POSITIVE(what, name, value) \
-    if (!((value) > 0.0 && isfinite(value))) FAIL(what " %s = %.17g must be finite and > 0", name, (double)(value))
+    if (!((value) > 0.0 && isfinite(value))) FAIL(what " %s = %s must be finite and > 0", name, NUM(value))
 
 int model_setup(void *state, const double *v, char *msg) {
     ModelState *m = (ModelState *)state;
@@ -348,7 +348,7 @@ void model_publish_initial(void *state, double *v) { compute((ModelState *)state
 int model_step(void *state, double *v, double t, double T_e, char *msg) {
     ModelState *m = (ModelState *)state;
     (void)t;
-    if (!(T_e > 0.0 && isfinite(T_e))) FAIL("sample time T_e = %.17g must be finite and > 0", T_e);
+    if (!(T_e > 0.0 && isfinite(T_e))) FAIL("sample time T_e = %s must be finite and > 0", NUM(T_e));
     /* a sample time within T_REL_TOL of the previous one is the previous one */
     if (m->has_T_e && fabs(T_e - m->T_e) <= T_REL_TOL * m->T_e)
         T_e = m->T_e;

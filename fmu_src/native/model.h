@@ -15,6 +15,8 @@
 #define HELICOSIM_MODEL_H
 
 #include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
 
 typedef struct {
     unsigned vr;
@@ -27,6 +29,16 @@ typedef struct {
 } VarInfo;
 
 #include "fmu_config.h" /* MODEL_IDENTIFIER, INSTANTIATION_TOKEN, N_VARS, VR_*, VARS[] */
+
+/* The shortest text that reads back as x (as Python's repr), into buf (32 bytes). */
+static const char *model_num(double x, char *buf) {
+    for (int digits = 15; digits <= 17; digits++) {
+        snprintf(buf, 32, "%.*g", digits, x);
+        if (strtod(buf, NULL) == x || x != x) break;
+    }
+    return buf;
+}
+#define NUM(x) model_num((x), (char[32]){0})
 
 /* Room for the model's error messages (a parameter it refuses, a step it cannot take). */
 #define MODEL_MSG_SIZE 512
