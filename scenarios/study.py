@@ -438,7 +438,8 @@ def run_study(
     prov = [
         {
             "item": f"{comp} FMU",
-            "value": f"`{Path(info['fmu']).name}` sha256 `{info['sha256'][:16]}...` guid `{info['guid']}`",
+            "value": f"`{Path(info['fmu']).name}` (FMI {info.get('fmi_version', '?')}, "
+            f"{info.get('generation_tool', '?')}) sha256 `{info['sha256'][:16]}...` guid `{info['guid']}`",
         }
         for comp, info in man["components"].items()
     ]

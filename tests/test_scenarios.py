@@ -3,18 +3,29 @@ and the suite's own verdict on a deliberately broken controller."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from helicosim.harness.suite import Entry, default_manifest, evaluate, load_manifest, run_entries, run_entry
+from helicosim.paths import default_system
 
 ENTRIES = load_manifest(default_manifest()).entries
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("entry", ENTRIES, ids=[e.id for e in ENTRIES])
-def test_suite_entry(fmus, entry):
-    result = run_entry(entry, out=None)
+def test_suite_entry(variant_fmus, entry, tmp_path):
+    """The entry meets its criteria on the pythonfmu FMUs, and the native FMI 2.0 and
+    FMI 3.0 FMUs give the same results.csv and metrics, bit for bit."""
+    result = run_entry(entry, out=tmp_path / "python")
     assert result["failures"] == [], "\n".join(result["failures"])
+    want = (tmp_path / "python" / entry.id / "results.csv").read_bytes()
+    for variant in ("native", "fmi3"):
+        other = run_entry(dataclasses.replace(entry, system=default_system(variant)), out=tmp_path / variant)
+        assert other["metrics"] == result["metrics"], variant
+        got = (tmp_path / variant / entry.id / "results.csv").read_bytes()
+        assert got == want, f"{variant}: results.csv differs from the pythonfmu run's"
 
 
 def test_miswired_loop_fails_the_suite(fmus, tmp_path):
