@@ -2,8 +2,9 @@
 
     python bench/bench_loop.py [--seconds 200] [--repeats 3]      (make bench)
 
-Masters, on the same FMU pair (the pythonfmu Heli3DofController -> Heli3Dof, 10 ms,
-Gauss-Seidel, the shipped tracking_gust scenario):
+Masters, on each FMU pair (``pythonfmu``: the pythonfmu Heli3DofController -> Heli3Dof;
+``native``: the native C FMI 2.0 pair; 10 ms, Gauss-Seidel, the shipped tracking_gust
+scenario):
 
 - ``raw``: a minimal fmpy loop: prebuilt ctypes arrays, the scenario sampled beforehand,
   one fmi2SetReal / fmi2DoStep / fmi2GetReal per component and step, nothing recorded;
@@ -14,7 +15,8 @@ Gauss-Seidel, the shipped tracking_gust scenario):
 Each measures the CPU time of its stepping loop alone (``time.thread_time``: the FMUs run
 in the caller's thread), repeats are interleaved (raw, harness, libcosim, raw, ...) and the
 medians reported. Prints a short table, then one JSON line:
-``{"pythonfmu": {"raw": {"us_per_step": ..., "realtime_factor": ...}, ...}, "ratios": {...}}``.
+``{"pythonfmu": {"raw": {"us_per_step": ..., "realtime_factor": ...}, ...}, "native": {...},
+"ratios": {...}}``.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import numpy as np
 
 from helicosim import harness
 from helicosim.harness.scenario import read_scenario
+from helicosim.paths import default_system
 from helicosim.scenarios import library
 
 HERE = Path(__file__).resolve().parent
@@ -42,8 +45,11 @@ DIST = ["F_eps", "F_theta", "F_psi"]
 MEAS = ["eps_meas", "theta_meas", "psi_meas", "eps_dot", "theta_dot", "psi_dot"]
 
 
-def fmu_paths() -> dict[str, Path]:
-    system = harness.api.load_system(harness.DEFAULT_SYSTEM)
+PAIRS = {"pythonfmu": "python", "native": "native"}  # pair -> --fmus variant
+
+
+def fmu_paths(pair: str) -> dict[str, Path]:
+    system = harness.api.load_system(default_system(PAIRS[pair]))
     return {name: comp.fmu for name, comp in system.components.items()}
 
 
@@ -107,8 +113,8 @@ def raw_loop(fmus: dict, seconds: float) -> float:
     return elapsed
 
 
-def harness_loop(seconds: float) -> float:
-    res = harness.run(SCENARIO, stop_time=seconds, window=(0.0, seconds))
+def harness_loop(pair: str, seconds: float) -> float:
+    res = harness.run(SCENARIO, system=default_system(PAIRS[pair]), stop_time=seconds, window=(0.0, seconds))
     assert res.ok, res.message
     return res.manifest["loop_cpu_time_s"]
 
@@ -151,39 +157,51 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=200.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-libcosim", action="store_true")
+    ap.add_argument("--pairs", nargs="+", default=list(PAIRS), choices=list(PAIRS))
     a = ap.parse_args(argv)
-    fmus = fmu_paths()
     n = int(round(a.seconds / H))
-    raw_loop(fmus, 2.0)  # warm-up: imports, first instantiation
-    harness_loop(2.0)
-    times: dict[str, list[float]] = {"raw": [], "harness": [], "libcosim": []}
-    for _ in range(a.repeats):
-        times["raw"].append(raw_loop(fmus, a.seconds))
-        times["harness"].append(harness_loop(a.seconds))
-        if not a.no_libcosim:
-            t = libcosim_loop(fmus, a.seconds)
-            if t is not None:
-                times["libcosim"].append(t)
-    result: dict = {"pythonfmu": {}}
-    for master, ts in times.items():
-        if ts:
-            med = statistics.median(ts)
-            result["pythonfmu"][master] = {
-                "us_per_step": round(med * 1e6 / n, 2),
-                "realtime_factor": round(a.seconds / med, 1),
-                "repeats": len(ts),
-            }
-    r = result["pythonfmu"]
-    result["ratios"] = {"harness/raw": round(r["harness"]["us_per_step"] / r["raw"]["us_per_step"], 3)}
-    if "libcosim" in r:
-        result["ratios"]["libcosim/raw"] = round(r["libcosim"]["us_per_step"] / r["raw"]["us_per_step"], 3)
-    print(
-        f"{SCENARIO}, {a.seconds:g} s = {n} steps of 10 ms, pythonfmu pair, CPU time, median of {a.repeats}"
-    )
-    print(f"{'master':<10} {'us/step':>9} {'x real time':>12}")
-    for master, v in r.items():
-        print(f"{master:<10} {v['us_per_step']:>9.1f} {v['realtime_factor']:>12.1f}")
-    print("  ".join(f"{k} = {v}" for k, v in result["ratios"].items()))
+    paths = {pair: fmu_paths(pair) for pair in a.pairs}
+    for pair in a.pairs:  # warm-up: imports, first instantiation
+        raw_loop(paths[pair], 2.0)
+        harness_loop(pair, 2.0)
+    times = {pair: {"raw": [], "harness": [], "libcosim": []} for pair in a.pairs}
+    for _ in range(a.repeats):  # interleaved: every master of every pair in each round
+        for pair in a.pairs:
+            times[pair]["raw"].append(raw_loop(paths[pair], a.seconds))
+            times[pair]["harness"].append(harness_loop(pair, a.seconds))
+            if not a.no_libcosim:
+                t = libcosim_loop(paths[pair], a.seconds)
+                if t is not None:
+                    times[pair]["libcosim"].append(t)
+    result: dict = {}
+    ratios = {}
+    for pair in a.pairs:
+        result[pair] = {}
+        for master, ts in times[pair].items():
+            if ts:
+                med = statistics.median(ts)
+                result[pair][master] = {
+                    "us_per_step": round(med * 1e6 / n, 3),
+                    "realtime_factor": round(a.seconds / med, 1),
+                    "repeats": len(ts),
+                }
+        r = result[pair]
+        ratios[f"{pair} harness/raw"] = round(r["harness"]["us_per_step"] / r["raw"]["us_per_step"], 3)
+        if "libcosim" in r:
+            ratios[f"{pair} libcosim/harness"] = round(
+                r["libcosim"]["us_per_step"] / r["harness"]["us_per_step"], 3
+            )
+    if "pythonfmu" in result and "native" in result:
+        ratios["harness pythonfmu/native"] = round(
+            result["pythonfmu"]["harness"]["us_per_step"] / result["native"]["harness"]["us_per_step"], 1
+        )
+    result["ratios"] = ratios
+    print(f"{SCENARIO}, {a.seconds:g} s = {n} steps of 10 ms, CPU time, median of {a.repeats}")
+    print(f"{'pair':<10} {'master':<10} {'us/step':>9} {'x real time':>12}")
+    for pair in a.pairs:
+        for master, v in result[pair].items():
+            print(f"{pair:<10} {master:<10} {v['us_per_step']:>9.2f} {v['realtime_factor']:>12.1f}")
+    print("  ".join(f"{k} = {v}" for k, v in ratios.items()))
     print(json.dumps(result))
     return 0
 

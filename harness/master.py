@@ -52,7 +52,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import pythonfmu_exit
+from . import fastloop, pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
@@ -471,6 +471,8 @@ class Instance:
         """fmi2GetBooleanStatus(fmi2Terminated), or the terminateSimulation flag of the last
         fmi3DoStep; None if the FMU does not answer."""
         if self.api.version == 3:
+            if getattr(self, "_last_terminate", None) is not None:
+                return self._last_terminate
             return bool(self._step3_flags[1].value) if hasattr(self, "_step3_flags") else None
         n = len(self.messages)
         try:
@@ -590,6 +592,66 @@ def _discard_message(inst: Instance, t: float) -> str:
 
 
 def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
+    """Steps 0..n-1 in the C loop (:mod:`.fastloop`), or in Python where it is not available."""
+    lib = fastloop.library()
+    if lib is None:
+        _python_step_loop(system, run, t0, h, n, progress)
+    else:
+        _c_step_loop(lib, system, run, t0, h, n, progress)
+
+
+def _c_step_loop(lib, system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
+    """What :func:`_python_step_loop` does, in chunks of C steps; between chunks: interrupts,
+    the progress bar, doStep warnings; a stop inside a chunk is reported as Python does."""
+    order = [run.instances[name] for name in system.order]
+    prep = fastloop.Prepared(order, run.recorder, system.coupling == "jacobi", t0, h)
+    loop = prep.loop
+    bar = _progress(n, progress)
+    wall, cpu = time.perf_counter(), time.thread_time()
+    try:
+        k = 0
+        while k < n:
+            if EXTERNAL_STOP is not None and EXTERNAL_STOP.is_set():
+                run.interrupted = run.interrupted or "the suite's stop request"
+            if run.interrupted:
+                run.status = "interrupted"
+                run.message = f"interrupted by {run.interrupted} at t = {t0 + k * h:.6g} s (the steps before are recorded)"
+                return
+            end = min(n, (k // fastloop.CHUNK + 1) * fastloop.CHUNK)
+            k += lib.loop_run(ctypes.byref(loop), k, end)
+            run.recorder.rows = k + 1
+            if bar is not None:
+                bar.update(k - bar.n)
+            if not loop.stop_status:
+                continue
+            inst = order[loop.stop_comp]
+            if loop.stop_call == 1 and loop.stop_status == 1:  # the step k - 1 completed
+                run.warnings.append(
+                    f"{inst.name}: {inst.api.do_step} at t = {t0 + (k - 1) * h:.6g} s returned Warning: "
+                    f"{inst.last_message()}"
+                )
+                continue
+            t, status = t0 + k * h, STATUS.get(loop.stop_status, str(loop.stop_status))
+            if loop.stop_call == 1:
+                if loop.stop_group >= 0:
+                    inst._last_terminate = bool(loop.stop_group)
+                if loop.stop_status == 2:
+                    run.status, run.message = "incomplete", _discard_message(inst, t)
+                    return
+                raise inst._error(inst.api.do_step, t, status)
+            groups, names = (
+                (inst.in_groups, inst.api.set) if loop.stop_call == 0 else (inst.out_groups, inst.api.get)
+            )
+            raise inst._error(names[groups[loop.stop_group].ctype], t, status)
+    finally:
+        run.loop_seconds = time.perf_counter() - wall
+        run.loop_cpu_seconds = time.thread_time() - cpu
+        if bar is not None:
+            bar.update(n - bar.n)
+            bar.close()
+
+
+def _python_step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
     """Steps 0..n-1: Gauss-Seidel in the declared order, or Jacobi; records row k+1."""
     order = [run.instances[name] for name in system.order]
     jacobi = system.coupling == "jacobi"

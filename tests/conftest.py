@@ -180,17 +180,23 @@ def counter_fmu(tmp_path_factory) -> Path:
 
 
 def inject_do_step_status(monkeypatch, instance: str, t_from: float, status: int) -> None:
-    """Make the native doStep of instance ``instance`` answer ``status`` from ``t_from`` on."""
+    """Make the native doStep of instance ``instance`` answer ``status`` from ``t_from`` on
+    (a C function pointer in front of the FMU's, so both master loops call it)."""
+    import ctypes
+
     from fmpy.fmi2 import FMU2Slave
 
     original = FMU2Slave.instantiate
+    step_type = ctypes.CFUNCTYPE(
+        ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int
+    )
 
     def instantiate(self, *args, **kwargs):
         result = original(self, *args, **kwargs)
         if self.instanceName == instance:
             do_step = self._functions["fmi2DoStep"]
-            self._functions["fmi2DoStep"] = lambda c, t, h, flag: (
-                status if t >= t_from - 1e-9 else do_step(c, t, h, flag)
+            self._functions["fmi2DoStep"] = step_type(
+                lambda c, t, h, flag: status if t >= t_from - 1e-9 else do_step(c, t, h, flag)
             )
         return result
 

@@ -184,9 +184,11 @@ def test_input_driven_twice_is_a_problem(fmus, tmp_path):
 
 
 # -- Jacobi against libcosim ---------------------------------------------------------------
+@pytest.mark.parametrize("variant", ["python", "native"])
 @pytest.mark.parametrize("controller", ["pid", "astw"])
-def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
-    """Jacobi coupling vs libcosim's fixed-step algorithm on the same FMUs and connections.
+def test_jacobi_matches_libcosimpy(variant_fmus, tmp_path, controller, variant):
+    """Jacobi coupling vs libcosim's fixed-step algorithm on the same FMUs and connections
+    (the pythonfmu pair and the native FMI 2.0 pair).
 
     libcosim keeps time in integer nanoseconds, so the steps it hands the FMUs differ from
     the harness's in the last bits; the results agree to ~1e-11 (measured: PID 4e-12,
@@ -194,7 +196,9 @@ def test_jacobi_matches_libcosimpy(fmus, tmp_path, controller):
     """
     from conftest import run_libcosim
 
-    p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'))
+    fmus = variant_fmus[variant]
+    swap = [("${fmus}/Heli3", "${fmus}/native/Heli3")] if variant == "native" else []
+    p = _system_copy(tmp_path, "jacobi.toml", ('coupling = "gauss-seidel"', 'coupling = "jacobi"'), *swap)
     step, n = 0.01, 1000
     csv = _short_csv(tmp_path, n * step, eps_ref=0.05, psi_ref=0.1)
     res = harness.run(csv, system=p, controller=controller, window=(0.0, 1.0))
@@ -315,3 +319,47 @@ def test_results_csv_reads_back_bit_for_bit_with_fmpy(tmp_path):
     got = np.column_stack([back[c] for c in cols])
     same = (got.view(np.uint64) == data.view(np.uint64)) | (np.isnan(got) & np.isnan(data))
     assert same.all(), np.argwhere(~same)[:5]
+
+
+# -- the C stepping loop against the Python one ----------------------------------------
+def _both_loops(monkeypatch, run):
+    """(C loop result, Python loop result) of ``run()``; the C loop must be available."""
+    from helicosim.harness import fastloop
+
+    assert fastloop.library() is not None, "the C stepping loop compiles here"
+    first = run()
+    monkeypatch.setattr(fastloop, "_LIB", False)  # as where it cannot be compiled
+    second = run()
+    monkeypatch.undo()
+    return first, second
+
+
+@pytest.mark.parametrize("variant", ["python", "native", "fmi3"])
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_the_c_loop_and_the_python_loop_record_the_same_numbers(
+    variant_fmus, tmp_path, monkeypatch, variant, coupling
+):
+    swap = [("${fmus}/Heli3", f"${{fmus}}/{variant}/Heli3")] if variant != "python" else []
+    p = _system_copy(tmp_path, "c.toml", ('coupling = "gauss-seidel"', f'coupling = "{coupling}"'), *swap)
+    csv = _short_csv(tmp_path, 3.0, eps_ref=0.05, psi_ref=0.1)
+    c, py = _both_loops(monkeypatch, lambda: harness.run(csv, system=p, params="rig", window=(0.0, 3.0)))
+    assert c.ok and py.ok
+    assert np.array_equal(c.data, py.data)
+
+
+@pytest.mark.parametrize("status, outcome", [(1, "complete"), (2, "incomplete"), (3, "failed")])
+def test_the_c_loop_reports_warning_discard_and_error_as_the_python_loop(
+    fmus, tmp_path, monkeypatch, status, outcome
+):
+    csv = _short_csv(tmp_path, 2.0)
+
+    def run():
+        inject_do_step_status(monkeypatch, "plant", 1.0, status)
+        return harness.run(csv, window=(0.0, 1.0), raise_on_failure=False)
+
+    c, py = _both_loops(monkeypatch, run)
+    assert c.status == py.status == outcome
+    assert c.message == py.message and c.warnings == py.warnings
+    if status == 1:
+        assert len(c.warnings) == 100 and "fmi2DoStep at t = 1 s returned Warning" in c.warnings[0]
+    assert np.array_equal(c.data, py.data, equal_nan=True)

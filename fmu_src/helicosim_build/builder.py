@@ -211,9 +211,10 @@ def shim_header(md_xml: bytes, model_identifier: str) -> str:
     )
 
 
-def zig_cc(args: list[str], target: str = "x86_64-linux-gnu.2.17") -> subprocess.CompletedProcess:
+def zig_cc(args: list[str], target: str | None = "x86_64-linux-gnu.2.17") -> subprocess.CompletedProcess:
     """``zig cc`` of the ``ziglang`` package for ``target`` (default x86_64 Linux, glibc 2.17
-    and later), with fmpy's FMI headers on the include path; no fast-math, no contraction."""
+    and later; None: this machine), with fmpy's FMI headers on the include path; no
+    fast-math, no contraction."""
     import fmpy
 
     cmd = [
@@ -221,8 +222,7 @@ def zig_cc(args: list[str], target: str = "x86_64-linux-gnu.2.17") -> subprocess
         "-m",
         "ziglang",
         "cc",
-        "-target",
-        target,
+        *(["-target", target] if target else []),
         "-std=c99",
         "-ffp-contract=off",
         "-I",
