@@ -5,6 +5,8 @@ CSVs for 10 s; the native FMUs give the pythonfmu FMUs' numbers bit for bit."""
 from __future__ import annotations
 
 import os
+import re
+import shutil
 import subprocess
 import sysconfig
 import zipfile
@@ -111,3 +113,30 @@ def test_c_host_runs_the_native_fmu_with_the_pythonfmu_numbers(
     native = _against_reference(host, variant_fmus[variant][which], which, tmp_path)
     python = _against_reference(c_host, variant_fmus["python"][which], which, tmp_path, _PYTHON_LIB)
     assert np.array_equal(native, python), f"largest difference {np.max(np.abs(native - python)):.3g}"
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+@pytest.mark.parametrize("variant", ["native", "fmi3"])
+@pytest.mark.parametrize("which", ["plant", "controller"])
+def test_valgrind_finds_no_memory_error_or_leak_in_the_native_fmus(
+    variant_fmus, c_host, c_host3, tmp_path, which, variant
+):
+    """The C host under valgrind (memcheck, full leak check): no invalid access, no use of
+    an uninitialized value, and no block lost by the FMU (the host's own arrays aside)."""
+    fmu = variant_fmus[variant][which]
+    inp = read_csv(str(package_dir(FOLDERS[which]) / f"{fmu.stem}_in.csv"))
+    inputs = [c for c in inp.dtype.names if c != "time"]
+    rows = np.column_stack([inp[c] for c in inputs])[:200]
+    log = tmp_path / "valgrind.log"
+    host = c_host3 if variant == "fmi3" else c_host
+    wrapped = tmp_path / "host.sh"
+    wrapped.write_text(
+        f'#!/bin/sh\nexec valgrind --leak-check=full --errors-for-leak-kinds=none --error-exitcode=9 --log-file={log} {host} "$@"\n'
+    )
+    wrapped.chmod(0o755)
+    proc = run_c_host(wrapped, fmu, tmp_path, inputs, ["Vf" if which == "controller" else "eps"], rows)
+    text = log.read_text()
+    assert proc.returncode == 0, text[-3000:]
+    assert "ERROR SUMMARY: 0 errors" in text
+    lost = [b for b in re.split(r"\n==\d+== \n", text) if "definitely lost" in b and "binaries/" in b]
+    assert lost == [], lost[0][:2000]
