@@ -16,12 +16,12 @@ $(BIN)/python:
 	@$(PIP) --upgrade pip
 
 $(BIN)/.installed: pyproject.toml | $(BIN)/python
-	@echo "[setup] installing helicosim and its dependencies (fmpy, pythonfmu, numpy, pandas, matplotlib)"
+	@echo "[setup] installing helicosim and its dependencies (fmpy, pythonfmu, numpy, pandas, pyarrow, matplotlib, ziglang)"
 	@$(PIP) -e .
 	@touch $@
 
 $(BIN)/.installed-test: pyproject.toml $(BIN)/.installed
-	@echo "[setup] installing the test and lint tools (pytest, scipy, libcosimpy, ruff, build)"
+	@echo "[setup] installing the test and lint tools (pytest, scipy, libcosimpy, dask, ruff, build)"
 	@$(PIP) -e '.[test]'
 	@touch $@
 

@@ -228,6 +228,7 @@ def run(
     progress: bool = False,
     raise_on_failure: bool = True,
     force: bool = False,
+    scenario_scale: dict[str, float] | None = None,
 ) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
@@ -237,9 +238,12 @@ def run(
     (SIGINT, SIGTERM) returns with status ``interrupted`` and its partial record. ``out``
     is written in a temporary folder beside it and moved into place at the end; a folder
     that holds a complete run is replaced only with ``force``.
+
+    ``system`` is a system file or a loaded :class:`System`. ``scenario_scale`` multiplies
+    scenario columns by factors (``{"F_psi": 2.0}``: the disturbance twice as large).
     """
     wall0 = time.perf_counter()
-    sys_ = load_system(system)
+    sys_ = system if isinstance(system, System) else load_system(system)
     if isinstance(set_values, list):
         set_values = parse_assignments(set_values)
     values = start_values(sys_, controller, params, set_values)
@@ -262,6 +266,12 @@ def run(
             types=plan.scenario_types,
         )
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
+        for col, factor in (scenario_scale or {}).items():
+            if col not in scen.columns:
+                raise ScenarioError(
+                    f"{scen.path}: no column {col!r} to scale (columns: {', '.join(scen.columns)})"
+                )
+            scen.values[:, scen.columns.index(col)] *= float(factor)
         problems = _scenario_range_problems(plan, scen)
         if problems:
             raise ScenarioError("; ".join(problems[:3]))

@@ -203,6 +203,24 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
     _fmus_option(st, "run the study on the shipped system with these FMUs", default="python")
 
+    sw = command(
+        "sweep",
+        "Monte Carlo sweep over parameters and disturbances (local cores or Dask)",
+        "Run a sweep specification: every sample of the varied start values and scenario\n"
+        "factors through every controller (paired), recorded with its metrics, criteria and\n"
+        "status. Writes sweep.parquet, sweep.csv, summary.md and summary.html into --out;\n"
+        "rerunning into the same --out resumes (finished runs are skipped).\n"
+        "Without --scheduler: a local process pool. --scheduler local: a Dask LocalCluster;\n"
+        "--scheduler tcp://HOST:PORT: an existing Dask cluster (pip install 'helicosim[dask]').",
+    )
+    sw.add_argument(
+        "spec", nargs="?", default=None, help="sweep TOML (default: the shipped helicosim/scenarios/robustness.toml)"
+    )
+    sw.add_argument("--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)")
+    sw.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
+    sw.add_argument("--out", default="out/sweep", help="output folder")
+    sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")
+
     sc = command(
         "scenarios",
         "list the shipped scenarios, or write their CSVs",
@@ -324,6 +342,13 @@ def _dispatch(args) -> int:
         from helicosim.scenarios.study import run_study
 
         return run_study(out=Path(args.out), jobs=args.jobs, param_sets=args.params, fmus=args.fmus)
+    if args.command == "sweep":
+        from helicosim.paths import package_dir
+
+        from .sweep import run_sweep
+
+        spec = args.spec or package_dir("helicosim.scenarios") / "robustness.toml"
+        return run_sweep(spec, out=Path(args.out), jobs=args.jobs, scheduler=args.scheduler, only=args.only)
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 
