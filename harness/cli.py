@@ -214,9 +214,14 @@ def _parser() -> argparse.ArgumentParser:
         "--scheduler tcp://HOST:PORT: an existing Dask cluster (pip install 'helicosim[dask]').",
     )
     sw.add_argument(
-        "spec", nargs="?", default=None, help="sweep TOML (default: the shipped helicosim/scenarios/robustness.toml)"
+        "spec",
+        nargs="?",
+        default=None,
+        help="sweep TOML (default: the shipped helicosim/scenarios/robustness.toml)",
     )
-    sw.add_argument("--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)")
+    sw.add_argument(
+        "--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)"
+    )
     sw.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
     sw.add_argument("--out", default="out/sweep", help="output folder")
     sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +91,29 @@ def read_scenario(
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
     raw = path.read_bytes()
+    key = (
+        hashlib.sha256(raw).hexdigest(),
+        tuple(required),
+        tuple(optional),
+        t_start,
+        t_stop,
+        tuple(sorted(types.items())),
+    )
+    if key in _PARSED:  # a file read before with the same expectations: validated already
+        hit = _PARSED[key]
+        return replace(hit, path=path, time=hit.time.copy(), values=hit.values.copy())
+    scen = _parse(path, raw, required, optional, t_start, t_stop, types)
+    _PARSED[key] = scen
+    while len(_PARSED) > 8:
+        del _PARSED[next(iter(_PARSED))]
+    return replace(scen, time=scen.time.copy(), values=scen.values.copy())
+
+
+#: parsed scenarios by (content hash, expectations): sweeps and suites read one file many times
+_PARSED: dict[tuple, Scenario] = {}
+
+
+def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -> Scenario:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

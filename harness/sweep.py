@@ -187,7 +187,9 @@ def _parse_varied(path: Path, name: str, spec) -> Varied:
             raise _err(path, key, "scale must list scenario columns")
         if dist == "relative":
             raise _err(path, key, "a scenario factor has no base value: use uniform, normal or choice")
-        return Varied(name, dist, args, scale=tuple(c.removeprefix("scenario.") for c in cols), bounds=(lo, hi))
+        return Varied(
+            name, dist, args, scale=tuple(c.removeprefix("scenario.") for c in cols), bounds=(lo, hi)
+        )
     if name.count(".") < 1:
         raise _err(path, key, "name a start value as component.variable, or give scale = [columns]")
     comp, var = name.split(".", 1)
@@ -200,7 +202,9 @@ def load_spec(path: str | Path) -> SweepSpec:
     doc = read_toml(path, "sweep specification")
     unknown = sorted(set(doc) - _TOP_KEYS)
     if unknown:
-        raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_TOP_KEYS))})")
+        raise SystemFileError(
+            f"{path}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(_TOP_KEYS))})"
+        )
     if "system" in doc and "fmus" in doc:
         raise SystemFileError(f"{path}: give system or fmus, not both")
     if "system" in doc:
@@ -371,7 +375,8 @@ def run_job(job: Job, bundle: Bundle) -> dict:
     try:
         system = copy.copy(bundle.system)
         system.components = {
-            name: replace(c, fmu=materialize(bundle, str(c.fmu))) for name, c in bundle.system.components.items()
+            name: replace(c, fmu=materialize(bundle, str(c.fmu)))
+            for name, c in bundle.system.components.items()
         }
         csv = materialize(bundle, bundle.scenarios[job.scenario])
         res = run(
@@ -388,7 +393,13 @@ def run_job(job: Job, bundle: Bundle) -> dict:
         status, message, metrics = "failed", str(exc), {}
     except Exception as exc:  # noqa: BLE001 - one broken sample must not stop the sweep
         status, message, metrics = "failed", f"{type(exc).__name__}: {exc}", {}
-    return {**base, "status": status, "message": message, "metrics": metrics, "seconds": time.perf_counter() - t0}
+    return {
+        **base,
+        "status": status,
+        "message": message,
+        "metrics": metrics,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 # -- the sweep -----------------------------------------------------------------------
@@ -406,7 +417,9 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
             comp, var = v.start
             md = rep.plan.descriptions.get(comp)
             if md is None or var not in {x.name for x in md.modelVariables}:
-                raise SystemFileError(f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}")
+                raise SystemFileError(
+                    f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}"
+                )
     base = {}
     for md_name, md in rep.plan.descriptions.items():
         for x in md.modelVariables:
@@ -474,9 +487,13 @@ def _run_local(jobs: list[Job], bundle: Bundle, n_jobs: int, done) -> None:
                 raise KeyboardInterrupt
             done(r)
         return
-    ctx = get_context("spawn")
+    # fork where there is one: the parent has loaded no FMU (it only read model
+    # descriptions), and forked workers start without importing anything again
+    ctx = get_context("fork" if sys.platform.startswith("linux") else "spawn")
     stop = ctx.Event()
-    pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=_pool_init, initargs=(bundle, stop))
+    pool = ProcessPoolExecutor(
+        max_workers=n_jobs, mp_context=ctx, initializer=_pool_init, initargs=(bundle, stop)
+    )
     futures = {pool.submit(_pool_job, job) for job in jobs}
     try:
         while futures:
@@ -504,7 +521,9 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
         ) from None
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=max(1, n_jobs), threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=max(1, n_jobs), threads_per_worker=1, processes=True, dashboard_address=None
+        )
         client = Client(cluster)
     else:
         try:
@@ -513,7 +532,9 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
             raise HelicosimError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     try:
         remote = client.scatter(bundle, broadcast=True)  # the bytes go to each worker once
-        futures = [client.submit(run_job, job, remote, key=f"helicosim-sweep-{job.key}", pure=False) for job in jobs]
+        futures = [
+            client.submit(run_job, job, remote, key=f"helicosim-sweep-{job.key}", pure=False) for job in jobs
+        ]
         try:
             for fut in as_completed(futures):
                 r = fut.result()
@@ -612,7 +633,9 @@ def run_sweep(
             bar.close()
     seconds = time.perf_counter() - t0
     records = [
-        json.loads(_record_path(out, j.key).read_text()) for j in all_jobs if _record_path(out, j.key).is_file()
+        json.loads(_record_path(out, j.key).read_text())
+        for j in all_jobs
+        if _record_path(out, j.key).is_file()
     ]
     table = build_table(spec, records, values)
     write_table(table, out)
@@ -620,7 +643,9 @@ def run_sweep(
 
     write_summary(spec, table, out, seconds)
     for r in failed[:5]:
-        print(f"  sample {r['sample']} {r['controller']}: {r['status']}: {r['message'][:200]}", file=sys.stderr)
+        print(
+            f"  sample {r['sample']} {r['controller']}: {r['status']}: {r['message'][:200]}", file=sys.stderr
+        )
     if interrupted:
         print(
             f"helicosim: sweep interrupted: {len(records)} of {len(all_jobs)} runs recorded in {out}; "

@@ -83,7 +83,15 @@ def percentiles(table: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
                 continue
             p5, p50, p95 = np.percentile(x, [5, 50, 95])
             rows.append(
-                {"scenario": scen, "controller": ctrl, "metric": m, "p5": p5, "median": p50, "p95": p95, "max": x.max()}
+                {
+                    "scenario": scen,
+                    "controller": ctrl,
+                    "metric": m,
+                    "p5": p5,
+                    "median": p50,
+                    "p95": p95,
+                    "max": x.max(),
+                }
             )
     return pd.DataFrame(rows)
 
