@@ -62,6 +62,7 @@ references: $(BIN)/.installed
 
 bench: fmus
 	$(BIN)/python bench/bench_loop.py
+	$(BIN)/python bench/bench_sweep.py
 
 clean:
 	rm -rf build out .pytest_cache
