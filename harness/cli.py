@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -202,6 +202,12 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
     _fmus_option(st, "run the study on the shipped system with these FMUs", default="python")
+    st.add_argument(
+        "--no-robustness",
+        dest="robustness",
+        action="store_false",
+        help="leave out the robustness sweep (helicosim/scenarios/robustness.toml, native FMUs)",
+    )
 
     sw = command(
         "sweep",
@@ -346,7 +352,13 @@ def _dispatch(args) -> int:
     if args.command == "study":
         from helicosim.scenarios.study import run_study
 
-        return run_study(out=Path(args.out), jobs=args.jobs, param_sets=args.params, fmus=args.fmus)
+        return run_study(
+            out=Path(args.out),
+            jobs=args.jobs,
+            param_sets=args.params,
+            fmus=args.fmus,
+            robustness=args.robustness,
+        )
     if args.command == "sweep":
         from helicosim.paths import package_dir
 

@@ -143,6 +143,13 @@ def sensitivity(table: pd.DataFrame, varied: list[str], metric: str) -> pd.DataF
     return pd.DataFrame(rows)
 
 
+def _wide(values: pd.Series) -> bool:
+    """Whether positive values span more than two decades (a log axis shows them better)."""
+    x = values.dropna()
+    x = x[x > 0]
+    return len(x) > 1 and x.max() / x.min() > 100
+
+
 def _figures(spec, table: pd.DataFrame, out: Path, sens: pd.DataFrame) -> list[tuple[Path, str]]:
     import matplotlib
 
@@ -157,7 +164,10 @@ def _figures(spec, table: pd.DataFrame, out: Path, sens: pd.DataFrame) -> list[t
     fig, ax = plt.subplots(figsize=(7, 3.6))
     data = [table[table.controller == c][metric].dropna().to_numpy(float) for c in ctrls]
     ax.boxplot(data, tick_labels=ctrls, showmeans=True)
-    ax.set_ylabel(metric)
+    log = _wide(table[metric])
+    if log:
+        ax.set_yscale("log")
+    ax.set_ylabel(metric + (" (log scale)" if log else ""))
     ax.set_title(f"{metric} over {spec.samples} samples")
     ax.grid(alpha=0.3)
     path = out / "sweep_distribution.png"
@@ -178,7 +188,9 @@ def _figures(spec, table: pd.DataFrame, out: Path, sens: pd.DataFrame) -> list[t
                 label=f"{c} fail",
             )  # fmt: skip
         ax.set_xlabel(top)
-        ax.set_ylabel(metric)
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylabel(metric + (" (log scale)" if log else ""))
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         ax.set_title(f"{metric} against the quantity it follows most ({top})")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
 import time
 import tomllib
@@ -238,10 +239,97 @@ def hover_voltages(params: str) -> tuple[float, float]:
     return force / p.K_F, force / (p.K_F * p.thrust_ratio_b)
 
 
+ROBUSTNESS = "robustness.toml"  # the shipped sweep of the study's robustness section
+
+
+def robustness_sweep(out: Path, jobs: int | None) -> Path:
+    """Run (or resume) the shipped robustness sweep into ``out``; a folder left by another
+    version of the specification is replaced. Returns the folder."""
+    from helicosim.harness.sweep import load_spec, run_sweep
+
+    spec = package_dir("helicosim.scenarios") / ROBUSTNESS
+    marker = out / "sweep.json"
+    if marker.is_file():
+        try:
+            digest = json.loads(marker.read_text()).get("digest")
+        except json.JSONDecodeError:
+            digest = None
+        if digest != load_spec(spec).digest:
+            shutil.rmtree(out)
+    code = run_sweep(spec, out=out, jobs=jobs, progress=False)
+    if code:
+        raise HelicosimError(f"the robustness sweep stopped (exit {code}); rerun to resume it")
+    return out
+
+
+def robustness_section(rep: Report, folder: Path, out: Path) -> None:
+    """The findings of the robustness sweep: pass rates, the paired travel-error comparison,
+    where each controller fails, and the sweep's figures."""
+    from helicosim.harness import sweep_report as sr
+    from helicosim.harness.sweep import load_spec
+
+    spec = load_spec(package_dir("helicosim.scenarios") / ROBUSTNESS)
+    table = pd.read_parquet(folder / "sweep.parquet")
+    rep.heading(2, "Robustness over a distribution of plants")
+    rep.para(
+        f"{spec.description} {spec.samples} plants ({spec.sampling}, seed {spec.seed}), each flown by both "
+        f"controllers (the native FMUs); criteria: the suite's bounds for tracking on the `paper` set and "
+        f"no sustained saturation. Specification `helicosim/scenarios/{ROBUSTNESS}`; every run in "
+        f"`{folder.name}/sweep.parquet`, the full summary in `{folder.name}/summary.html`."
+    )
+    for line in sr.findings(spec, table):
+        rep.para("- " + line)
+    rep.table(sr.pass_rates(table), ".3f")
+    ctrls = list(dict.fromkeys(table["controller"]))
+    rep.heading(3, f"Does ASTW's travel-error advantage hold? (paired, {spec.compare})")
+    pairs = sr.paired(table, spec.compare, ctrls)
+    rep.table(pairs, ".3g")
+    rates = sr.pass_rates(table).set_index("controller")
+    if {"astw", "pid"} <= set(ctrls) and not pairs.empty:
+        pa = pairs.iloc[0]
+        a, b = pa["comparison"].split(" < ")
+        share = pa["share"] if a == "astw" else 1 - pa["share"]
+        holds = share > 0.5 and (pa["95% CI low"] > 0.5 if a == "astw" else pa["95% CI high"] < 0.5)
+        ra, rp = rates.loc["astw", "pass rate"], rates.loc["pid", "pass rate"]
+        rep.para(
+            f"In the paired sense ASTW's lower travel error {'holds' if holds else 'does not hold'} across the "
+            f"distribution: it is lower on {100 * share:.0f} % of the plants. "
+            f"{'But' if ra < rp else 'And'} ASTW meets every criterion on {100 * ra:.0f} % of the plants, "
+            f"PID on {100 * rp:.0f} %: {'its typical error is smaller, its failures more frequent' if ra < rp and holds else 'see the tables'}."
+        )
+    sens = sr.sensitivity(table, [v.name for v in spec.varied], spec.compare)
+    lines = []
+    for ctrl, g in sens.groupby("controller", sort=False):
+        d = (g["fail rate, upper half"] - g["fail rate, lower half"]).abs()
+        top = g.loc[d.idxmax()]
+        lines.append(
+            f"{ctrl} fails most where `{top['varied']}` is "
+            f"{'large' if top['fail rate, upper half'] > top['fail rate, lower half'] else 'small'}: "
+            f"{100 * top['fail rate, upper half']:.0f} % of the samples in its upper half fail, "
+            f"{100 * top['fail rate, lower half']:.0f} % in its lower half."
+        )
+    rep.heading(3, "Where each controller fails")
+    for line in lines:
+        rep.para("- " + line)
+    rep.table(sr.criterion_failures(table), ".0f")
+    for name in ("sweep_distribution.png", "sweep_sensitivity.png"):
+        if (folder / name).is_file():
+            shutil.copyfile(folder / name, out / f"robustness_{name}")
+            rep.figure(
+                out / f"robustness_{name}",
+                f"Robustness sweep: {name.removesuffix('.png').replace('_', ' ')}.",
+            )
+
+
 def run_study(
-    out: Path = Path("out/study"), jobs: int | None = None, param_sets=("rig", "paper"), fmus: str = "python"
+    out: Path = Path("out/study"),
+    jobs: int | None = None,
+    param_sets=("rig", "paper"),
+    fmus: str = "python",
+    robustness: bool = True,
 ) -> int:
-    """The paper study on the shipped system with the FMU variant ``fmus`` (python | native | fmi3)."""
+    """The paper study on the shipped system with the FMU variant ``fmus`` (python | native |
+    fmi3), and (``robustness``) the shipped robustness sweep on the native FMUs."""
     t0 = time.perf_counter()
     out = Path(out)
     runs = out / "runs"
@@ -341,6 +429,9 @@ def run_study(
         rep.table(verdicts(sim, paper, p))
         for name, caption in figures(results, out, p):
             rep.figure(out / name, caption)
+    if robustness:
+        print(f"study: the robustness sweep ({ROBUSTNESS}) ...", file=sys.stderr)
+        robustness_section(rep, robustness_sweep(out / "robustness", jobs), out)
     man = json.loads((Path(results[0]["out"]) / "manifest.json").read_text())
     prov = [
         {
