@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -232,6 +232,18 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="out/sweep", help="output folder")
     sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")
 
+    dr = command(
+        "doctor",
+        "can this FMU load here, and what to change if not",
+        "Check an FMU (ours or a third party's): the binaries it has and the one this platform\n"
+        "needs, the libraries and symbols the binary needs, for pythonfmu FMUs the Python\n"
+        "shared library (with the LD_PRELOAD advice for C hosts); then instantiate,\n"
+        "initialize and one step in a child process per host kind. Exit 0 when it loads in\n"
+        "every host kind checked, 1 when not.",
+    )
+    dr.add_argument("fmu", help="the FMU file")
+    dr.add_argument("--host", choices=("fmpy", "c"), default=None, help="check one host kind (default: both)")
+
     sc = command(
         "scenarios",
         "list the shipped scenarios, or write their CSVs",
@@ -359,6 +371,10 @@ def _dispatch(args) -> int:
             fmus=args.fmus,
             robustness=args.robustness,
         )
+    if args.command == "doctor":
+        from .doctor import main as doctor
+
+        return doctor(args.fmu, args.host)
     if args.command == "sweep":
         from helicosim.paths import package_dir
 

@@ -9,7 +9,7 @@ updates the progress bar and logs a doStep that returned Warning; a status above
 Warning returns to Python, which reports it exactly as the Python loop does.
 
 The library is compiled on first use with the ``ziglang`` package's ``zig cc`` into the
-cache (``helicosim.paths.cache_dir()/loop/<hash>``). Where that fails, or with
+cache (:mod:`.cbuild`). Where that fails, or with
 ``HELICOSIM_LOOP=python``, the Python loop runs instead (the same numbers: both do the
 same double arithmetic).
 """
@@ -17,11 +17,9 @@ same double arithmetic).
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
 import os
 import platform
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -92,32 +90,17 @@ class Loop(ctypes.Structure):
 _LIB: ctypes.CDLL | None | bool = None  # None: not tried yet; False: not available
 
 
-def _compile(target: Path) -> None:
-    from helicosim.build.builder import zig_cc
-
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build_") as tmp:
-        out = Path(tmp) / target.name
-        proc = zig_cc(["-shared", "-fPIC", "-O2", "-g0", str(SOURCE), "-o", str(out)], target=None)
-        if proc.returncode != 0:
-            raise OSError((proc.stderr or proc.stdout).strip()[-500:])
-        os.replace(out, target)  # atomic: parallel workers may compile at once
-
-
 def library() -> ctypes.CDLL | None:
     """The compiled loop, or None (the Python loop runs): compiled once per source version."""
     global _LIB
     if _LIB is None:
         if os.environ.get("HELICOSIM_LOOP", "").lower() == "python":
             return None
-        from helicosim.paths import cache_dir
+        from .cbuild import cached_build
 
-        digest = hashlib.sha256(SOURCE.read_bytes() + platform.machine().encode()).hexdigest()[:16]
         suffix = {"Darwin": ".dylib", "Windows": ".dll"}.get(platform.system(), ".so")
-        path = cache_dir() / "loop" / digest / f"step_loop{suffix}"
         try:
-            if not path.is_file():
-                _compile(path)
+            path = cached_build(SOURCE, f"step_loop{suffix}", shared=True)
             lib = ctypes.CDLL(str(path))
             lib.loop_run.argtypes = [ctypes.POINTER(Loop), ctypes.c_int64, ctypes.c_int64]
             lib.loop_run.restype = ctypes.c_int64

@@ -18,6 +18,7 @@ from fmpy.model_description import read_build_description
 from fmpy.util import read_csv
 from fmpy.validation import validate_fmu
 
+from helicosim.harness.elf import dynamic_info
 from helicosim.paths import package_dir
 
 WHICH = ["plant", "controller"]
@@ -94,30 +95,8 @@ def _binary(fmu: Path, platform: str) -> bytes:
 
 
 def elf_dynamic(data: bytes) -> tuple[list[str], list[tuple[str, bool]]]:
-    """(NEEDED libraries, [(undefined symbol, weak)]) from an ELF64 little-endian shared
-    library's dynamic section and dynamic symbol table."""
-    assert data[:4] == b"\x7fELF" and data[4] == 2 and data[5] == 1, "not a 64-bit little-endian ELF"
-    (shoff,) = struct.unpack_from("<Q", data, 0x28)
-    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
-    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
-
-    def strtab(index, offset):
-        start = sections[index][4] + offset
-        return data[start : data.index(b"\0", start)].decode()
-
-    needed, undefined = [], []
-    for _name, kind, _flags, _addr, off, size, link, _info, _align, entsize in sections:
-        if kind == 6:  # SHT_DYNAMIC
-            for k in range(size // 16):
-                tag, val = struct.unpack_from("<qQ", data, off + 16 * k)
-                if tag == 1:  # DT_NEEDED
-                    needed.append(strtab(link, val))
-        if kind == 11:  # SHT_DYNSYM
-            for k in range(1, size // entsize):
-                st_name, st_info, _other, st_shndx = struct.unpack_from("<IBBH", data, off + k * entsize)
-                if st_shndx == 0 and st_name:  # SHN_UNDEF
-                    undefined.append((strtab(link, st_name), st_info >> 4 == 2))  # STB_WEAK
-    return needed, undefined
+    info = dynamic_info(data)
+    return info.needed, info.undefined
 
 
 @pytest.mark.parametrize(
