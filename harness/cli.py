@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | doctor | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -121,7 +121,12 @@ def _parser() -> argparse.ArgumentParser:
         "listed at once; undriven inputs, unconnected outputs and String variables\n"
         "(not supported) are listed too.",
     )
-    c.add_argument("system", nargs="?", default=None, help=f"system TOML file (default: {default_system()})")
+    c.add_argument(
+        "system",
+        nargs="?",
+        default=None,
+        help=f"system file: TOML, .ssp or .ssd (default: {default_system()})",
+    )
     _fmus_option(c)
 
     r = command(
@@ -136,7 +141,9 @@ def _parser() -> argparse.ArgumentParser:
         f"window ({_window_text()}) unless --window says.",
     )
     r.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
-    r.add_argument("--system", default=None, help=f"system TOML file (default: {default_system()})")
+    r.add_argument(
+        "--system", default=None, help=f"system file: TOML, .ssp or .ssd (default: {default_system()})"
+    )
     _fmus_option(r)
     shipped = _default_system()
     controllers = " | ".join(shipped.choices.get("controller", {})) if shipped else "?"
@@ -231,6 +238,20 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
     sw.add_argument("--out", default="out/sweep", help="output folder")
     sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")
+
+    ex = command(
+        "export-ssp",
+        "write a system as an SSP 1.0 archive (FMUs, connections, units, parameter sets)",
+        "Write SYSTEM as an SSP 1.0 archive: SystemStructure.ssd (components, connectors with\n"
+        "kinds and units, the scenario columns as system inputs, connections with linear\n"
+        "transformations where units convert), the FMUs and every parameter set (.ssv) in\n"
+        "resources/; --params (default: the system's default) is bound. Validated against the\n"
+        "SSP schemas. `--system loop.ssp` runs it again.",
+    )
+    ex.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
+    ex.add_argument("--params", default=None, help="the parameter set to bind")
+    ex.add_argument("--out", required=True, help="the .ssp file to write")
+    _fmus_option(ex)
 
     dr = command(
         "doctor",
@@ -371,6 +392,11 @@ def _dispatch(args) -> int:
             fmus=args.fmus,
             robustness=args.robustness,
         )
+    if args.command == "export-ssp":
+        from .ssp import export_ssp
+
+        print(export_ssp(_system_of(args), Path(args.out), params=args.params))
+        return EXIT_OK
     if args.command == "doctor":
         from .doctor import main as doctor
 

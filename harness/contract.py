@@ -211,6 +211,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
         if mds[name].coSimulation is None:
             rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface")
     rep.plan.descriptions = mds
+    rep.problems += [f"{system.path}: {text}" for text in system.unsupported]
     vars_ = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
     for c, md in mds.items():
         for v in md.modelVariables:
@@ -287,6 +288,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
             )
         if s is not None and d is not None:
             conv = conversion(conn.src, s, conn.dst, d, role)
+            if conv and conn.factor is not None:  # an explicit transformation replaces it
+                conv = (conn.factor, conn.offset or 0.0)
             if conv:
                 rep.plan.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
         if d is not None:
@@ -318,7 +321,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
             info = _unit_info(mds[comp], d.unit) if d.type == "Real" else None
             f, o = (info[1], info[2]) if info else (1.0, 0.0)
             # scenario values are in base units: value_in_unit = (base - o)/f
-            rep.plan.scenario_links[col].append(Link("scenario", col, comp, var, 1.0 / f, -o / f))
+            gain, offset = system.scenario_transforms.get((col, comp, var), (1.0 / f, -o / f))
+            rep.plan.scenario_links[col].append(Link("scenario", col, comp, var, gain, offset))
             drive(comp, var, f"scenario column '{col}'")
 
     for comp_name, comp in system.components.items():

@@ -74,6 +74,10 @@ class Connection:
     src_var: str
     dst: str
     dst_var: str
+    # an explicit linear transformation dst = factor * src + offset (SSP), instead of the
+    # conversion the ports' units imply
+    factor: float | None = None
+    offset: float | None = None
 
     def __str__(self) -> str:
         return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
@@ -206,6 +210,11 @@ class System:
     choices: dict[str, dict[str, dict[str, object]]] = field(default_factory=dict)
     metrics: MetricSpec = field(default_factory=MetricSpec)
     description: str = ""
+    # (column, component, variable) -> (factor, offset) applied to the column's SI value
+    # instead of the unit conversion (SSP linear transformations)
+    scenario_transforms: dict[tuple[str, str, str], tuple[float, float]] = field(default_factory=dict)
+    # what the system file says that the harness cannot honour (the check reports each)
+    unsupported: list[str] = field(default_factory=list)
 
     @property
     def required_columns(self) -> list[str]:
@@ -284,8 +293,13 @@ def _read_with_base(path: Path, variables: dict[str, str], seen: tuple[Path, ...
 
 
 def load_system(path: str | Path) -> System:
-    """Parse a system TOML file; raise :class:`SystemFileError` naming file and key."""
+    """Parse a system file: TOML, or SSP (``.ssp`` archive, ``.ssd`` file; see
+    :mod:`helicosim.harness.ssp`); raise :class:`SystemFileError` naming file and key."""
     path = Path(path)
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        from .ssp import load_ssp
+
+        return load_ssp(path)
     variables = placeholders()
     doc = _read_with_base(path, variables)
     base = path.parent
@@ -385,6 +399,16 @@ def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], objec
     if name not in system.parameter_sets:
         known = ", ".join(sorted(system.parameter_sets)) or "none"
         raise SystemFileError(f"{system.path}: parameter set {name!r} is not defined (known: {known})")
+    if system.parameter_sets[name].suffix.lower() == ".ssv":  # SSP: names are component.variable
+        from .ssp import read_ssv
+
+        values = read_ssv(system.parameter_sets[name])
+        bad = [k for k in values if "." not in k]
+        if bad:
+            raise SystemFileError(
+                f"{system.parameter_sets[name]}: parameter {bad[0]!r} is not component.variable"
+            )
+        return {tuple(k.split(".", 1)): v for k, v in values.items()}
     doc = read_toml(system.parameter_sets[name], f"parameter set file ({name!r} in {system.path})")
     out = {}
     for comp, values in doc.items():

@@ -1,0 +1,272 @@
+"""Harness tier, SSP: export validates against the SSP schemas and reads back in fmpy; TOML
+-> SSP -> run gives the TOML's results bit for bit (also with a degree-unit plant and its
+conversions); a hand-written SSP in another tool's style runs like the equivalent TOML;
+what the harness cannot honour is reported."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssd
+
+from conftest import ROOT
+from helicosim import harness
+from helicosim.harness.ssp import export_ssp
+
+SYSTEM = ROOT / "systems" / "closed_loop.toml"
+
+
+def _csv(tmp: Path, t_end=20.0, gust=True) -> Path:
+    p = tmp / "s.csv"
+    if gust:
+        p.write_text(f"time,eps_ref,psi_ref,F_psi\n0,0,0,0\n10,0.05,0.1,0\n{t_end},0.05,0.1,0.02\n")
+    else:
+        p.write_text(f"time,eps_ref,psi_ref\n0,0,0\n10,0.05,0.1\n{t_end},0.05,0.1\n")
+    return p
+
+
+def test_export_validates_and_fmpy_reads_back_the_connections_and_units(fmus, tmp_path):
+    ssp = export_ssp(SYSTEM, tmp_path / "loop.ssp")
+    ssd = read_ssd(str(ssp), validate=True)
+    rep = harness.check_system(SYSTEM)
+    got = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    want = {(ln.src, ln.src_var, ln.dst, ln.dst_var) for ln in rep.plan.links}
+    want |= {(None, col, ln.dst, ln.dst_var) for col, lks in rep.plan.scenario_links.items() for ln in lks}
+    assert got == want
+    units = {u.name for u in ssd.units}
+    assert {"rad", "rad/s", "V", "N.m"} <= units
+    names = zipfile.ZipFile(ssp).namelist()
+    assert {
+        "resources/Heli3Dof.fmu",
+        "resources/Heli3DofController.fmu",
+        "resources/paper.ssv",
+        "resources/rig.ssv",
+    } <= set(names)
+    plant = next(e for e in ssd.system.elements if e.name == "plant")
+    kinds = {c.name: c.kind for c in plant.connectors}
+    assert kinds["Vf"] == "input" and kinds["eps"] == "output" and kinds["K_F"] == "parameter"
+
+
+@pytest.mark.parametrize("controller, params", [("astw", "rig"), ("pid", "paper")])
+def test_toml_to_ssp_to_run_gives_the_same_results_bit_for_bit(fmus, tmp_path, controller, params):
+    ssp = export_ssp(SYSTEM, tmp_path / "loop.ssp", params=params)
+    csv = _csv(tmp_path)
+    a = harness.run(
+        csv, system=SYSTEM, controller=controller, params=params, window=(10, 20), out=tmp_path / "toml"
+    )
+    b = harness.run(csv, system=ssp, controller=controller, window=(10, 20), out=tmp_path / "ssp")
+    assert a.ok and b.ok
+    assert (tmp_path / "toml" / "results.csv").read_bytes() == (tmp_path / "ssp" / "results.csv").read_bytes()
+    assert a.metrics == b.metrics
+
+
+SWAP = """
+step = 0.01
+order = ["controller", "plant"]
+connections = [
+  "plant.elev_deg -> controller.eps_meas",
+  "plant.pitch_deg -> controller.theta_meas",
+  "plant.travel_deg -> controller.psi_meas",
+  "controller.Vf -> plant.u_front",
+  "controller.Vb -> plant.u_back",
+]
+[components.controller]
+fmu = "@FMUS@/Heli3DofController.fmu"
+[components.plant]
+fmu = "@PLANT@"
+start = { start_elev_deg = -27.5 }
+[scenario]
+eps_ref = ["controller.eps_ref"]
+psi_ref = ["controller.psi_ref"]
+"""
+
+
+@pytest.fixture(scope="module")
+def heli_deg_fmu(fmus, tmp_path_factory):
+    from helicosim.build import build_fmu
+
+    return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
+
+
+def _swap_system(tmp: Path, fmus, heli_deg_fmu) -> Path:
+    p = tmp / "swap.toml"
+    p.write_text(SWAP.replace("@FMUS@", str(fmus["controller"].parent)).replace("@PLANT@", str(heli_deg_fmu)))
+    return p
+
+
+def test_a_degree_unit_plant_round_trips_with_its_conversions(fmus, heli_deg_fmu, tmp_path):
+    toml = _swap_system(tmp_path, fmus, heli_deg_fmu)
+    ssp = export_ssp(toml, tmp_path / "swap.ssp")
+    text = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
+    assert text.count("LinearTransformation") == 3, "deg -> rad on the three angle connections"
+    assert f'factor="{math.pi / 180!r}"' in text
+    csv = _csv(tmp_path, gust=False)
+    a = harness.run(csv, system=toml, window=(10, 20))
+    b = harness.run(csv, system=ssp, window=(10, 20))
+    assert np.array_equal(a.data, b.data) and a.columns == b.columns
+
+
+HAND = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+    xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+    name="handmade" version="1.0">
+  <ssd:System name="root">
+    <ssd:Connectors>
+      <ssd:Connector name="eps_ref" kind="input"><ssc:Real/></ssd:Connector>
+      <ssd:Connector name="psi_ref" kind="input"><ssc:Real/></ssd:Connector>
+      <ssd:Connector name="travel" kind="output"><ssc:Real unit="deg"/></ssd:Connector>
+    </ssd:Connectors>
+    <ssd:ParameterBindings>
+      <ssd:ParameterBinding source="resources/pid.ssv"/>
+    </ssd:ParameterBindings>
+    <ssd:Elements>
+      <ssd:Component name="controller" source="resources/Heli3DofController.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="eps_meas" kind="input"><ssc:Real unit="rad"/></ssd:Connector>
+          <ssd:Connector name="Vf" kind="output"><ssc:Real unit="V"/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+      <ssd:Component name="plant" source="resources/HeliDeg.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="elev_deg" kind="output"><ssc:Real unit="deg"/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings>
+          <ssd:ParameterBinding>
+            <ssd:ParameterValues>
+              <ssv:ParameterSet version="1.0" name="initial">
+                <ssv:Parameters>
+                  <ssv:Parameter name="start_elev_deg"><ssv:Real value="-27.5" unit="deg"/></ssv:Parameter>
+                </ssv:Parameters>
+              </ssv:ParameterSet>
+            </ssd:ParameterValues>
+          </ssd:ParameterBinding>
+        </ssd:ParameterBindings>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startConnector="eps_ref" endElement="controller" endConnector="eps_ref"/>
+      <ssd:Connection startConnector="psi_ref" endElement="controller" endConnector="psi_ref"/>
+      <ssd:Connection startElement="plant" startConnector="elev_deg" endElement="controller" endConnector="eps_meas">
+        <ssc:LinearTransformation factor="0.017453292519943295" offset="0"/>
+      </ssd:Connection>
+      <ssd:Connection startElement="plant" startConnector="pitch_deg" endElement="controller" endConnector="theta_meas">
+        <ssc:LinearTransformation factor="0.017453292519943295"/>
+      </ssd:Connection>
+      <ssd:Connection startElement="plant" startConnector="travel_deg" endElement="controller" endConnector="psi_meas"/>
+      <ssd:Connection startElement="controller" startConnector="Vf" endElement="plant" endConnector="u_front"/>
+      <ssd:Connection startElement="controller" startConnector="Vb" endElement="plant" endConnector="u_back"/>
+      <ssd:Connection startElement="plant" startConnector="travel_deg" endConnector="travel"/>
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="20"/>
+  <ssd:Annotations>
+    <ssc:Annotation type="org.openmodelica">
+      <oms:Annotations><oms:SimulationInformation><oms:@MASTER@ description="ma" stepSize="0.01"/></oms:SimulationInformation></oms:Annotations>
+    </ssc:Annotation>
+  </ssd:Annotations>
+</ssd:SystemStructureDescription>
+"""
+
+PID_SSV = """<?xml version="1.0" encoding="UTF-8"?>
+<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="pid">
+  <ssv:Parameters>
+    <ssv:Parameter name="controller.mode"><ssv:Integer value="2"/></ssv:Parameter>
+    <ssv:Parameter name="controller.omega_psi"><ssv:Real value="0.7" unit="rad/s"/></ssv:Parameter>
+  </ssv:Parameters>
+</ssv:ParameterSet>
+"""
+
+
+def _hand_ssp(tmp: Path, fmus, heli_deg_fmu, master="FixedStepMaster") -> Path:
+    p = tmp / f"hand_{master}.ssp"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("SystemStructure.ssd", HAND.replace("@MASTER@", master))
+        z.write(fmus["controller"], "resources/Heli3DofController.fmu")
+        z.write(heli_deg_fmu, "resources/HeliDeg.fmu")
+        z.writestr("resources/pid.ssv", PID_SSV)
+    return p
+
+
+def test_a_hand_written_ssp_in_another_tools_style_runs_like_the_equivalent_toml(
+    fmus, heli_deg_fmu, tmp_path
+):
+    """Explicit linear transformations, one connection converted by its units (travel_deg),
+    an inline binding on a component, an .ssv bound to the system, an OMSimulator-style
+    fixed-step master, a connection to a system output; no helicosim annotation."""
+    ssp = _hand_ssp(tmp_path, fmus, heli_deg_fmu)
+    read_ssd(str(ssp), validate=True)
+    toml = _swap_system(tmp_path, fmus, heli_deg_fmu)
+    rep = harness.check_system(ssp)
+    assert rep.ok, rep.text()
+    csv = tmp_path / "s.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,0,0\n10,0.05,0.1\n20,0.05,0.1\n")
+    a = harness.run(
+        csv,
+        system=toml,
+        set_values={("controller", "mode"): 2, ("controller", "omega_psi"): 0.7},
+        window=(10, 20),
+    )
+    b = harness.run(csv, system=ssp, window=(10, 20))
+    assert a.ok and b.ok and a.columns == b.columns
+    assert np.array_equal(a.data, b.data)
+    assert b.manifest["step"] == 0.01 and b.manifest["start_values"]["controller.mode"] == 2
+
+
+def test_what_the_harness_cannot_honour_is_reported_not_ignored(fmus, heli_deg_fmu, tmp_path):
+    ssp = _hand_ssp(tmp_path, fmus, heli_deg_fmu, master="VariableStepMaster")
+    rep = harness.check_system(ssp)
+    assert not rep.ok and any("variable-step master is not supported" in p for p in rep.problems)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "helicosim",
+            "run",
+            str(_csv(tmp_path)),
+            "--system",
+            str(ssp),
+            "--window",
+            "10",
+            "20",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "variable-step master" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_export_ssp_command_line(fmus, tmp_path):
+    out = tmp_path / "n.ssp"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "helicosim",
+            "export-ssp",
+            "--fmus",
+            "native",
+            "--params",
+            "rig",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()
+    assert 'source="resources/rig.ssv"' in ssd
+    bad = subprocess.run(
+        [sys.executable, "-m", "helicosim", "export-ssp", "--params", "nope", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "not a parameter set" in bad.stderr
