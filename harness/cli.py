@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | doctor | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | export-fmu | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -253,6 +253,24 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, help="the .ssp file to write")
     _fmus_option(ex)
 
+    ef = command(
+        "export-fmu",
+        "write a system as one FMI 3.0 container FMU (fmpy's container)",
+        "Write SYSTEM as one FMI 3.0 co-simulation FMU built with fmpy's container FMU:\n"
+        "inputs: the scenario columns; outputs: every component output (component.variable);\n"
+        "parameters: every component parameter, started at --params and --controller. The\n"
+        "native FMI 3.0 FMUs go inside where they exist, so the block needs no Python. The\n"
+        "container couples its components Jacobi-style: their signals lag one step.",
+    )
+    ef.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
+    ef.add_argument("--params", default=None, help="parameter set for the parameters' start values")
+    ef.add_argument("--controller", default=None, help="controller choice for the start values")
+    ef.add_argument("--out", required=True, help="the .fmu file to write")
+    ef.add_argument(
+        "--keep-fmus", action="store_true", help="put the system's own FMUs inside, not FMI 3.0 twins"
+    )
+    _fmus_option(ef)
+
     dr = command(
         "doctor",
         "can this FMU load here, and what to change if not",
@@ -396,6 +414,19 @@ def _dispatch(args) -> int:
         from .ssp import export_ssp
 
         print(export_ssp(_system_of(args), Path(args.out), params=args.params))
+        return EXIT_OK
+    if args.command == "export-fmu":
+        from .container import export_fmu
+
+        print(
+            export_fmu(
+                _system_of(args),
+                Path(args.out),
+                params=args.params,
+                controller=args.controller,
+                prefer_native=not args.keep_fmus,
+            )
+        )
         return EXIT_OK
     if args.command == "doctor":
         from .doctor import main as doctor
