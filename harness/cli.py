@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | export-fmu | doctor | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | export-fmu | compare | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -271,6 +271,28 @@ def _parser() -> argparse.ArgumentParser:
     )
     _fmus_option(ef)
 
+    cp = command(
+        "compare",
+        "one scenario through several masters, with the differences their semantics explain",
+        "Run SCENARIO through each master of --masters (helicosim: the system's coupling;\n"
+        "helicosim-jacobi; libcosim: libcosimpy; fmpy-ssp: fmpy's SSP master on the exported\n"
+        "SSP), print per signal the largest difference from the harness, label differences\n"
+        "their coupling semantics explain and flag the others; compare.json and compare.png\n"
+        "in --out.",
+    )
+    cp.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
+    cp.add_argument(
+        "--masters", default="helicosim,helicosim-jacobi,libcosim,fmpy-ssp", help="comma-separated masters"
+    )
+    cp.add_argument("--system", default=None, help=f"system file (default: {default_system()})")
+    _fmus_option(cp)
+    cp.add_argument("--controller", default=None, help="controller choice")
+    cp.add_argument("--params", default=None, help="parameter set")
+    cp.add_argument(
+        "--stop-time", type=float, default=None, help="end of the runs [s] (default: the scenario's)"
+    )
+    cp.add_argument("--out", default="out/compare", help="output folder")
+
     dr = command(
         "doctor",
         "can this FMU load here, and what to change if not",
@@ -428,6 +450,22 @@ def _dispatch(args) -> int:
             )
         )
         return EXIT_OK
+    if args.command == "compare":
+        from .compare import compare, text
+
+        result = compare(
+            args.csv,
+            [m.strip() for m in args.masters.split(",") if m.strip()],
+            system=_system_of(args),
+            controller=args.controller,
+            params=args.params,
+            stop_time=args.stop_time,
+            out=Path(args.out),
+        )
+        print(text(result))
+        print(f"results in {result['out']} (compare.json, compare.png)")
+        flagged = [m for m, e in result["masters"].items() if str(e.get("label", "")).startswith("FLAGGED")]
+        return 1 if flagged else EXIT_OK
     if args.command == "doctor":
         from .doctor import main as doctor
 

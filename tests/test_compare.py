@@ -1,0 +1,66 @@
+"""Interoperability tier, `helicosim compare`: one scenario through the harness
+(Gauss-Seidel and Jacobi), libcosim and fmpy's SSP master; the differences their coupling
+semantics explain are labelled, anything else is flagged."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from helicosim.harness import compare as cmp
+
+
+@pytest.fixture(scope="module")
+def result(variant_fmus, tmp_path_factory):
+    pytest.importorskip("libcosimpy")
+    out = tmp_path_factory.mktemp("compare")
+    return cmp.compare("tracking_gust", list(cmp.SEMANTICS), stop_time=40.0, out=out)
+
+
+def test_harness_jacobi_and_libcosim_agree_to_1e_9(result):
+    lib = result["masters"]["libcosim"]
+    assert lib["label"].startswith("explained: same semantics as helicosim-jacobi")
+    assert max(lib["max_abs_diff_vs_helicosim_jacobi"].values()) <= 1e-9
+    # while Gauss-Seidel and Jacobi differ by the one-step delay, by far more than that
+    jac = result["masters"]["helicosim-jacobi"]
+    assert jac["label"] == "explained: Jacobi's one-step delay"
+    assert jac["max_abs_diff_vs_helicosim"]["plant.theta"] > 1e-3
+
+
+def test_fmpy_ssp_is_within_its_stated_semantics(result):
+    e = result["masters"]["fmpy-ssp"]
+    assert e["label"].startswith("explained:"), e["label"]
+    assert max(e["max_abs_diff_vs_its_semantics"].values()) <= 1e-9
+    assert max(e["max_abs_diff_vs_helicosim_jacobi"].values()) > 1.0, "its semantics make a different loop"
+
+
+def test_the_comparison_is_written(result):
+    from pathlib import Path
+
+    out = Path(result["out"])
+    assert (out / "compare.png").stat().st_size > 10_000 and (out / "compare.json").is_file()
+
+
+def test_a_difference_no_semantics_explain_is_flagged(variant_fmus, tmp_path, monkeypatch):
+    pytest.importorskip("libcosimpy")
+    real = cmp._child
+
+    def off_by_a_little(master, spec, tmp):
+        return real(master, spec, tmp) + 1e-6
+
+    monkeypatch.setattr(cmp, "_child", off_by_a_little)
+    r = cmp.compare("tracking_gust", ["helicosim", "helicosim-jacobi", "libcosim"], stop_time=2.0, out=None)
+    assert r["masters"]["libcosim"]["label"].startswith("FLAGGED")
+
+
+def test_fmi3_components_are_noted_not_silently_skipped(variant_fmus, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "compare", "tracking_gust", "--fmus", "fmi3", "--stop-time", "2",
+         "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("not run: it supports FMI 2.0 components only") == 2
