@@ -40,6 +40,14 @@ def fmus(variant_fmus) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def heli_deg_fmu(fmus, tmp_path_factory) -> Path:
+    """HeliDeg.fmu (tests/data/heli_deg.py): the plant with degree-unit ports and other names."""
+    from helicosim.build import build_fmu
+
+    return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="session")
 def plant_fmu(fmus) -> Path:
     return fmus["plant"]
 

@@ -22,13 +22,6 @@ SYSTEM = ROOT / "systems" / "closed_loop.toml"
 SCEN = ROOT / "scenarios"
 
 
-@pytest.fixture(scope="module")
-def heli_deg_fmu(fmus, tmp_path_factory):
-    from helicosim.build import build_fmu
-
-    return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
-
-
 def _write_system(tmp: Path, text: str, name="system.toml") -> Path:
     p = tmp / name
     p.write_text(text.replace("@FMUS@", str(fmu_dir())))

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy.ssp.ssd import read_ssd
+from test_harness import SWAP
 
 from conftest import ROOT
 from helicosim import harness
@@ -66,35 +67,8 @@ def test_toml_to_ssp_to_run_gives_the_same_results_bit_for_bit(fmus, tmp_path, c
     assert a.metrics == b.metrics
 
 
-SWAP = """
-step = 0.01
-order = ["controller", "plant"]
-connections = [
-  "plant.elev_deg -> controller.eps_meas",
-  "plant.pitch_deg -> controller.theta_meas",
-  "plant.travel_deg -> controller.psi_meas",
-  "controller.Vf -> plant.u_front",
-  "controller.Vb -> plant.u_back",
-]
-[components.controller]
-fmu = "@FMUS@/Heli3DofController.fmu"
-[components.plant]
-fmu = "@PLANT@"
-start = { start_elev_deg = -27.5 }
-[scenario]
-eps_ref = ["controller.eps_ref"]
-psi_ref = ["controller.psi_ref"]
-"""
-
-
-@pytest.fixture(scope="module")
-def heli_deg_fmu(fmus, tmp_path_factory):
-    from helicosim.build import build_fmu
-
-    return build_fmu(ROOT / "tests" / "data" / "heli_deg.py", tmp_path_factory.mktemp("fmu"))
-
-
 def _swap_system(tmp: Path, fmus, heli_deg_fmu) -> Path:
+    """The degree-unit plant in the loop (the harness tier's swap system)."""
     p = tmp / "swap.toml"
     p.write_text(SWAP.replace("@FMUS@", str(fmus["controller"].parent)).replace("@PLANT@", str(heli_deg_fmu)))
     return p
