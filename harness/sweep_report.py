@@ -143,6 +143,26 @@ def sensitivity(table: pd.DataFrame, varied: list[str], metric: str) -> pd.DataF
     return pd.DataFrame(rows)
 
 
+def sensitivity_ranking(table: pd.DataFrame, varied: list[str], metrics: list[str]) -> pd.DataFrame:
+    """Spearman rank correlation of every metric with every varied quantity, per controller,
+    with the quantities ranked by |correlation| (``most sensitive to``)."""
+    rows = []
+    for (scen, ctrl), g in table.groupby(["scenario", "controller"], sort=False):
+        for m in metrics:
+            if m not in g or g[m].nunique() < 2:
+                continue
+            row = {"scenario": scen, "controller": ctrl, "metric": m}
+            rho = {}
+            for v in varied:
+                x = pd.to_numeric(g[v], errors="coerce")
+                rho[v] = float(x.rank().corr(g[m].rank())) if x.nunique() > 1 else math.nan
+            ranked = sorted((k for k in rho if not math.isnan(rho[k])), key=lambda k: -abs(rho[k]))
+            row["most sensitive to"] = ", ".join(f"{k} ({rho[k]:+.2f})" for k in ranked[:3])
+            row.update(rho)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def _wide(values: pd.Series) -> bool:
     """Whether positive values span more than two decades (a log axis shows them better)."""
     x = values.dropna()
@@ -289,9 +309,17 @@ def write_summary(spec, table: pd.DataFrame, out: Path, seconds: float) -> None:
                     f"`helicosim sweep {spec.path} --only {r['sample']} --out out/sweep-sample-{r['sample']}`"
                 )
         metric = spec.compare or spec.worst
+        ranking = sensitivity_ranking(table, varied, spec.metrics or ([metric] if metric else []))
+        if not ranking.empty:
+            rep.heading(2, "Sensitivity ranking (Spearman rank correlation)")
+            rep.para(
+                "Rank correlation of each metric with each varied quantity over the samples; "
+                "`most sensitive to` lists the three strongest, with their sign."
+            )
+            rep.table(ranking, ".2f")
         sens = sensitivity(table, varied, metric) if metric else pd.DataFrame()
         if not sens.empty:
-            rep.heading(2, "Which quantity each result follows")
+            rep.heading(2, "Where each controller fails")
             rep.para(
                 f"Spearman rank correlation of each varied quantity with `{metric}`, and the share of samples "
                 "failing a criterion in the lower and the upper half of its sampled values."

@@ -102,7 +102,7 @@ def test_one_process_a_local_pool_and_a_dask_local_cluster_give_the_same_table(v
     assert (t.groupby("sample")["plant.J_psi"].nunique() == 1).all()
     assert {"passed", "pass max:max_abs_e_eps_deg", "mean_abs_e_psi_deg", "gust"} <= set(t.columns)
     text = (tmp_path / "jobs1" / "summary.md").read_text()
-    assert "Pass rate per controller" in text and "--only" in text
+    assert "Pass rate per controller" in text and "--only" in text and "Sensitivity ranking" in text
     assert (tmp_path / "jobs1" / "summary.html").read_text().count("data:image/png;base64") == 2
 
 
