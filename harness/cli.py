@@ -90,7 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="helicosim",
         formatter_class=_Formatter,
-        description=("FMI 2.0 co-simulation of the Quanser 3-DOF helicopter with its ASTW/PID autopilot."),
+        description="FMI 2.0 and 3.0 co-simulation of the Quanser 3-DOF helicopter with its ASTW/PID autopilot.",
     )
     p.add_argument("--version", action="version", version=f"helicosim {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -201,7 +201,7 @@ def _parser() -> argparse.ArgumentParser:
 
     st = command(
         "study",
-        "the paper study: Tables IV-VI and Figures 5-10 in a report",
+        "the paper study: Tables IV-VI, Figures 5-10 and the robustness sweep in a report",
         "Run ASTW and PID on stabilization and tracking (with the gust) for the paper\n"
         "and rig parameter sets; write report.md, report.html and tables.csv.",
     )
