@@ -62,6 +62,8 @@ class Report:
         for b in self.blocks:
             if b[0] == "h":
                 body.append(f"<h{b[1]}>{inline(b[2])}</h{b[1]}>")
+            elif b[0] == "p" and b[1].startswith("- "):  # a list item
+                body.append(f"<ul><li>{inline(b[1][2:])}</li></ul>")
             elif b[0] == "p":
                 body.append(f"<p>{inline(b[1])}</p>")
             elif b[0] == "t":
@@ -95,6 +97,7 @@ table.data td:first-child, table.data th:first-child {{ text-align: left; }}
 table.text td, table.text th {{ text-align: left; }}
 figure {{ margin: 1em 0 2em; }} figure img {{ max-width: 100%; border: 1px solid #ddd; }}
 figcaption {{ font-style: italic; color: #555; }}
+ul {{ margin: .2em 0; }}
 code {{ background: #f0f0f4; padding: 0 .25em; border-radius: 3px; }}
 </style></head>
 <body>
