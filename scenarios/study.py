@@ -312,13 +312,16 @@ def robustness_section(rep: Report, folder: Path, out: Path) -> None:
     for line in lines:
         rep.para("- " + line)
     rep.table(sr.criterion_failures(table), ".0f")
-    for name in ("sweep_distribution.png", "sweep_sensitivity.png"):
+    captions = {
+        "sweep_distribution.png": f"Robustness sweep: `{spec.compare}` of each controller over the "
+        f"{spec.samples} plants (box: quartiles; triangle: mean).",
+        "sweep_sensitivity.png": f"Robustness sweep: `{spec.compare}` against the varied quantity it follows "
+        "most; red rings: the plant fails a criterion.",
+    }
+    for name, caption in captions.items():
         if (folder / name).is_file():
             shutil.copyfile(folder / name, out / f"robustness_{name}")
-            rep.figure(
-                out / f"robustness_{name}",
-                f"Robustness sweep: {name.removesuffix('.png').replace('_', ' ')}.",
-            )
+            rep.figure(out / f"robustness_{name}", caption)
 
 
 def run_study(
