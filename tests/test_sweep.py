@@ -106,6 +106,34 @@ def test_one_process_a_local_pool_and_a_dask_local_cluster_give_the_same_table(v
     assert (tmp_path / "jobs1" / "summary.html").read_text().count("data:image/png;base64") == 2
 
 
+def test_an_existing_dask_cluster_gets_the_fmus_as_bytes_and_gives_the_same_table(variant_fmus, tmp_path):
+    """--scheduler tcp://...: the workers' cache is a folder of their own (no shared files):
+    the FMUs and the scenario arrive there as bytes, stored under their SHA-256."""
+    pytest.importorskip("dask.distributed")
+    from dask.distributed import LocalCluster
+
+    spec = write_spec(tmp_path, samples=4)
+    own = tmp_path / "worker-cache"
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        env={"HELICOSIM_CACHE_DIR": str(own)},
+    ) as cluster:
+        assert (
+            sweep.run_sweep(
+                spec, out=tmp_path / "remote", scheduler=cluster.scheduler_address, progress=False
+            )
+            == 0
+        )
+    assert sweep.run_sweep(spec, out=tmp_path / "local", jobs=1, progress=False) == 0
+    remote = pd.read_parquet(tmp_path / "remote" / "sweep.parquet")
+    assert remote.equals(pd.read_parquet(tmp_path / "local" / "sweep.parquet"))
+    cached = {p.name for p in (own / "sweep").glob("*/*")}
+    assert {"Heli3Dof.fmu", "Heli3DofController.fmu", "tracking_gust.csv"} <= cached
+
+
 def test_only_reruns_one_sample_with_the_same_values(variant_fmus, tmp_path):
     spec = write_spec(tmp_path)
     assert sweep.run_sweep(spec, out=tmp_path / "all", jobs=2, progress=False) == 0
