@@ -19,6 +19,7 @@ def result(variant_fmus, tmp_path_factory):
     return cmp.compare("tracking_gust", list(cmp.SEMANTICS), stop_time=40.0, out=out)
 
 
+@pytest.mark.slow
 def test_harness_jacobi_and_libcosim_agree_to_1e_9(result):
     lib = result["masters"]["libcosim"]
     assert lib["label"].startswith("explained: same semantics as helicosim-jacobi")
@@ -29,6 +30,7 @@ def test_harness_jacobi_and_libcosim_agree_to_1e_9(result):
     assert jac["max_abs_diff_vs_helicosim"]["plant.theta"] > 1e-3
 
 
+@pytest.mark.slow
 def test_fmpy_ssp_is_within_its_stated_semantics(result):
     e = result["masters"]["fmpy-ssp"]
     assert e["label"].startswith("explained:"), e["label"]
@@ -36,6 +38,7 @@ def test_fmpy_ssp_is_within_its_stated_semantics(result):
     assert max(e["max_abs_diff_vs_helicosim_jacobi"].values()) > 1.0, "its semantics make a different loop"
 
 
+@pytest.mark.slow
 def test_the_comparison_is_written(result):
     from pathlib import Path
 

@@ -153,6 +153,7 @@ def test_windows_and_macos_binaries_are_pe32plus_and_mach_o_of_the_right_archite
 
 
 # -- builds -----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_native_builds_are_reproducible(variant_fmus, tmp_path):
     """The same sources give byte-identical archives: binaries, model descriptions, GUIDs."""
     from helicosim.build.builder import build_native_fmus

@@ -84,6 +84,7 @@ def test_distributions_map_quantiles_as_declared(tmp_path):
 
 
 # -- executors ------------------------------------------------------------------------
+@pytest.mark.slow
 def test_one_process_a_local_pool_and_a_dask_local_cluster_give_the_same_table(variant_fmus, tmp_path):
     pytest.importorskip("dask.distributed")
     spec = write_spec(tmp_path)
@@ -106,6 +107,7 @@ def test_one_process_a_local_pool_and_a_dask_local_cluster_give_the_same_table(v
     assert (tmp_path / "jobs1" / "summary.html").read_text().count("data:image/png;base64") == 2
 
 
+@pytest.mark.slow
 def test_an_existing_dask_cluster_gets_the_fmus_as_bytes_and_gives_the_same_table(variant_fmus, tmp_path):
     """--scheduler tcp://...: the workers' cache is a folder of their own (no shared files):
     the FMUs and the scenario arrive there as bytes, stored under their SHA-256."""
@@ -144,6 +146,7 @@ def test_only_reruns_one_sample_with_the_same_values(variant_fmus, tmp_path):
 
 
 # -- long work -------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_without_rerunning_finished_samples(variant_fmus, tmp_path):
     spec = write_spec(tmp_path)
     out = tmp_path / "resumed"
