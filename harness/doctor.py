@@ -167,6 +167,8 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
             d.say(
                 f"python: the host must provide the Python C API; a Python shared library here: {pylib or 'none found'}"
             )
+        if any(p.startswith("win") or p.endswith("windows") for p in present):
+            d.say("python: on Windows hosts the folder of a Python 3's python3.dll must be on the PATH")
     with tempfile.TemporaryDirectory(prefix="helicosim_doctor_") as tmp:
         archive.extractall(tmp)
         for host in hosts:
