@@ -487,9 +487,13 @@ def _run_local(jobs: list[Job], bundle: Bundle, n_jobs: int, done) -> None:
                 raise KeyboardInterrupt
             done(r)
         return
-    # fork where there is one: the parent has loaded no FMU (it only read model
-    # descriptions), and forked workers start without importing anything again
-    ctx = get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    # fork where there is one and this process runs no other thread (a fork copies only the
+    # calling thread, and a lock another thread holds would stay locked in the child): the
+    # sweep itself loads no FMU here, and forked workers start without importing anything
+    import threading
+
+    fork = sys.platform.startswith("linux") and threading.active_count() == 1
+    ctx = get_context("fork" if fork else "spawn")
     stop = ctx.Event()
     pool = ProcessPoolExecutor(
         max_workers=n_jobs, mp_context=ctx, initializer=_pool_init, initargs=(bundle, stop)
