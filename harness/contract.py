@@ -146,14 +146,16 @@ def read_description(path):
 def binary_platform(md) -> tuple[str, str]:
     """(binaries folder, library suffix) of this platform for the FMU's FMI version."""
     import platform
+    import sys
 
     system, machine = platform.system(), platform.machine().lower()
-    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}.get(system, "")
+    suffix = {"Darwin": ".dylib", "Windows": ".dll"}.get(system, ".so")
+    os_name = {"Linux": "linux", "Darwin": "darwin", "Windows": "windows"}.get(system, system.lower())
     if str(md.fmiVersion).startswith("3"):
         arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
-        os_name = {"Linux": "linux", "Darwin": "darwin", "Windows": "windows"}.get(system, system.lower())
         return f"{arch}-{os_name}", suffix
-    return {"Linux": "linux64", "Darwin": "darwin64", "Windows": "win64"}.get(system, ""), suffix
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    return ("win" if os_name == "windows" else os_name) + bits, suffix
 
 
 def binary_problems(system: System) -> list[str]:

@@ -26,6 +26,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .contract import binary_platform
 from .elf import NotElf, dynamic_info
 from .errors import HelicosimError
 
@@ -53,20 +54,6 @@ class Diagnosis:
             out.append(f"  {host} - {HOST_TEXT[host]}: {'loads' if ok else 'does not load'}")
             out += [f"    fix: {a}" for a in self.advice.get(host, [])]
         return "\n".join(out)
-
-
-def platform_folder(fmi3: bool) -> tuple[str, str]:
-    """(binaries folder, library suffix) this machine needs, for FMI 2.0 or 3.0."""
-    system, machine = platform.system(), platform.machine().lower()
-    suffix = {"Darwin": ".dylib", "Windows": ".dll"}.get(system, ".so")
-    if fmi3:
-        arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
-        return (
-            f"{arch}-{ {'Linux': 'linux', 'Darwin': 'darwin', 'Windows': 'windows'}.get(system, system.lower()) }",
-            suffix,
-        )
-    bits = "64" if sys.maxsize > 2**32 else "32"
-    return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits, suffix
 
 
 def python_library() -> Path | None:
@@ -111,7 +98,7 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
     present = sorted(
         {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") == 2 and n[-1] != "/"}
     )
-    folder, suffix = platform_folder(fmi3)
+    folder, suffix = binary_platform(md)
     member = f"binaries/{folder}/{ident}{suffix}"
     has_binary = member in names
     d.say(

@@ -154,20 +154,27 @@ def scenario_function(csv: Path):
 
 
 def run_libcosim(tmp_path, spec: dict) -> list[list[float]]:
-    """Run a libcosim execution in a child process (see tests/libcosim_runner.py)."""
+    """Run a libcosim execution in a child process (helicosim.harness.masters): SPEC
+    {"step", "steps", "slaves", "connections", "real": [[name, vr, value]], "integer": [...],
+    "observe": [[name, vr]], "every": k}; returns the observed values after every k-th step
+    (default: after the last)."""
     import json
     import subprocess
 
-    p = tmp_path / "libcosim_spec.json"
-    p.write_text(json.dumps(spec, default=str))
+    start = [[n, vr, "Real", v] for n, vr, v in spec.get("real", [])]
+    start += [[n, vr, "Integer", v] for n, vr, v in spec.get("integer", [])]
+    run = {**spec, "start": start, "inputs": [], "rows": [], "connections": spec.get("connections", [])}
+    p, out = tmp_path / "libcosim_spec.json", tmp_path / "libcosim.npy"
+    p.write_text(json.dumps(run, default=str))
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "tests" / "libcosim_runner.py"), str(p)],
+        [sys.executable, "-m", "helicosim.harness.masters", "libcosim", str(p), str(out)],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    every = spec.get("every", spec["steps"])
+    return np.load(out)[every - 1 :: every].tolist()
 
 
 @pytest.fixture(scope="session")
