@@ -48,7 +48,6 @@ import hashlib
 import json
 import math
 import os
-import signal
 import statistics
 import sys
 import tempfile
@@ -456,25 +455,21 @@ def evaluate(spec: SweepSpec, metrics: dict) -> dict[str, bool]:
     return out
 
 
-class Interrupted(HelicosimError):
-    pass
-
-
-_BUNDLE: Bundle | None = None
-_STOP = None
+_BUNDLE: Bundle | None = None  # in a pool worker: what every job needs, sent once
 
 
 def _pool_init(bundle: Bundle, stop) -> None:
-    global _BUNDLE, _STOP
-    from . import master
+    from .suite import _worker_init
 
-    _BUNDLE, _STOP = bundle, stop
-    master.EXTERNAL_STOP = stop
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the runs through `stop`
+    global _BUNDLE
+    _BUNDLE = bundle
+    _worker_init(stop)  # as the suite's workers: runs stop through `stop`, Ctrl-C is the parent's
 
 
 def _pool_job(job: Job) -> dict | None:
-    if _STOP is not None and _STOP.is_set():
+    from . import suite
+
+    if suite._STOP is not None and suite._STOP.is_set():
         return None
     return run_job(job, _BUNDLE)
 
