@@ -4,13 +4,19 @@ The table (:class:`~helicosim.harness.system.MetricSpec`) names the recorded col
 a third-party FMU with other names or units is measured the same way. Over the window
 (both ends included):
 
-- per tracking error ``name = [signal, reference]``: both are converted to SI base units
-  through the unit definitions their FMUs declare (scenario columns are in base units),
-  then ``|signal - reference|`` is reported in ``error_unit``: ``mean_abs_e_<name>_<unit>``,
-  ``std_abs_e_<name>_<unit>``, ``max_abs_e_<name>_<unit>``; and, over the whole run,
-  ``settling_time_<name>_s``, after which the error stays within ``settle_threshold``;
-- per signal: ``mean_<var>``, ``std_<var>`` and, with ``limit``, ``saturation_time_<var>_s``
-  (time at ``|signal| >= limit``) and ``saturation_time_s`` (any signal at its limit);
+- per tracking error ``name = [signal, reference]`` (the reference a column or a constant
+  in SI base units): both are converted to SI base units through the unit definitions
+  their FMUs declare (scenario columns are in base units), then ``e = signal - reference``
+  is reported in ``error_unit``: ``mean_abs_e_<name>_<unit>`` (mean of ``|e|``),
+  ``std_abs_e_<name>_<unit>`` (standard deviation of ``|e|``), ``std_e_<name>_<unit>``
+  (standard deviation of ``e`` itself: the two differ whenever ``e`` changes sign),
+  ``max_abs_e_<name>_<unit>``; and, over the whole run, ``settling_time_<name>_s``, after
+  which ``|e|`` stays within ``settle_threshold``;
+- per signal: ``mean_<var>``, ``std_<var>``, ``tv_<var>_per_s`` (total variation per second,
+  ``sum |v[k+1] - v[k]| / (t_last - t_first)`` over the window, in the signal's unit per
+  second: a chattering index that a slow swing of the same std does not reach) and, with
+  ``limit``, ``saturation_time_<var>_s`` (time at ``|signal| >= limit``) and
+  ``saturation_time_s`` (any signal at its limit);
 - per range column: ``<var>_min``, ``<var>_max``.
 
 Metric values are finite numbers or ``None`` (``null`` in metrics.json).
@@ -62,9 +68,12 @@ def compute_metrics(
 
     unit = _suffix(spec.error_unit)
     for e in spec.errors:
-        if e.signal not in idx or e.reference not in idx:
+        constant = not isinstance(e.reference, str)
+        if e.signal not in idx or not (constant or e.reference in idx):
             continue
-        e_all = np.abs(base(e.signal) - base(e.reference)) * error_factor
+        ref = e.reference if constant else base(e.reference)
+        signed = (base(e.signal) - ref) * error_factor
+        e_all = np.abs(signed)
         if spec.settle_threshold is not None:
             outside = np.nonzero(~(e_all <= spec.settle_threshold))[0]
             if len(outside) == 0:
@@ -77,6 +86,7 @@ def compute_metrics(
         err = e_all[sel]
         out[f"mean_abs_e_{e.name}{unit}"] = _finite(err.mean())
         out[f"std_abs_e_{e.name}{unit}"] = _finite(err.std())
+        out[f"std_e_{e.name}{unit}"] = _finite(signed[sel].std())
         out[f"max_abs_e_{e.name}{unit}"] = _finite(err.max())
     sat_any = np.zeros(int(sel.sum()), dtype=bool)
     measured = [c for c in spec.signals if c in idx]
@@ -85,6 +95,8 @@ def compute_metrics(
         short = name.split(".", 1)[-1]
         out[f"mean_{short}"] = _finite(v.mean())
         out[f"std_{short}"] = _finite(v.std())
+        span = float(t[sel][-1] - t[sel][0])
+        out[f"tv_{short}_per_s"] = _finite(np.abs(np.diff(v)).sum() / span) if span > 0 else None
         if spec.limit is not None:
             at = np.abs(v) >= spec.limit * (1 - 1e-9)
             out[f"saturation_time_{short}_s"] = float(at.sum() * step)

@@ -85,11 +85,16 @@ class Connection:
 
 @dataclass
 class ErrorMetric:
-    """A tracking error ``|signal - reference|``: mean, std and max over the window, settling time."""
+    """A tracking error ``e = signal - reference``: mean, std and max of ``|e|`` and std of ``e``
+    over the window, settling time.
+
+    ``reference`` is a recorded column or a constant in the signal's SI base unit (``0.0``:
+    the error is the signal itself, e.g. an attitude measured against level).
+    """
 
     name: str
     signal: str  # "component.variable" or "scenario.column"
-    reference: str
+    reference: str | float
 
 
 @dataclass
@@ -113,7 +118,9 @@ class MetricSpec:
         """(role, column) of every recorded column the metrics read."""
         out = []
         for e in self.errors:
-            out += [(f"metrics.errors.{e.name}", e.signal), (f"metrics.errors.{e.name}", e.reference)]
+            out.append((f"metrics.errors.{e.name}", e.signal))
+            if isinstance(e.reference, str):
+                out.append((f"metrics.errors.{e.name}", e.reference))
         out += [("metrics.signals", c) for c in self.signals]
         out += [("metrics.ranges", c) for c in self.ranges]
         return out
@@ -158,10 +165,18 @@ def parse_metrics(path: Path, doc) -> MetricSpec:
     if not isinstance(errors, dict):
         raise SystemFileError(f"{path}: metrics.errors must be a table name = [signal, reference]")
     for name, pair in errors.items():
-        cols = _columns(path, f"metrics.errors.{name}", pair)
-        if len(cols) != 2:
-            raise SystemFileError(f"{path}: metrics.errors.{name} must be [signal, reference]")
-        spec.errors.append(ErrorMetric(name, *cols))
+        key = f"metrics.errors.{name}"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise SystemFileError(
+                f'{path}: {key} must be [signal, reference]: "component.variable" and a column or a number'
+            )
+        (signal,) = _columns(path, key, pair[:1])
+        ref = pair[1]
+        if isinstance(ref, str):
+            (reference,) = _columns(path, key, [ref])
+        else:
+            reference = _number(path, f"{key}[1] (a constant reference in SI base units)", ref)
+        spec.errors.append(ErrorMetric(name, signal, reference))
     if "error_unit" in doc:
         if not isinstance(doc["error_unit"], str) or not doc["error_unit"]:
             raise SystemFileError(f"{path}: metrics.error_unit must be a unit name")

@@ -37,18 +37,25 @@ LABEL = {v: k for k, v in SCENARIOS.items()}
 CONTROLLERS = ("pid", "astw")
 T_GUST = 100.0
 T_FIG5 = 30.0  # [s] figure 5 shows the figure-8 from here on (after the fade-in)
-METRIC_COLS = [
-    "mean_abs_e_eps_deg",
-    "mean_abs_e_theta_deg",
-    "mean_abs_e_psi_deg",
+#: the metric that reads each cell of the paper's Tables IV-VI (``paper_tables.csv`` says why):
+#: Table IV is the mean of |e|, Table V the std of the signed error e, pitch is read against 0
+TABLE_IV = ["mean_abs_e_eps_deg", "mean_abs_e_theta_zero_deg", "mean_abs_e_psi_deg"]
+TABLE_V = ["std_e_eps_deg", "std_e_theta_zero_deg", "std_e_psi_deg"]
+TABLE_VI = ["mean_Vf", "std_Vf", "mean_Vb", "std_Vb"]
+AXES = ("eps", "theta", "psi")
+#: the other readings of the same quantities, reported beside the compared ones
+OTHER_READINGS = [
+    "mean_abs_e_theta_track_deg",
+    "std_e_theta_track_deg",
     "std_abs_e_eps_deg",
-    "std_abs_e_theta_deg",
+    "std_abs_e_theta_zero_deg",
     "std_abs_e_psi_deg",
-    "mean_Vf",
-    "std_Vf",
-    "mean_Vb",
-    "std_Vb",
+    "tv_Vf_per_s",
+    "tv_Vb_per_s",
 ]
+METRIC_COLS = TABLE_IV + TABLE_V + TABLE_VI + OTHER_READINGS
+#: a simulated cell "agrees" with the experiment when their ratio lies within [1/2, 2]
+AGREE = 2.0
 
 
 def _entries(param_sets, fmus: str = "python") -> list[Entry]:
@@ -85,7 +92,7 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
     findings = [
         ("ASTW lower elevation error (mean abs e_eps)", "mean_abs_e_eps_deg", "astw"),
         ("ASTW lower travel error (mean abs e_psi)", "mean_abs_e_psi_deg", "astw"),
-        ("PID lower pitch error (mean abs e_theta)", "mean_abs_e_theta_deg", "pid"),
+        ("PID lower pitch angle (mean abs theta, against 0)", "mean_abs_e_theta_zero_deg", "pid"),
         ("ASTW lower voltage spread (std V_f)", "std_Vf", "astw"),
         ("ASTW lower voltage spread (std V_b)", "std_Vb", "astw"),
     ]
@@ -109,18 +116,55 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
     return pd.DataFrame(out)
 
 
-def _side_by_side(sim: pd.DataFrame, paper: pd.DataFrame, params: str, cols, names) -> pd.DataFrame:
+def within(ratio: float) -> bool:
+    """Does a sim/paper ratio lie within a factor AGREE of 1?"""
+    return math.isfinite(ratio) and 1.0 / AGREE <= ratio <= AGREE
+
+
+def agreement(sim: pd.DataFrame, paper: pd.DataFrame, param_sets, cols, names) -> pd.DataFrame:
+    """Every cell of one paper table: the experiment (the paper's rig), then per parameter set
+    the simulated value and its ratio to the experiment, marked when within a factor AGREE."""
     rows = []
     for scen in SCENARIOS:
         for ctrl in ("pid", "astw"):
-            s = sim[(sim.params == params) & (sim.scenario == scen) & (sim.controller == ctrl)].iloc[0]
             pp = paper[(paper.scenario == scen) & (paper.controller == ctrl)].iloc[0]
-            row = {"case": f"{ctrl.upper()} + {scen}"}
             for c, n in zip(cols, names):
-                row[f"{n} sim"] = float(s[c])
-                row[f"{n} paper"] = float(pp[c])
-            rows.append(row)
+                row = {"case": f"{ctrl.upper()} + {scen}", "cell": n, "experiment": f"{float(pp[c]):.4g}"}
+                for p in param_sets:
+                    s = sim[(sim.params == p) & (sim.scenario == scen) & (sim.controller == ctrl)]
+                    v = float(s.iloc[0][c]) if len(s) else math.nan
+                    r = v / float(pp[c])
+                    row[f"`{p}` sim"] = f"{v:.4g}"
+                    row[f"`{p}` / exp."] = f"{r:.3g} {'✓' if within(r) else '✗'}"
+                rows.append(row)
     return pd.DataFrame(rows)
+
+
+def agreement_counts(sim: pd.DataFrame, paper: pd.DataFrame, param_sets) -> pd.DataFrame:
+    """Per parameter set: how many cells of Tables IV-V (24) and VI (16) lie within AGREE."""
+    rows = []
+    for p in param_sets:
+        row = {"set": p}
+        for label, cols in (("Tables IV-V (errors)", TABLE_IV + TABLE_V), ("Table VI (voltages)", TABLE_VI)):
+            n = ok = 0
+            for scen in SCENARIOS:
+                for ctrl in ("pid", "astw"):
+                    s = sim[(sim.params == p) & (sim.scenario == scen) & (sim.controller == ctrl)]
+                    pp = paper[(paper.scenario == scen) & (paper.controller == ctrl)].iloc[0]
+                    for c in cols:
+                        n += 1
+                        ok += bool(len(s)) and within(float(s.iloc[0][c]) / float(pp[c]))
+            row[label] = f"{ok} of {n}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def other_readings(sim: pd.DataFrame, param_sets) -> pd.DataFrame:
+    """The readings the comparison does not use, per run, beside the compared pitch reading."""
+    cols = ["mean_abs_e_theta_zero_deg"] + OTHER_READINGS
+    return sim[sim.params.isin(list(param_sets))][["params", "controller", "scenario", *cols]].reset_index(
+        drop=True
+    )
 
 
 def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]]:
@@ -418,16 +462,34 @@ def run_study(
         ),
         ".2f",
     )
+    rep.heading(2, "Agreement with the experiment, cell by cell")
+    rep.para(
+        "Which reading each paper cell is compared with: Table IV is the mean of |e|, as its caption "
+        "says; Table V is the standard deviation of the signed error e (its caption: 'standard "
+        "deviation of ... error', not of its absolute value); the pitch cells are the pitch angle "
+        "against 0 (`theta_zero`), because the paper defines no pitch reference and finds that 'PID "
+        "induces lower pitch angle'. The pitch loop's tracking error theta - theta_d (`theta_track`) "
+        f"and the std of |e| are shown below beside it. A cell agrees when sim / paper lies within "
+        f"[1/{AGREE:g}, {AGREE:g}] (marked ✓)."
+    )
+    rep.table(agreement_counts(sim, paper, param_sets))
+    names_err = [f"{a}" for a in AXES]
+    rep.heading(3, "Table IV - mean of |e| [deg] (pitch: |theta| against 0)")
+    rep.table(agreement(sim, paper, param_sets, TABLE_IV, names_err))
+    rep.heading(3, "Table V - std of e [deg] (pitch: theta against 0)")
+    rep.table(agreement(sim, paper, param_sets, TABLE_V, names_err))
+    rep.heading(3, "Table VI - voltages [V]")
+    rep.table(agreement(sim, paper, param_sets, TABLE_VI, ("mean Vf", "std Vf", "mean Vb", "std Vb")))
+    rep.heading(3, "The other readings")
+    rep.para(
+        "`theta_track` is theta - theta_d, the pitch loop's own tracking error; `std_abs_e` is the std "
+        "of |e|, which differs from Table V's reading wherever e changes sign; `tv_V*_per_s` is the "
+        "total variation of a voltage per second [V/s], a chattering index: Table VI's std does not "
+        "tell a slow swing from a fast ripple of the same size."
+    )
+    rep.table(other_readings(sim, param_sets), ".3g")
     for p in param_sets:
         rep.heading(2, f"Parameter set `{p}`")
-        rep.heading(3, "Table IV - mean of abs(e) [deg]")
-        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[0:3], ("eps", "theta", "psi")))
-        rep.heading(3, "Table V - std of abs(e) [deg]")
-        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[3:6], ("eps", "theta", "psi")))
-        rep.heading(3, "Table VI - voltages [V]")
-        rep.table(
-            _side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")), ".2f"
-        )
         rep.heading(3, "Does the paper's finding hold in simulation?")
         rep.table(verdicts(sim, paper, p))
         for name, caption in figures(results, out, p):

@@ -48,7 +48,7 @@ def test_miswired_loop_fails_the_suite(fmus, tmp_path):
     results = run_entries(broken, out=tmp_path / "runs", jobs=2)
     for r in results:
         assert r["status"] == "complete", r["message"]
-        assert any(f.startswith("max_abs_e_theta_deg = ") for f in r["failures"]), r["failures"]
+        assert any(f.startswith("max_abs_e_theta_track_deg = ") for f in r["failures"]), r["failures"]
     from helicosim.harness.cli import main
 
     manifest = tmp_path / "broken.toml"
@@ -60,7 +60,7 @@ controller = "astw"
 params = "paper"
 stop_time = 60.0
 window = [40.0, 60.0]
-max = {{ max_abs_e_theta_deg = 30.0 }}
+max = {{ max_abs_e_theta_track_deg = 30.0 }}
 """)
     assert main(["suite", str(manifest), "--jobs", "1", "--out", str(tmp_path / "cli")]) == 1
 
