@@ -60,7 +60,8 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "complete"
+        """The run reached its stop time, or an FMU ended it (status ``terminated``)."""
+        return self.status in ("complete", "terminated")
 
 
 def _sha256(path: Path) -> str:

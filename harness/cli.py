@@ -404,15 +404,17 @@ def _dispatch(args) -> int:
         if result.status == "interrupted":
             print(f"helicosim: run {result.message} (partial results in {result.out})", file=sys.stderr)
             return EXIT_INTERRUPTED
-        if result.status != "complete":
+        if result.status not in ("complete", "terminated"):
             print(
                 f"helicosim: run {result.status}: {result.message} (partial results in {result.out})",
                 file=sys.stderr,
             )
             return EXIT_FAILED
         rows = len(result.data)
+        if result.status == "terminated":
+            print(f"run terminated: {result.message}")
         print(
-            f"run complete: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
+            f"run {result.status}: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
             f"in {result.manifest['wall_time_s']:.2f} s"
         )
         print(summary(result.metrics))

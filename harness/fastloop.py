@@ -6,7 +6,8 @@ objects: each instance's port groups (value-reference and value arrays), the FMU
 function pointers that fmpy loaded, the scenario rows converted beforehand and the
 record. Python runs it in chunks of 64 steps and between chunks checks for an interrupt,
 updates the progress bar and logs a doStep that returned Warning; a status above
-Warning returns to Python, which reports it exactly as the Python loop does.
+Warning, or an FMI 3.0 doStep that asks to terminate the simulation, returns to Python,
+which reports it (or finishes the step and ends the run) exactly as the Python loop does.
 
 The library is compiled on first use with the ``ziglang`` package's ``zig cc`` into the
 cache (:mod:`.cbuild`). Where that fails, or with
@@ -84,6 +85,9 @@ class Loop(ctypes.Structure):
         ("stop_call", ctypes.c_int32),
         ("stop_group", ctypes.c_int32),
         ("stop_status", ctypes.c_int32),
+        ("stop_terminate", ctypes.c_int32),
+        ("stop_early", ctypes.c_int32),
+        ("stop_time", ctypes.c_double),
     ]
 
 

@@ -13,11 +13,16 @@ Row k of the record holds the outputs at t_k (row 0 right after initialization) 
 scenario columns at t_k. Value references are resolved once by name; values move through
 prebuilt ctypes arrays.
 
-Status policy: Warning is logged and the run goes on; Discard asks the FMU whether it
-terminated and stops with the partial record marked incomplete; Error or Fatal stops with
-a :class:`SimulationError` naming the component, FMI function, time, status and the
-FMU's last log message. Instances are terminated and freed, and unzipped folders
-removed, on every path.
+Status policy: Warning is logged and the run goes on; an FMU that ends the simulation
+(FMI 2.0: doStep returns Discard and ``fmi2GetBooleanStatus(fmi2Terminated)`` is true;
+FMI 3.0: doStep sets ``terminateSimulation``, at any status below Error; not a Discard
+after which the FMU's last log message is an Error) ends the run
+with status ``terminated``: the other components finish that step, its row is recorded
+(at the FMU's last successful time when it stopped inside the step) and the run stops
+there, as fmpy's ``simulate_fmu`` does. Discard otherwise stops with the partial record
+marked incomplete; Error or Fatal stops with a :class:`SimulationError` naming the
+component, FMI function, time, status and the FMU's last log message. Instances are
+terminated and freed, and unzipped folders removed, on every path.
 """
 
 from __future__ import annotations
@@ -61,7 +66,9 @@ from .system import System
 log = logging.getLogger("helicosim")
 
 STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-FMI2_TERMINATED = 2  # fmi2StatusKind fmi2Terminated
+# fmi2StatusKind: fmi2DoStepStatus 0, fmi2PendingStatus 1, fmi2LastSuccessfulTime 2, fmi2Terminated 3
+FMI2_LAST_SUCCESSFUL_TIME = 2
+FMI2_TERMINATED = 3
 
 
 @dataclass
@@ -70,7 +77,7 @@ class RunRecord:
 
     columns: list[str]
     data: np.ndarray
-    status: str = "complete"  # complete | incomplete | failed
+    status: str = "complete"  # complete | terminated (by an FMU) | incomplete | failed | interrupted
     message: str = ""
     warnings: list[str] = field(default_factory=list)
     log: dict[str, list[str]] = field(default_factory=dict)
@@ -471,17 +478,48 @@ class Instance:
         """fmi2GetBooleanStatus(fmi2Terminated), or the terminateSimulation flag of the last
         fmi3DoStep; None if the FMU does not answer."""
         if self.api.version == 3:
-            if getattr(self, "_last_terminate", None) is not None:
-                return self._last_terminate
             return bool(self._step3_flags[1].value) if hasattr(self, "_step3_flags") else None
+        value = self._fmi2_status("fmi2GetBooleanStatus", FMI2_TERMINATED, ctypes.c_int)
+        return None if value is None else bool(value)
+
+    def _fmi2_status(self, function: str, kind: int, ctype):
+        """The value of one fmi2Get*Status call, or None where the FMU does not answer (the
+        status functions are optional in FMI 2.0; a refusal is not logged as a problem)."""
         n = len(self.messages)
+        value = ctype()
         try:
-            value = ctypes.c_int(0)
-            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(value))
-            return bool(value.value)
-        except Exception:  # noqa: BLE001 - optional in FMI 2.0: an FMU may not support it
+            status = self._c(function)(self.fmu.component, kind, ctypes.byref(value))
+        except Exception:  # noqa: BLE001 - an FMU may not export a usable status function
+            status = 3
+        if status != 0:
             del self.messages[n:]
             return None
+        return value.value
+
+    def ends_run(self, status: int) -> bool:
+        """Whether the doStep that returned ``status`` (OK, Warning or Discard) ended the
+        simulation: FMI 3.0's terminateSimulation at any of them, FMI 2.0's Discard with
+        fmi2Terminated. A Discard whose FMU logged an Error or Fatal message last is a
+        failed step, not an end (pythonfmu answers fmi2Terminated after any exception in
+        its model's doStep)."""
+        if self.api.version == 3:
+            ends = bool(self._step3_flags[1].value)
+        else:
+            ends = status == 2 and self.terminated() is True
+        return ends and not (status == 2 and self.messages and self.messages[-1][0] >= 3)
+
+    def stopped_at(self, t: float, h: float) -> float | None:
+        """The time an FMU that ended the run stopped at inside the step [t, t + h): FMI 3.0's
+        lastSuccessfulTime after an early return, FMI 2.0's fmi2LastSuccessfulTime; None
+        when it completed the step (or cannot say)."""
+        if self.api.version == 3:
+            flags = self._step3_flags
+            last = flags[3].value if flags[2].value else None
+        else:
+            last = self._fmi2_status("fmi2GetRealStatus", FMI2_LAST_SUCCESSFUL_TIME, fmi2Real)
+        if last is None or not math.isfinite(last) or not (t <= last < t + h - 1e-9 * h):
+            return None
+        return float(last)
 
     # -- life cycle --------------------------------------------------------------------
     def close(self, terminate: bool = True) -> None:
@@ -591,6 +629,53 @@ def _discard_message(inst: Instance, t: float) -> str:
     )
 
 
+def _end_step(run: _Run, order: list, ci: int, k: int, t: float, h: float, jacobi: bool, status: int) -> None:
+    """Step k after ``order[ci]`` ended the simulation in its doStep (returning ``status``):
+    the components after it finish the step (unless it stopped inside the step), row k + 1
+    is recorded, and the run ends with status ``terminated`` at that row's time."""
+    inst = order[ci]
+    if status == 1:
+        run.warnings.append(
+            f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Warning: {inst.last_message()}"
+        )
+    stopped = inst.stopped_at(t, h)
+    rest = order[ci + 1 :] if stopped is None else []
+    if not jacobi:
+        inst.pull_outputs(t)
+    for other in rest:
+        if not jacobi:
+            other.push_inputs(k, t)
+        st = other.do_step(t, h)
+        if st == 1:
+            run.warnings.append(
+                f"{other.name}: {other.api.do_step} at t = {t:.6g} s returned Warning: {other.last_message()}"
+            )
+        elif st == 2 and not other.ends_run(st):
+            run.status, run.message = "incomplete", _discard_message(other, t)
+            return
+        if not jacobi:
+            other.pull_outputs(t)
+    if jacobi:
+        for other in order:
+            other.pull_outputs(t)
+    rec = run.recorder
+    if stopped is not None:
+        rec.data[k + 1, 0] = stopped
+    rec.record(k + 1)
+    at = float(rec.data[k + 1, 0])
+    how = (
+        f"{inst.api.do_step} set terminateSimulation (status {STATUS.get(status, status)})"
+        if inst.api.version == 3
+        else "fmi2DoStep returned Discard and fmi2Terminated is true"
+    )
+    run.status = "terminated"
+    run.message = f"{inst.name} terminated the simulation at t = {at:.6g} s ({how})"
+    if stopped is not None and len(order) > 1:
+        run.message += (
+            "; it stopped inside the step: the others' columns of that row hold their previous outputs"
+        )
+
+
 def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
     """Steps 0..n-1 in the C loop (:mod:`.fastloop`), or in Python where it is not available."""
     lib = fastloop.library()
@@ -622,10 +707,12 @@ def _c_step_loop(lib, system: System, run: _Run, t0: float, h: float, n: int, pr
             run.recorder.rows = k + 1
             if bar is not None:
                 bar.update(k - bar.n)
-            if not loop.stop_status:
+            if not loop.stop_status and not loop.stop_terminate:
                 continue
-            inst = order[loop.stop_comp]
-            if loop.stop_call == 1 and loop.stop_status == 1:  # the step k - 1 completed
+            ci = loop.stop_comp
+            inst = order[ci]
+            if loop.stop_call == 1 and loop.stop_status == 1 and not loop.stop_terminate:
+                # the step k - 1 completed
                 run.warnings.append(
                     f"{inst.name}: {inst.api.do_step} at t = {t0 + (k - 1) * h:.6g} s returned Warning: "
                     f"{inst.last_message()}"
@@ -633,8 +720,14 @@ def _c_step_loop(lib, system: System, run: _Run, t0: float, h: float, n: int, pr
                 continue
             t, status = t0 + k * h, STATUS.get(loop.stop_status, str(loop.stop_status))
             if loop.stop_call == 1:
-                if loop.stop_group >= 0:
-                    inst._last_terminate = bool(loop.stop_group)
+                if inst.api.version == 3:  # the flags of the doStep the C loop made
+                    _ = inst._step3  # makes the flag objects
+                    flags = inst._step3_flags
+                    flags[1].value, flags[2].value = bool(loop.stop_terminate), bool(loop.stop_early)
+                    flags[3].value = loop.stop_time
+                if loop.stop_status <= 2 and inst.ends_run(loop.stop_status):
+                    _end_step(run, order, ci, k, t, h, system.coupling == "jacobi", loop.stop_status)
+                    return
                 if loop.stop_status == 2:
                     run.status, run.message = "incomplete", _discard_message(inst, t)
                     return
@@ -676,6 +769,9 @@ def _python_step_loop(system: System, run: _Run, t0: float, h: float, n: int, pr
                 if not jacobi:
                     inst.push_inputs(k, t)
                 st = inst.do_step(t, h)
+                if inst.ends_run(st):
+                    _end_step(run, order, order.index(inst), k, t, h, jacobi, st)
+                    return
                 if st:
                     if st == 2:
                         run.status, run.message = "incomplete", _discard_message(inst, t)

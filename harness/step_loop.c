@@ -7,8 +7,9 @@
  *
  * loop_run(L, k0, k1) steps k0 .. k1-1 and returns the number of steps it completed. It
  * stops early, with L->stop_* naming the component, the call and the status, on any
- * status above Warning, and after a whole step in which a doStep returned Warning (so the
- * caller logs it and resumes). C99, no dependency.
+ * status above Warning, right after an FMI 3.0 doStep that set terminateSimulation (at any
+ * status: the caller finishes that step and ends the run), and after a whole step in
+ * which a doStep returned Warning (so the caller logs it and resumes). C99, no dependency.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -54,6 +55,9 @@ typedef struct {
     int32_t n_cols;
     /* why the loop stopped early: component index, call (0 set, 1 doStep, 2 get), group, status */
     int32_t stop_comp, stop_call, stop_group, stop_status;
+    /* FMI 3.0 doStep that stopped the loop: terminateSimulation, earlyReturn, lastSuccessfulTime */
+    int32_t stop_terminate, stop_early;
+    double stop_time;
 } Loop;
 
 typedef int (*Fn2)(void *, const uint32_t *, size_t, void *);
@@ -127,8 +131,8 @@ static int step(Loop *L, int ci, double t, int *warned) {
     const Comp *c = &L->comps[ci];
     int st;
     _Bool event = 0, terminate = 0, early = 0;
+    double last = 0.0;
     if (c->version == 3) {
-        double last = 0.0;
         st = ((Step3)c->do_step)(c->component, t, L->h, 1, &event, &terminate, &early, &last);
     } else {
         st = ((Step2)c->do_step)(c->component, t, L->h, 1);
@@ -137,10 +141,10 @@ static int step(Loop *L, int ci, double t, int *warned) {
         *warned = 1;
         L->stop_comp = ci, L->stop_call = 1, L->stop_group = -1, L->stop_status = 1;
     }
-    if (st > 1) {
-        /* stop_group: FMI 3.0's terminateSimulation flag of this doStep; -1 for FMI 2.0 */
-        L->stop_comp = ci, L->stop_call = 1, L->stop_group = c->version == 3 ? terminate : -1;
-        L->stop_status = st;
+    if (st > 1 || terminate) {
+        /* FMI 3.0: the flags of this doStep; FMI 2.0: the caller asks fmi2GetBooleanStatus */
+        L->stop_comp = ci, L->stop_call = 1, L->stop_group = -1, L->stop_status = st;
+        L->stop_terminate = terminate, L->stop_early = early, L->stop_time = last;
         return 0;
     }
     return 1;
@@ -159,7 +163,8 @@ static void record(Loop *L, int64_t row) {
 
 int64_t loop_run(Loop *L, int64_t k0, int64_t k1) {
     L->stop_comp = L->stop_call = L->stop_group = -1;
-    L->stop_status = 0;
+    L->stop_status = L->stop_terminate = L->stop_early = 0;
+    L->stop_time = 0.0;
     for (int64_t k = k0; k < k1; k++) {
         double t = L->t0 + (double)k * L->h;
         int warned = 0;
