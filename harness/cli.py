@@ -292,6 +292,17 @@ def _parser() -> argparse.ArgumentParser:
         "--stop-time", type=float, default=None, help="end of the runs [s] (default: the scenario's)"
     )
     cp.add_argument("--out", default="out/compare", help="output folder")
+    cp.add_argument(
+        "--rtol", type=float, default=1e-9, help="relative tolerance, of each signal's peak |value|"
+    )
+    cp.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance [signal unit]")
+    cp.add_argument(
+        "--tolerance",
+        action="append",
+        default=[],
+        metavar="SIGNAL=RTOL,ATOL",
+        help="one signal's tolerances (repeatable), e.g. plant.Vf=1e-8,1e-9",
+    )
 
     dr = command(
         "doctor",
@@ -453,7 +464,7 @@ def _dispatch(args) -> int:
         )
         return EXIT_OK
     if args.command == "compare":
-        from .compare import compare, text
+        from .compare import compare, parse_tolerances, text
 
         result = compare(
             args.csv,
@@ -463,6 +474,9 @@ def _dispatch(args) -> int:
             params=args.params,
             stop_time=args.stop_time,
             out=Path(args.out),
+            rtol=args.rtol,
+            atol=args.atol,
+            tolerances=parse_tolerances(args.tolerance),
         )
         print(text(result))
         print(f"results in {result['out']} (compare.json, compare.png)")

@@ -16,17 +16,29 @@ For each master and each recorded signal it prints the largest difference from t
 harness, and for the Jacobi-type masters the largest difference from ``helicosim-jacobi``,
 the harness run with the same semantics. A difference is labelled ``explained`` when the
 master's semantics account for it: ``helicosim-jacobi`` (the one-step delay itself),
-``libcosim`` within 1e-9 of ``helicosim-jacobi``; anything else is ``FLAGGED``. It writes
-``compare.json`` and ``compare.png`` (one signal under every master, and the differences).
+``libcosim`` within every signal's tolerance of ``helicosim-jacobi``, ``fmpy-ssp`` within
+every signal's tolerance of the harness's instances run with fmpy's semantics; anything
+else is ``FLAGGED``. It writes ``compare.json`` and ``compare.png`` (one signal under every
+master, and the differences).
+
+Tolerances are per signal: two runs agree on a signal when at every row
+``|x - x_ref| <= atol + rtol * max|x_ref|``, the largest magnitude of the reference run's
+signal over the whole run. The defaults (``ATOL`` 1e-9 in the signal's unit, ``RTOL`` 1e-9)
+pass masters that agree to rounding (libcosim's integer-nanosecond clock and the
+controller's sqrt(|sigma|) leave 1-2e-9 V on the voltages, peaks of several volts) and
+flag an offset of 1e-6 on any signal of the loop; ``rtol``/``atol`` and per-signal
+``tolerances`` override them.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import math
 import subprocess
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +52,58 @@ SEMANTICS = {
     "fmpy-ssp": "fmpy.ssp.simulate_ssp: Jacobi; connectors start at 0; scenario one step late; "
     "no linear transformations",
 }
-AGREE = 1e-9  # [signal units] libcosim against helicosim-jacobi
+RTOL = 1e-9  # [1] of the reference signal's largest magnitude over the run
+ATOL = 1e-9  # [signal unit]
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far a signal may be from its reference: ``atol + rtol * max|reference|``."""
+
+    rtol: float = RTOL
+    atol: float = ATOL
+
+    def limit(self, reference: np.ndarray) -> float:
+        peak = float(np.nanmax(np.abs(reference))) if reference.size and np.isfinite(reference).any() else 0.0
+        return self.atol + self.rtol * peak
+
+
+def parse_tolerances(items: list[str] | None) -> dict[str, Tolerance]:
+    """``SIGNAL=RTOL,ATOL`` items (``plant.Vf=1e-8,1e-9``) as {signal: Tolerance}; a bad item
+    is an input error naming it."""
+    out = {}
+    for item in items or []:
+        name, sep, values = item.partition("=")
+        parts = values.split(",")
+        try:
+            if not sep or not name.strip() or len(parts) != 2:
+                raise ValueError
+            rtol, atol = float(parts[0]), float(parts[1])
+            if not (math.isfinite(rtol) and math.isfinite(atol) and rtol >= 0 and atol >= 0):
+                raise ValueError
+        except ValueError:
+            raise HelicosimError(
+                f"--tolerance {item!r}: expected SIGNAL=RTOL,ATOL with two finite numbers >= 0 "
+                "(e.g. plant.Vf=1e-8,1e-9)"
+            ) from None
+        out[name.strip()] = Tolerance(rtol, atol)
+    return out
+
+
+def agreement(data: np.ndarray, ref: np.ndarray, columns: list[str], tolerance) -> dict:
+    """Per signal of ``columns``: the largest |data - ref|, its tolerance, and whether it
+    is within it (a NaN where the reference has a number, or the reverse, is not).
+    ``tolerance`` is a :class:`Tolerance` or a function of the column giving one."""
+    tol_of = tolerance if callable(tolerance) else (lambda _c: tolerance)
+    out = {}
+    for j, col in enumerate(columns):
+        a, b = data[:, j], ref[:, j]
+        nan_mismatch = bool(np.any(np.isnan(a) != np.isnan(b)))
+        diff = np.abs(a - b)
+        worst = float(np.nanmax(diff)) if np.isfinite(diff).any() else 0.0
+        limit = tol_of(col).limit(b)
+        out[col] = {"max_abs_diff": worst, "tolerance": limit, "within": worst <= limit and not nan_mismatch}
+    return out
 
 
 def _child(master: str, spec: dict, tmp: Path) -> np.ndarray:
@@ -66,7 +129,13 @@ def compare(
     params: str | None = None,
     stop_time: float | None = None,
     out: Path | None = Path("out/compare"),
+    rtol: float = RTOL,
+    atol: float = ATOL,
+    tolerances: dict[str, Tolerance] | None = None,
 ) -> dict:
+    """Run ``scenario`` through ``masters`` and label their differences (module doc);
+    ``rtol``/``atol`` for every signal, ``tolerances`` per signal (``{"plant.Vf":
+    Tolerance(1e-8, 1e-9)}``) over them."""
     from .api import DEFAULT_SYSTEM, run, start_values
     from .contract import check
     from .system import load_system
@@ -83,6 +152,15 @@ def compare(
     base = run(scenario, system=sys_, **kw, window=_window(sys_, scenario, stop_time))
     jacobi = run(scenario, system=jac, **kw, window=_window(sys_, scenario, stop_time))
     columns = [c for c in base.columns[1:] if not c.startswith("scenario.")]
+    unknown = sorted(set(tolerances or {}) - set(columns))
+    if unknown:
+        raise HelicosimError(
+            f"--tolerance: no recorded signal {', '.join(unknown)} (signals: {', '.join(columns)})"
+        )
+    default = Tolerance(rtol, atol)
+    if not (math.isfinite(rtol) and math.isfinite(atol) and rtol >= 0 and atol >= 0):
+        raise HelicosimError(f"--rtol {rtol:g} / --atol {atol:g}: tolerances must be finite numbers >= 0")
+    tol_of = {c: (tolerances or {}).get(c, default) for c in columns}.__getitem__
     idx = [base.columns.index(c) for c in columns]
     n = len(base.data) - 1
     runs = {"helicosim": base.data[1:, idx], "helicosim-jacobi": jacobi.data[1:, idx]}
@@ -155,6 +233,7 @@ def compare(
         "steps": n,
         "masters": {},
         "columns": columns,
+        "tolerances": {c: {"rtol": tol_of(c).rtol, "atol": tol_of(c).atol} for c in columns},
     }
     for m in masters:
         entry = {"semantics": SEMANTICS[m]}
@@ -172,26 +251,35 @@ def compare(
                 "explained: Jacobi's one-step delay" if sys_.coupling != "jacobi" else "same as helicosim"
             )
         else:
-            vs_j = np.nanmax(np.abs(data - runs["helicosim-jacobi"]), axis=0)
-            entry["max_abs_diff_vs_helicosim_jacobi"] = dict(zip(columns, map(float, vs_j)))
-            worst = float(np.nanmax(vs_j))
+            vs_j = agreement(data, runs["helicosim-jacobi"], columns, tol_of)
+            entry["max_abs_diff_vs_helicosim_jacobi"] = {c: a["max_abs_diff"] for c, a in vs_j.items()}
+            worst = max(a["max_abs_diff"] for a in vs_j.values())
+            # the comparison that decides the label: against the same semantics run by the harness
+            check = vs_j
             if m == "fmpy-ssp":
-                vs_sem = np.nanmax(np.abs(data - runs["fmpy-semantics"]), axis=0)
-                entry["max_abs_diff_vs_its_semantics"] = dict(zip(columns, map(float, vs_sem)))
-                sem = float(np.nanmax(vs_sem))
-            if m == "libcosim" and worst <= AGREE:
-                entry["label"] = f"explained: same semantics as helicosim-jacobi (agrees to {worst:.2g})"
-            elif m == "fmpy-ssp" and sem <= AGREE:
+                check = agreement(data, runs["fmpy-semantics"], columns, tol_of)
+                entry["max_abs_diff_vs_its_semantics"] = {c: a["max_abs_diff"] for c, a in check.items()}
+                sem = max(a["max_abs_diff"] for a in check.values())
+            entry["tolerance"] = {c: a["tolerance"] for c, a in check.items()}
+            beyond = [c for c, a in check.items() if not a["within"]]
+            entry["beyond_tolerance"] = beyond
+            if m == "libcosim" and not beyond:
+                entry["label"] = (
+                    f"explained: same semantics as helicosim-jacobi (agrees to {worst:.2g}, "
+                    "within every signal's tolerance)"
+                )
+            elif m == "fmpy-ssp" and not beyond:
                 entry["label"] = (
                     f"explained: differs from helicosim-jacobi by up to {worst:.3g}, and equals the harness's "
-                    f"FMU instances run with fmpy's semantics to {sem:.2g}"
+                    f"FMU instances run with fmpy's semantics to {sem:.2g} (within every signal's tolerance)"
                 )
             else:
-                entry["label"] = (
-                    f"FLAGGED: differs from helicosim-jacobi by up to {worst:.3g}"
-                    + ("; its semantics (connectors start at 0, scenario one step late) are a different loop"
-                       if m == "fmpy-ssp" else "")
-                )  # fmt: skip
+                what = "its semantics run by the harness" if m == "fmpy-ssp" else "helicosim-jacobi"
+                shown = ", ".join(
+                    f"{c} ({check[c]['max_abs_diff']:.3g} > {check[c]['tolerance']:.3g})" for c in beyond[:3]
+                )
+                more = f" and {len(beyond) - 3} more" if len(beyond) > 3 else ""
+                entry["label"] = f"FLAGGED: differs from {what} beyond tolerance in {shown}{more}"
         result["masters"][m] = entry
     if out is not None:
         out = Path(out)
@@ -300,7 +388,11 @@ def text(result: dict) -> str:
             continue
         d = e["max_abs_diff_vs_helicosim"]
         dj = e.get("max_abs_diff_vs_helicosim_jacobi")
+        tol = e.get("tolerance")
+        beyond = set(e.get("beyond_tolerance", []))
         for c in result["columns"]:
             extra = f"   vs helicosim-jacobi {dj[c]:.3g}" if dj else ""
+            if tol:
+                extra += f"   tolerance {tol[c]:.3g}" + ("  BEYOND" if c in beyond else "")
             lines.append(f"      {c:<24} max |diff| vs helicosim {d[c]:.3g}{extra}")
     return "\n".join(lines)

@@ -1,0 +1,103 @@
+"""Interoperability tier, `compare` tolerances: per signal, |x - x_ref| <= atol + rtol *
+max|x_ref| (defaults 1e-9 and 1e-9, overridable per signal): masters that agree to
+rounding pass, an injected 1e-6 offset is flagged on every signal."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from helicosim.harness import compare as cmp
+from helicosim.harness.errors import HelicosimError
+
+COLS = ["plant.eps", "controller.Vf", "controller.alpha", "plant.zero"]
+
+
+def _reference(n=2000):
+    t = np.linspace(0.0, 20.0, n)
+    return np.column_stack([0.5 * np.sin(t), 24.0 * np.cos(3 * t), 100.0 + t, np.zeros(n)])
+
+
+def test_rounding_differences_pass_and_a_1e_6_offset_is_flagged_on_every_signal():
+    ref = _reference()
+    rng = np.random.default_rng(1)
+    # last-bit noise, and the 1.7e-9 V libcosim leaves on a voltage of several volts
+    rounding = ref * (1 + rng.uniform(-4e-16, 4e-16, ref.shape))
+    rounding[:, 1] += rng.uniform(-1.7e-9, 1.7e-9, len(ref))
+    ok = cmp.agreement(rounding, ref, COLS, cmp.Tolerance())
+    assert all(a["within"] for a in ok.values()), ok
+    off = cmp.agreement(ref + 1e-6, ref, COLS, cmp.Tolerance())
+    assert not any(a["within"] for a in off.values()), off
+    # the limits: atol + rtol * peak
+    assert ok["controller.Vf"]["tolerance"] == pytest.approx(1e-9 + 1e-9 * 24.0)
+    assert ok["plant.zero"]["tolerance"] == pytest.approx(1e-9)
+
+
+def test_per_signal_tolerances_override_the_defaults():
+    ref = _reference()
+    data = ref.copy()
+    data[:, 2] += 1e-6
+    tol = {"controller.alpha": cmp.Tolerance(1e-8, 0.0)}.get
+    res = cmp.agreement(data, ref, COLS, lambda c: tol(c) or cmp.Tolerance())
+    assert res["controller.alpha"]["within"] and res["controller.alpha"]["tolerance"] == pytest.approx(1.2e-6)
+    assert not cmp.agreement(data, ref, COLS, cmp.Tolerance())["controller.alpha"]["within"]
+
+
+def test_a_nan_where_the_reference_has_a_number_is_not_within():
+    ref = _reference(10)
+    data = ref.copy()
+    data[3, 0] = np.nan
+    res = cmp.agreement(data, ref, COLS, cmp.Tolerance())
+    assert not res["plant.eps"]["within"] and res["controller.Vf"]["within"]
+
+
+def test_tolerance_items_parse_and_bad_ones_name_the_item():
+    assert cmp.parse_tolerances(["plant.Vf=1e-8,2e-9"]) == {"plant.Vf": cmp.Tolerance(1e-8, 2e-9)}
+    for bad in ["plant.Vf", "plant.Vf=1e-8", "plant.Vf=a,b", "=1,1", "plant.Vf=-1,0", "plant.Vf=nan,0"]:
+        with pytest.raises(HelicosimError, match="--tolerance"):
+            cmp.parse_tolerances([bad])
+
+
+def test_compare_flags_an_injected_offset_on_every_signal_and_passes_libcosim(variant_fmus, monkeypatch):
+    pytest.importorskip("libcosimpy")
+    masters = ["helicosim", "helicosim-jacobi", "libcosim"]
+    clean = cmp.compare("tracking_gust", masters, stop_time=2.0, out=None)
+    lib = clean["masters"]["libcosim"]
+    assert lib["label"].startswith("explained: same semantics") and lib["beyond_tolerance"] == []
+    assert clean["tolerances"]["plant.eps"] == {"rtol": 1e-9, "atol": 1e-9}
+    real = cmp._child
+    monkeypatch.setattr(cmp, "_child", lambda master, spec, tmp: real(master, spec, tmp) + 1e-6)
+    r = cmp.compare("tracking_gust", masters, stop_time=2.0, out=None)
+    e = r["masters"]["libcosim"]
+    assert e["label"].startswith("FLAGGED: differs from helicosim-jacobi beyond tolerance in")
+    assert e["beyond_tolerance"] == r["columns"], "every signal is flagged"
+    # a tolerance wider than the offset on every signal passes it
+    wide = cmp.compare("tracking_gust", masters, stop_time=2.0, out=None, rtol=0.0, atol=2e-6)
+    assert wide["masters"]["libcosim"]["beyond_tolerance"] == []
+
+
+def test_compare_cli_rejects_a_tolerance_for_an_unknown_signal(variant_fmus, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "compare", "tracking_gust", "--masters", "helicosim",
+         "--stop-time", "1", "--tolerance", "plant.nothing=1e-9,1e-9", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "--tolerance: no recorded signal plant.nothing" in proc.stderr
+
+
+@pytest.mark.slow
+def test_the_readme_compare_example_exits_0(variant_fmus, tmp_path):
+    pytest.importorskip("libcosimpy")
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "compare", "tracking_gust",
+         "--masters", "helicosim,helicosim-jacobi,libcosim,fmpy-ssp", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert "FLAGGED" not in proc.stdout
