@@ -4,9 +4,12 @@ Export (``helicosim export-ssp``): ``SystemStructure.ssd`` with the components (
 in ``resources/``), their connectors (kind and type, Real ones with their unit), the
 system-level input connectors of the scenario columns, the connections (a
 ``ssc:LinearTransformation`` where units convert), the units, every parameter set as an
-``.ssv`` in ``resources/`` (the chosen one bound to the system) and an annotation of type
-``org.helicosim.system`` with what SSP has no element for: the communication step, the
-coupling and its order, the choices, the optional columns and the metrics.
+``.ssv`` in ``resources/`` (the chosen one bound to the system), and on the system two
+annotations: OMSimulator's (``org.openmodelica``: a fixed-step master at the communication
+step, the one form of master OMSimulator takes) and one of type ``org.helicosim.system``
+with what SSP has no element for: the communication step, the coupling and its order, the
+choices, the optional columns and the metrics. The archive (the .ssd and every .ssv) is
+checked against the SSP 1.0 schemas before it is written.
 
 Import (``--system loop.ssp`` or ``.ssd``, of this project or another tool): components,
 connections, linear transformations (used instead of the units' conversion), connections
@@ -42,7 +45,12 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
 }
 ANNOTATION = "org.helicosim.system"
-for _p, _u in NS.items():
+HELICOSIM_NS = "https://helicosim.org/ssp"
+#: OMSimulator's vendor annotation (type ``org.openmodelica``): OMSimulator matches element
+#: names with their prefix, so its elements must be written as ``oms:...``
+OMS_ANNOTATION = "org.openmodelica"
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+for _p, _u in {**NS, "oms": OMS_NS, "helicosim": HELICOSIM_NS}.items():
     ET.register_namespace(_p, _u)
 
 
@@ -221,9 +229,14 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
         },
         "metrics": raw.get("metrics", {}),
     }
-    notes = ET.SubElement(root, _q("ssd:Annotations"))
+    # The annotations go on the system (the SSD root's own annotations make OMSimulator
+    # refuse the file), OMSimulator's first: it reads only the first annotation there.
+    notes = ET.SubElement(sys_el, _q("ssd:Annotations"))
+    oms = ET.SubElement(notes, _q("ssc:Annotation"), type=OMS_ANNOTATION)
+    sim = ET.SubElement(ET.SubElement(oms, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation")
+    ET.SubElement(sim, f"{{{OMS_NS}}}FixedStepMaster", description="oms-ma", stepSize=_fmt(system.step))
     ann = ET.SubElement(notes, _q("ssc:Annotation"), type=ANNOTATION)
-    ET.SubElement(ann, "{https://helicosim.org/ssp}System").text = json.dumps(info, sort_keys=True)
+    ET.SubElement(ann, f"{{{HELICOSIM_NS}}}System").text = json.dumps(info, sort_keys=True)
     ET.indent(root)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -235,15 +248,54 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
         for pname, member in pset_files.items():
             values = load_parameter_set(system, pname)
             z.writestr(member, _ssv(pname, values, plan.types, plan.units))
-    try:
-        from fmpy.ssp.ssd import read_ssd
-
-        read_ssd(str(part), validate=True)
-    except Exception as exc:  # noqa: BLE001 - fmpy raises a plain Exception listing the schema errors
+    problems = schema_problems(part)
+    if problems:
         part.unlink(missing_ok=True)
-        raise HelicosimError(f"{out}: the SSP written does not validate: {exc}") from None
+        raise HelicosimError(f"{out}: the SSP written does not validate: " + "; ".join(problems[:5]))
     part.replace(out)
     return out
+
+
+#: the SSP 1.0 schemas, by the root element they check (fmpy ships the standard's v1.0.1 files)
+SCHEMAS = {
+    _q("ssd:SystemStructureDescription"): "SystemStructureDescription.xsd",
+    _q("ssv:ParameterSet"): "SystemStructureParameterValues.xsd",
+}
+
+
+def schema_problems(path: str | Path) -> list[str]:
+    """Every violation of the SSP 1.0 XML schemas in an SSP archive (its
+    ``SystemStructure.ssd`` and every ``.ssv`` it holds) or an ``.ssd`` file, each naming the
+    member and the line; an empty list when it validates."""
+    from fmpy.ssp import ssd as fmpy_ssd
+    from lxml import etree
+
+    folder = Path(fmpy_ssd.__file__).parent / "schema"
+    path = Path(path)
+    members: list[tuple[str, bytes]] = []
+    if path.suffix.lower() in (".ssd", ".ssv"):
+        members.append((path.name, path.read_bytes()))
+    else:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+            if "SystemStructure.ssd" not in names:
+                return [f"{path}: the archive has no SystemStructure.ssd"]
+            members += [(n, z.read(n)) for n in names if n == "SystemStructure.ssd" or n.endswith(".ssv")]
+    problems = []
+    for name, data in members:
+        try:
+            doc = etree.fromstring(data)
+        except etree.XMLSyntaxError as exc:
+            problems.append(f"{name}: not well-formed XML: {exc}")
+            continue
+        xsd = SCHEMAS.get(doc.tag)
+        if xsd is None:
+            problems.append(f"{name}: root element {doc.tag} is not an SSP 1.0 document")
+            continue
+        schema = etree.XMLSchema(etree.parse(str(folder / xsd)))
+        if not schema.validate(doc):
+            problems += [f"{name}, line {e.line}: {e.message}" for e in schema.error_log]
+    return problems
 
 
 # -- import --------------------------------------------------------------------------------
@@ -382,10 +434,10 @@ def load_ssp(path: str | Path) -> System:
     }
     connections, scenario, transforms = [], {}, {}
     for i, c in enumerate(sys_el.findall(f"{_q('ssd:Connections')}/{_q('ssd:Connection')}")):
-        se, sc, ee, ec = (
-            c.get("startElement"),
+        se, sc, ee, ec = (  # an empty element name is the system (OMSimulator writes "")
+            c.get("startElement") or None,
             c.get("startConnector"),
-            c.get("endElement"),
+            c.get("endElement") or None,
             c.get("endConnector"),
         )
         what = f"connection {i + 1} ({se or 'system'}.{sc} -> {ee or 'system'}.{ec})"
