@@ -3,8 +3,10 @@
 From the model descriptions alone: every named port exists, outputs feed inputs, types
 match, units match or convert (through each FMU's own unit definitions, e.g. deg <-> rad),
 each input is driven at most once, start values name existing variables, the metrics name
-recorded columns. Real, Integer, Boolean and Enumeration variables are supported; String
-variables are listed as not supported (they are neither recorded nor driven). Undriven
+recorded columns. Real, Integer, Boolean and Enumeration variables are supported, and FMI 3.0's
+Float32, Int8-UInt64 (Enumeration as Int64); String, Binary and Clock variables are listed
+by name as not supported (they are neither recorded nor driven), a Model Exchange FMU as
+not supported. Undriven
 inputs and unused outputs are listed. All problems are collected, each naming component and
 variable, and reported at once.
 """
@@ -126,10 +128,30 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
 
 
 #: FMI 3.0 variable types -> the FMI 2.0 names the harness works with (the master calls the
-#: FMI 3.0 functions of each); other FMI 3.0 types are listed as not supported
+#: FMI 3.0 functions of each); FMI 3.0's other numeric types keep their names
 FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+#: FMI 3.0 numeric types beside Float64 and Int32 (Enumeration travels as Int64)
+FMI3_NUMERIC = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
 #: variable types the master records and drives
-SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
+#: the value range of each integer type
+INT_RANGES = {
+    "Integer": (-(2**31), 2**31 - 1),
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+
+
+def _shown(md, fmi_type: str) -> str:
+    """A variable type by the name its FMU's FMI version gives it (FMI 3.0: Float64, Int32)."""
+    if str(md.fmiVersion).startswith("3"):
+        return {v: k for k, v in FMI3_TYPES.items()}.get(fmi_type, fmi_type)
+    return fmi_type
 
 
 def read_description(path):
@@ -211,7 +233,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
             rep.problems.append(f"{name}: cannot read the model description of {comp.fmu}: {exc}")
             continue
         if mds[name].coSimulation is None:
-            rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface")
+            what = " (Model Exchange only: not supported)" if mds[name].modelExchange is not None else ""
+            rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface{what}")
     rep.plan.descriptions = mds
     rep.problems += [f"{system.path}: {text}" for text in system.unsupported]
     vars_ = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
@@ -220,7 +243,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
             key = f"{c}.{v.name}"
             rep.plan.types[key] = v.type
             if v.type not in SUPPORTED_TYPES:
-                if v.causality in ("input", "output"):
+                if v.causality in ("input", "output") or v.type == "Clock":
                     rep.unsupported.append(key)
                 continue
             rep.plan.units[key] = (v.unit or "") if v.type == "Real" else ""
@@ -251,8 +274,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
     def conversion(src_c, src_v, dst_c, dst_v, role):
         if src_v.type != dst_v.type:
             rep.problems.append(
-                f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
-                f"but {dst_c}.{dst_v.name} is {dst_v.type}"
+                f"{role}: type mismatch, {src_c}.{src_v.name} is {_shown(mds[src_c], src_v.type)} "
+                f"but {dst_c}.{dst_v.name} is {_shown(mds[dst_c], dst_v.type)}"
             )
             return None
         if src_v.type not in SUPPORTED_TYPES:
@@ -260,7 +283,15 @@ def check(system: System, load_binaries: bool = False) -> Report:
                 f"{role}: {src_c}.{src_v.name} is a {src_v.type}; {src_v.type} connections are not supported"
             )
             return None
-        if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
+        if (src_v.unit or "") == (dst_v.unit or ""):
+            return (1.0, 0.0)
+        if src_v.type != "Real":
+            if src_v.type == "Float32":  # the master scales Float64 (Real) values only
+                rep.problems.append(
+                    f"{role}: unit mismatch, {src_c}.{src_v.name} is [{src_v.unit or 'no unit'}] but "
+                    f"{dst_c}.{dst_v.name} is [{dst_v.unit or 'no unit'}]: Float32 connections are not converted"
+                )
+                return None
             return (1.0, 0.0)
         a = _unit_info(mds[src_c], src_v.unit)
         b = _unit_info(mds[dst_c], dst_v.unit)
@@ -292,6 +323,12 @@ def check(system: System, load_binaries: bool = False) -> Report:
             conv = conversion(conn.src, s, conn.dst, d, role)
             if conv and conn.factor is not None:  # an explicit transformation replaces it
                 conv = (conn.factor, conn.offset or 0.0)
+                if conv != (1.0, 0.0) and s.type != "Real":
+                    rep.problems.append(
+                        f"{role}: a linear transformation of a {s.type} connection is not supported "
+                        "(Float64/Real connections are transformed)"
+                    )
+                    conv = None
             if conv:
                 rep.plan.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
         if d is not None:
@@ -310,7 +347,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
             if d.type not in SUPPORTED_TYPES:
                 rep.problems.append(
                     f"{role}: {comp}.{var} is a {d.type} input; scenario columns "
-                    "drive Real, Integer, Boolean and Enumeration inputs"
+                    "drive numeric, Boolean and Enumeration inputs"
                 )
                 continue
             known = rep.plan.scenario_types.setdefault(col, d.type)
@@ -427,9 +464,12 @@ def _range_problem(v, value) -> str | None:
 def _fits(fmi_type: str, value) -> bool:
     """Whether a start value can be set as a variable of this FMI type."""
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if fmi_type == "Real":
+    if fmi_type in ("Real", "Float32"):
         return number
-    if fmi_type in ("Integer", "Enumeration"):
+    if fmi_type in INT_RANGES:
+        lo, hi = INT_RANGES[fmi_type]
+        return number and float(value).is_integer() and lo <= int(value) <= hi
+    if fmi_type == "Enumeration":
         return number and float(value).is_integer()
     if fmi_type == "Boolean":
         return isinstance(value, bool) or (number and value in (0, 1))

@@ -31,6 +31,17 @@ SOURCE = Path(__file__).with_name("step_loop.c")
 CHUNK = 64
 
 E_DOUBLE, E_INT32, E_BOOL_INT, E_BOOL_BYTE = 0, 1, 2, 3
+#: element kinds of FMI 3.0's other numeric types (step_loop.c's enum)
+E_OTHER = {
+    ctypes.c_float: 4,
+    ctypes.c_int8: 5,
+    ctypes.c_uint8: 6,
+    ctypes.c_int16: 7,
+    ctypes.c_uint16: 8,
+    ctypes.c_uint32: 9,
+    ctypes.c_int64: 10,
+    ctypes.c_uint64: 11,
+}
 
 
 class Link(ctypes.Structure):
@@ -123,7 +134,9 @@ def _elem(group) -> int:
         return E_BOOL_BYTE
     if group.ctype == "Boolean":
         return E_BOOL_INT
-    return E_INT32
+    if group.ctype in ("Integer", "Real"):
+        return E_INT32
+    return E_OTHER[t]
 
 
 class Prepared:
@@ -176,6 +189,8 @@ class Prepared:
                 la = (Link * len(links))()
                 for li, (i, src, j, scaled, gain, offset) in enumerate(links):
                     src_elem = {ctypes.c_double: E_DOUBLE, ctypes.c_bool: E_BOOL_BYTE}.get(src._type_)
+                    if src_elem is None and src._type_ in E_OTHER and g.ctype not in ("Integer", "Boolean"):
+                        src_elem = E_OTHER[src._type_]
                     if src_elem is None:  # an int array: Integer or FMI 2.0 Boolean (copied as int)
                         src_elem = E_INT32
                     la[li] = Link(i, src_elem, ctypes.cast(src, ctypes.c_void_p), j, scaled, gain, offset)

@@ -107,19 +107,34 @@ def _route_log(env, instance, status, category, message):
 
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
-# FMI 2 variable types -> (C type group, ctypes element type); Enumeration travels as Integer
-_C_TYPES = {
-    "Real": ("Real", fmi2Real),
-    "Integer": ("Integer", fmi2Integer),
-    "Enumeration": ("Integer", fmi2Integer),
-    "Boolean": ("Boolean", fmi2Boolean),
+#: FMI 3.0 value types beside Float64 (Real), Int32 (Integer) and Boolean, each moved by its
+#: own fmi3Get*/fmi3Set* call, with its ctypes element type; FMI 3.0 enumerations travel as Int64
+FMI3_NUMERIC = {
+    "Float32": ctypes.c_float,
+    "Int8": ctypes.c_int8,
+    "UInt8": ctypes.c_uint8,
+    "Int16": ctypes.c_int16,
+    "UInt16": ctypes.c_uint16,
+    "UInt32": ctypes.c_uint32,
+    "Int64": ctypes.c_int64,
+    "UInt64": ctypes.c_uint64,
 }
+#: port groups whose values are floating point (scenario rows are not rounded for them)
+FLOAT_GROUPS = ("Real", "Float32")
+
+
+def _group_of(fmi_type: str, api) -> str:
+    """The port group (C type) a variable of ``fmi_type`` travels in under ``api``."""
+    if fmi_type == "Enumeration":
+        return "Int64" if api.version == 3 else "Integer"
+    return fmi_type
 
 
 @dataclass(frozen=True)
 class Api:
     """The C functions and value types of one FMI version, by port group type (Real,
-    Integer, Boolean: FMI 3.0's Float64, Int32, Boolean)."""
+    Integer, Boolean: FMI 3.0's Float64, Int32, Boolean; FMI 3.0 also every other numeric
+    type by its own name)."""
 
     version: int
     set: dict[str, str]
@@ -144,12 +159,18 @@ FMI2 = Api(
 )
 FMI3 = Api(
     3,
-    {"Real": "fmi3SetFloat64", "Integer": "fmi3SetInt32", "Boolean": "fmi3SetBoolean"},
-    {"Real": "fmi3GetFloat64", "Integer": "fmi3GetInt32", "Boolean": "fmi3GetBoolean"},
-    {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool},
+    {"Real": "fmi3SetFloat64", "Integer": "fmi3SetInt32", "Boolean": "fmi3SetBoolean"}
+    | {t: f"fmi3Set{t}" for t in FMI3_NUMERIC},
+    {"Real": "fmi3GetFloat64", "Integer": "fmi3GetInt32", "Boolean": "fmi3GetBoolean"}
+    | {t: f"fmi3Get{t}" for t in FMI3_NUMERIC},
+    {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool} | FMI3_NUMERIC,
     "fmi3DoStep",
     "fmi3InstantiateCoSimulation",
 )
+#: the variable types the master records and drives
+RECORDED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
+#: the order of an instance's port groups (its record columns follow it)
+GROUP_ORDER = ("Real", "Integer", "Boolean", *FMI3_NUMERIC)
 
 
 def api_of(md) -> Api:
@@ -249,10 +270,10 @@ class Recorder:
         self.rows = k + 1
 
 
-def _groups(variables, api: Api = FMI2, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
+def _groups(variables, api: Api = FMI2, ctypes_order=GROUP_ORDER) -> list[PortGroup]:
     by_type: dict[str, list] = {c: [] for c in ctypes_order}
     for v in variables:
-        by_type[_C_TYPES[v.type][0]].append(v)
+        by_type[_group_of(v.type, api)].append(v)
     return [
         PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs], api)
         for c, vs in by_type.items()
@@ -273,7 +294,13 @@ class Instance:
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
-        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in _C_TYPES]
+        outputs = [
+            v
+            for v in md.modelVariables
+            if v.causality == "output"
+            and v.type in RECORDED_TYPES
+            and (self.api.version == 3 or v.type not in FMI3_NUMERIC)
+        ]
         self.out_groups = _groups(outputs, self.api)
         self.output_names = [n for g in self.out_groups for n in g.names]
         self.in_groups: list[PortGroup] = []
@@ -360,10 +387,19 @@ class Instance:
             elif v.type in ("Integer", "Enumeration"):
                 if float(value) != int(value):
                     raise ValueError
-                fn = self.fmu.setInt32 if v3 else self.fmu.setInteger
-                self.call(self.api.set["Integer"], None, fn, vr, [int(value)])
+                group = _group_of(v.type, self.api)
+                fn = {"Int64": "setInt64", "Integer": "setInt32"}[group] if v3 else "setInteger"
+                self.call(self.api.set[group], None, getattr(self.fmu, fn), vr, [int(value)])
             elif v.type == "Boolean":
                 self.call(self.api.set["Boolean"], None, self.fmu.setBoolean, vr, [bool(value)])
+            elif v3 and v.type in FMI3_NUMERIC:
+                if v.type == "Float32":
+                    x = float(value)
+                else:
+                    if float(value) != int(value):
+                        raise ValueError
+                    x = int(value)
+                self.call(self.api.set[v.type], None, getattr(self.fmu, f"set{v.type}"), vr, [x])
             elif v.type == "String":
                 self.call(f"fmi{self.api.version}SetString", None, self.fmu.setString, vr, [str(value)])
         except (TypeError, ValueError):
@@ -414,8 +450,8 @@ class Instance:
                         for b in scen_b
                     ]
                 )
-                if g.ctype != "Real":
-                    block = block.astype(np.int64)
+                if g.ctype not in FLOAT_GROUPS:
+                    block = block.astype(np.uint64 if g.ctype == "UInt64" else np.int64)
                 g.scen_rows = block.tolist()
             for i, n in enumerate(g.names[g.n_scen :], start=g.n_scen):
                 b = by_var[n]

@@ -113,6 +113,17 @@ def read_scenario(
 _PARSED: dict[tuple, Scenario] = {}
 
 
+_INT_RANGES = {
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+
+
 def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -> Scenario:
     try:
         text = raw.decode("utf-8-sig")
@@ -181,6 +192,12 @@ def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -
                 _fail(path, line, header[j], f"value {cell!r} is not an integer ({kind} input)")
             if kind in ("Integer", "Enumeration") and abs(value) > 2**31 - 1:
                 _fail(path, line, header[j], f"value {cell!r} does not fit a 32-bit {kind}")
+            if kind in _INT_RANGES:  # FMI 3.0's other integer types
+                if not value.is_integer():
+                    _fail(path, line, header[j], f"value {cell!r} is not an integer ({kind} input)")
+                lo, hi = _INT_RANGES[kind]
+                if not lo <= value <= hi:
+                    _fail(path, line, header[j], f"value {cell!r} does not fit an {kind} [{lo}, {hi}]")
             data[i, j] = value
     time = data[:, 0]
     for i in range(1, len(time)):
@@ -205,7 +222,7 @@ def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -
         time=time,
         values=data[:, 1:],
         sha256=hashlib.sha256(raw).hexdigest(),
-        held=frozenset(c for c in columns if types.get(c, "Real") != "Real"),
+        held=frozenset(c for c in columns if types.get(c, "Real") not in ("Real", "Float32")),
     )
 
 

@@ -14,8 +14,12 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* value element kinds: Real, Integer (int32), FMI 2.0 Boolean (int), FMI 3.0 Boolean (uint8) */
-enum { E_DOUBLE = 0, E_INT32 = 1, E_BOOL_INT = 2, E_BOOL_BYTE = 3 };
+/* value element kinds: Real, Integer (int32), FMI 2.0 Boolean (int), FMI 3.0 Boolean (uint8),
+ * then FMI 3.0's other numeric types (Enumeration travels as Int64) */
+enum {
+    E_DOUBLE = 0, E_INT32 = 1, E_BOOL_INT = 2, E_BOOL_BYTE = 3, E_FLOAT = 4, E_INT8 = 5, E_UINT8 = 6,
+    E_INT16 = 7, E_UINT16 = 8, E_UINT32 = 9, E_INT64 = 10, E_UINT64 = 11
+};
 
 typedef struct {
     int32_t i;        /* index in the destination group's values */
@@ -70,6 +74,14 @@ static double read_as_double(int elem, const void *p, int j) {
     case E_DOUBLE: return ((const double *)p)[j];
     case E_INT32: return (double)((const int32_t *)p)[j];
     case E_BOOL_INT: return ((const int32_t *)p)[j] != 0 ? 1.0 : 0.0;
+    case E_FLOAT: return (double)((const float *)p)[j];
+    case E_INT8: return (double)((const int8_t *)p)[j];
+    case E_UINT8: return (double)((const uint8_t *)p)[j];
+    case E_INT16: return (double)((const int16_t *)p)[j];
+    case E_UINT16: return (double)((const uint16_t *)p)[j];
+    case E_UINT32: return (double)((const uint32_t *)p)[j];
+    case E_INT64: return (double)((const int64_t *)p)[j];
+    case E_UINT64: return (double)((const uint64_t *)p)[j];
     default: return ((const uint8_t *)p)[j] != 0 ? 1.0 : 0.0;
     }
 }
@@ -79,7 +91,25 @@ static void write_double(int elem, void *p, int i, double x) {
     case E_DOUBLE: ((double *)p)[i] = x; break;
     case E_INT32: ((int32_t *)p)[i] = (int32_t)x; break;
     case E_BOOL_INT: ((int32_t *)p)[i] = x != 0.0; break;
+    case E_FLOAT: ((float *)p)[i] = (float)x; break;
+    case E_INT8: ((int8_t *)p)[i] = (int8_t)x; break;
+    case E_UINT8: ((uint8_t *)p)[i] = (uint8_t)x; break;
+    case E_INT16: ((int16_t *)p)[i] = (int16_t)x; break;
+    case E_UINT16: ((uint16_t *)p)[i] = (uint16_t)x; break;
+    case E_UINT32: ((uint32_t *)p)[i] = (uint32_t)x; break;
+    case E_INT64: ((int64_t *)p)[i] = (int64_t)x; break;
+    case E_UINT64: ((uint64_t *)p)[i] = (uint64_t)x; break;
     default: ((uint8_t *)p)[i] = x != 0.0; break;
+    }
+}
+
+/* a connection between groups of one element kind: the value itself, not through a double
+ * (64-bit integers keep every bit) */
+static void copy_same(int elem, void *dst, int i, const void *src, int j) {
+    switch (elem) {
+    case E_INT64: ((int64_t *)dst)[i] = ((const int64_t *)src)[j]; break;
+    case E_UINT64: ((uint64_t *)dst)[i] = ((const uint64_t *)src)[j]; break;
+    default: write_double(elem, dst, i, read_as_double(elem, src, j)); break;
     }
 }
 
@@ -101,6 +131,8 @@ static int push(Loop *L, int ci, int64_t k) {
                 ((double *)g->val)[ln->i] = ln->gain * x + ln->offset;
             } else if (g->elem == E_DOUBLE && ln->src_elem == E_DOUBLE) {
                 ((double *)g->val)[ln->i] = ((const double *)ln->src)[ln->j];
+            } else if (g->elem == ln->src_elem) {
+                copy_same(g->elem, g->val, ln->i, ln->src, ln->j);
             } else {
                 write_double(g->elem, g->val, ln->i, read_as_double(ln->src_elem, ln->src, ln->j));
             }

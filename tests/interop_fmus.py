@@ -38,17 +38,18 @@ def _function_types(version: int) -> dict[str, tuple[str, str]]:
 
 def stubs(version: int, defined: str) -> str:
     """C definitions of every function of FMI ``version`` that ``defined`` (a C source) does
-    not define, each returning Error (FMI 2.0's ``fmi2Status`` or FMI 3.0's)."""
-    lines = ["#include <stddef.h>", f'#include "fmi{version}Functions.h"']
+    not define by name, each returning Error (FMI 2.0's ``fmi2Status`` or FMI 3.0's); weak
+    symbols, so a definition the source makes through a macro wins at link time."""
+    lines = ["#include <stddef.h>", f'#include "fmi{version}Functions.h"', "#define W __attribute__((weak))"]
     for name, (ret, params) in sorted(_function_types(version).items()):
         if re.search(rf"\b{name}\s*\(", defined):
             continue
         if ret == "void":
-            lines.append(f"void {name}({params}) {{ }}")
+            lines.append(f"W void {name}({params}) {{ }}")
         elif not ret.endswith("Status"):
-            lines.append(f"{ret} {name}({params}) {{ return NULL; }}")
+            lines.append(f"W {ret} {name}({params}) {{ return NULL; }}")
         else:
-            lines.append(f"{ret} {name}({params}) {{ return fmi{version}Error; }}")
+            lines.append(f"W {ret} {name}({params}) {{ return fmi{version}Error; }}")
     return "\n".join(lines) + "\n"
 
 
@@ -125,3 +126,64 @@ def steps_fmu(version: int, out_dir: Path) -> Path:
     """The Steps FMU (tests/c/steps_fmi<version>.c) of FMI ``version`` (2 or 3)."""
     md = STEPS2_MD if version == 2 else STEPS3_MD
     return build(f"steps_fmi{version}.c", version, f"Steps{version}", md, out_dir)
+
+
+_ALLTYPES = [  # (FMI 3.0 type, input start)
+    ("Float32", "0"),
+    ("Float64", "0"),
+    ("Int8", "0"),
+    ("UInt8", "0"),
+    ("Int16", "0"),
+    ("UInt16", "0"),
+    ("Int32", "0"),
+    ("UInt32", "0"),
+    ("Int64", "0"),
+    ("UInt64", "0"),
+    ("Boolean", "false"),
+    ("Enumeration", "1"),
+]
+#: the numeric/Boolean/Enumeration ports of the AllTypes FMU: (type, input name, output name)
+ALLTYPES_PORTS = [(t, f"u_{t.lower()}", f"y_{t.lower()}") for t, _ in _ALLTYPES]
+
+
+def _alltypes_md() -> str:
+    vs = ['    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>']
+    for i, (t, start) in enumerate(_ALLTYPES, start=1):
+        tag = t
+        extra = ' declaredType="Mode"' if t == "Enumeration" else ""
+        var = "continuous" if t.startswith("Float") else "discrete"
+        vs.append(
+            f'    <{tag} name="u_{t.lower()}" valueReference="{i}" causality="input" variability="{var}"'
+            f'{extra} start="{start}"/>'
+        )
+    for i, (t, _) in enumerate(_ALLTYPES, start=21):
+        extra = ' declaredType="Mode"' if t == "Enumeration" else ""
+        var = "continuous" if t.startswith("Float") else "discrete"
+        vs.append(
+            f'    <{t} name="y_{t.lower()}" valueReference="{i}" causality="output" variability="{var}"'
+            f'{extra} initial="calculated"/>'
+        )
+    vs.append('    <String name="y_string" valueReference="33" causality="output" variability="discrete"/>')
+    vs.append('    <Binary name="y_binary" valueReference="34" causality="output" variability="discrete"/>')
+    outs = "\n".join(f'    <Output valueReference="{vr}"/>' for vr in [*range(21, 33), 33, 34])
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="AllTypes" instantiationToken="{{alltypes-fmi3}}"
+  generationTool="helicosim tests" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="AllTypes3" canHandleVariableCommunicationStepSize="true"/>
+  <TypeDefinitions>
+    <EnumerationType name="Mode"><Item name="one" value="1"/><Item name="two" value="2"/><Item name="three" value="3"/></EnumerationType>
+  </TypeDefinitions>
+  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.01"/>
+  <ModelVariables>
+{chr(10).join(vs)}
+  </ModelVariables>
+  <ModelStructure>
+{outs}
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def alltypes_fmu(out_dir: Path) -> Path:
+    """The AllTypes FMU (tests/c/alltypes_fmi3.c): an input and an output of every FMI 3.0 type."""
+    return build("alltypes_fmi3.c", 3, "AllTypes3", _alltypes_md(), out_dir)
