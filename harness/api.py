@@ -217,33 +217,35 @@ def _scenario_range_problems(plan, scen) -> list[str]:
     return problems
 
 
-def run(
-    scenario: str | Path | None,
-    system: str | Path = DEFAULT_SYSTEM,
-    controller: str | None = None,
-    params: str | None = None,
-    set_values: dict | list[str] | None = None,
-    out: str | Path | None = None,
-    stop_time: float | None = None,
-    window: tuple[float, float] | None = None,
-    progress: bool = False,
-    raise_on_failure: bool = True,
-    force: bool = False,
-    scenario_scale: dict[str, float] | None = None,
-) -> RunResult:
-    """Run a scenario CSV through a system; write results if ``out`` is given.
+@dataclass
+class Prepared:
+    """What a run needs before its first step, checked: the system and its plan, the start
+    values, the scenario read and validated, the span [t0, t_stop] of n steps."""
 
-    Raises :class:`HelicosimError` subclasses for bad input before anything is simulated
-    (and before ``out`` is touched), and :class:`SimulationError` after writing the partial
-    results of a failed run (unless ``raise_on_failure`` is False). An interrupted run
-    (SIGINT, SIGTERM) returns with status ``interrupted`` and its partial record. ``out``
-    is written in a temporary folder beside it and moved into place at the end; a folder
-    that holds a complete run is replaced only with ``force``.
+    system: System
+    plan: object
+    report: Report
+    values: dict
+    scenario: object
+    t0: float
+    t_stop: float
+    n: int
 
-    ``system`` is a system file or a loaded :class:`System`. ``scenario_scale`` multiplies
-    scenario columns by factors (``{"F_psi": 2.0}``: the disturbance twice as large).
-    """
-    wall0 = time.perf_counter()
+
+def prepare(
+    system,
+    scenario,
+    controller=None,
+    params=None,
+    set_values=None,
+    stop_time=None,
+    window=None,
+    scenario_scale=None,
+    metrics: bool = True,
+) -> Prepared:
+    """Every check :func:`run` makes before it simulates (raises the same errors); also the
+    preparation of :class:`helicosim.harness.simulation.Simulation` (``metrics=False``: no
+    metric window to check)."""
     sys_ = system if isinstance(system, System) else load_system(system)
     if isinstance(set_values, list):
         set_values = parse_assignments(set_values)
@@ -286,7 +288,7 @@ def run(
     problems = _driven_override_problems(plan, set_values or {}, scen.columns if scen else [])
     if problems:
         raise ContractError(problems)
-    n = _check_span(sys_, t0, t_stop, window)
+    n = _check_span(sys_, t0, t_stop, window) if metrics else step_count(t0, t_stop, sys_.step)
     n_cols = (
         1
         + sum(
@@ -303,6 +305,47 @@ def run(
             f"record of {(n + 1) * n_cols * 8 / 2**30:.3g} GiB, more than the "
             f"{MAX_RECORD_BYTES / 2**30:g} GiB a run may hold"
         )
+    return Prepared(sys_, plan, report, values, scen, t0, t_stop, n)
+
+
+def run(
+    scenario: str | Path | None,
+    system: str | Path = DEFAULT_SYSTEM,
+    controller: str | None = None,
+    params: str | None = None,
+    set_values: dict | list[str] | None = None,
+    out: str | Path | None = None,
+    stop_time: float | None = None,
+    window: tuple[float, float] | None = None,
+    progress: bool = False,
+    raise_on_failure: bool = True,
+    force: bool = False,
+    scenario_scale: dict[str, float] | None = None,
+) -> RunResult:
+    """Run a scenario CSV through a system; write results if ``out`` is given.
+
+    Raises :class:`HelicosimError` subclasses for bad input before anything is simulated
+    (and before ``out`` is touched), and :class:`SimulationError` after writing the partial
+    results of a failed run (unless ``raise_on_failure`` is False). An interrupted run
+    (SIGINT, SIGTERM) returns with status ``interrupted`` and its partial record. ``out``
+    is written in a temporary folder beside it and moved into place at the end; a folder
+    that holds a complete run is replaced only with ``force``.
+
+    ``system`` is a system file or a loaded :class:`System`. ``scenario_scale`` multiplies
+    scenario columns by factors (``{"F_psi": 2.0}``: the disturbance twice as large).
+    """
+    wall0 = time.perf_counter()
+    prep = prepare(system, scenario, controller, params, set_values, stop_time, window, scenario_scale)
+    sys_, plan, report, values, scen, t0, t_stop, n = (
+        prep.system,
+        prep.plan,
+        prep.report,
+        prep.values,
+        prep.scenario,
+        prep.t0,
+        prep.t_stop,
+        prep.n,
+    )
     target = outputs.prepare(Path(out), force) if out is not None else None
     warnings = [
         f"input {name} is not driven by any connection or scenario column: it keeps its start value"

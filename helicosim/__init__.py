@@ -16,12 +16,12 @@ Sub-packages:
 
 __version__ = "0.2.0"
 
-__all__ = ["__version__", "run", "check_system", "RunResult"]
+__all__ = ["__version__", "run", "check_system", "RunResult", "Simulation"]
 
 
 def __getattr__(name: str):
     # the harness (numpy, fmpy) loads on first use: `import helicosim.core` stays light
-    if name in ("run", "check_system", "RunResult"):
+    if name in ("run", "check_system", "RunResult", "Simulation"):
         from . import harness
 
         return getattr(harness, name)
