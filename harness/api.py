@@ -399,6 +399,8 @@ def run(
         "loop_wall_time_s": round(rec.loop_seconds, 3),
         "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
     }
+    if rec.algebraic is not None:
+        manifest["algebraic_loops"] = rec.algebraic
     result = RunResult(
         columns=rec.columns,
         data=rec.data,

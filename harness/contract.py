@@ -47,6 +47,7 @@ class Plan:
     types: dict[str, str] = field(default_factory=dict)  # "comp.var" -> FMI type
     error_factor: float = 1.0  # SI base unit -> metrics.error_unit
     scenario_types: dict[str, str] = field(default_factory=dict)  # column -> FMI type it drives
+    loops: list[list[str]] = field(default_factory=list)  # algebraic loops: their "comp.var" members
 
 
 @dataclass
@@ -395,6 +396,28 @@ def check(system: System, load_binaries: bool = False) -> Report:
     if load_binaries:
         rep.problems += binary_problems(system)
 
+    rep.plan.loops = algebraic_loops(system, mds)
+    for members in rep.plan.loops:
+        path = " -> ".join(members + [members[0]])
+        if system.algebraic_loops is None:
+            rep.problems.append(
+                f"algebraic loop of direct feedthrough: {path} (the model descriptions' dependencies); "
+                "add an [algebraic_loops] table (method, tolerance, max_iterations) to solve it"
+            )
+    if rep.plan.loops and system.algebraic_loops is not None and system.coupling == "jacobi":
+        rep.problems.append(
+            'algebraic_loops: loops are solved with coupling = "gauss-seidel" (the other components '
+            "in the declared order, the loop's as one implicit block)"
+        )
+    if rep.plan.loops and system.algebraic_loops is not None:
+        for c in sorted({m.split(".", 1)[0] for ms in rep.plan.loops for m in ms}):
+            cs = mds[c].coSimulation
+            if cs is None or not cs.canGetAndSetFMUstate:
+                rep.problems.append(
+                    f"{c}: in an algebraic loop, but its FMU cannot get and set its state "
+                    "(canGetAndSetFMUState): the loop's steps cannot be rolled back"
+                )
+
     used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
     for c, md in mds.items():
         for v in md.modelVariables:
@@ -474,6 +497,99 @@ def _fits(fmi_type: str, value) -> bool:
     if fmi_type == "Boolean":
         return isinstance(value, bool) or (number and value in (0, 1))
     return isinstance(value, str)
+
+
+def feedthrough(path, md) -> dict[str, set[str]]:
+    """{output: the inputs it depends on directly} from the model description's
+    ModelStructure; an output without a ``dependencies`` attribute depends on every input
+    (FMI 2.0 and 3.0)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    variables = list(md.modelVariables)
+    inputs = {v.name for v in variables if v.causality == "input"}
+    out: dict[str, set[str]] = {}
+    ms = root.find("ModelStructure")
+    if ms is None:
+        return out
+    if str(md.fmiVersion).startswith("3"):
+        by_vr = {v.valueReference: v.name for v in variables}
+        entries = [
+            (by_vr.get(int(u.get("valueReference"))), u.get("dependencies")) for u in ms.findall("Output")
+        ]
+        resolve = lambda d: by_vr.get(int(d))  # noqa: E731
+    else:
+        by_index = {i + 1: v.name for i, v in enumerate(variables)}
+        entries = [
+            (by_index.get(int(u.get("index"))), u.get("dependencies")) for u in ms.findall("Outputs/Unknown")
+        ]
+        resolve = lambda d: by_index.get(int(d))  # noqa: E731
+    for name, deps in entries:
+        if name is None:
+            continue
+        if deps is None:
+            out[name] = set(inputs)
+        else:
+            out[name] = {resolve(d) for d in deps.split()} & inputs
+    return out
+
+
+def algebraic_loops(system: System, mds: dict) -> list[list[str]]:
+    """The loops of direct feedthrough through the system's connections: each the members
+    (``component.variable``, inputs and outputs) of one strongly connected part of the graph
+    whose edges are the connections and each FMU's output-on-input dependencies."""
+    edges: dict[str, set[str]] = {}
+    for c, md in mds.items():
+        try:
+            ft = feedthrough(system.components[c].fmu, md)
+        except Exception:  # noqa: BLE001 - an unreadable FMU is reported by check() already
+            continue
+        for y, us in ft.items():
+            for u in us:
+                edges.setdefault(f"{c}.{u}", set()).add(f"{c}.{y}")
+    for conn in system.connections:
+        edges.setdefault(f"{conn.src}.{conn.src_var}", set()).add(f"{conn.dst}.{conn.dst_var}")
+    # Tarjan's strongly connected components (iterative)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    loops = []
+    for start in sorted(edges):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(edges.get(start, ()))))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on.add(start)
+        while work:
+            node, it = work[-1]
+            nxt = next(it, None)
+            if nxt is not None:
+                if nxt not in index:
+                    index[nxt] = low[nxt] = len(index)
+                    stack.append(nxt)
+                    on.add(nxt)
+                    work.append((nxt, iter(sorted(edges.get(nxt, ())))))
+                elif nxt in on:
+                    low[node] = min(low[node], index[nxt])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                part = []
+                while True:
+                    x = stack.pop()
+                    on.discard(x)
+                    part.append(x)
+                    if x == node:
+                        break
+                if len(part) > 1 or node in edges.get(node, ()):
+                    loops.append(sorted(part, key=lambda m: index[m]))
+    return loops
 
 
 def require(system: System) -> Plan:

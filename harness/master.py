@@ -84,6 +84,7 @@ class RunRecord:
     units: dict[str, str] = field(default_factory=dict)
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
     loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
+    algebraic: dict | None = None  # the algebraic loops' iterations and residuals, when solved
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -628,6 +629,7 @@ class _Run:
     message: str = ""
     loop_seconds: float = 0.0
     loop_cpu_seconds: float = 0.0
+    algebraic: dict | None = None
 
 
 def _instantiate(system: System, plan: Plan, run: _Run) -> None:
@@ -635,16 +637,19 @@ def _instantiate(system: System, plan: Plan, run: _Run) -> None:
         run.instances[name] = Instance(name, comp.fmu, plan.descriptions[name])
 
 
-def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_values: dict) -> None:
+def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_values: dict, block=None) -> None:
     """Start values, setup, initialization mode; exit it in reverse order, each component
     after its inputs are set from those initialized before it (the plant before the
-    controller), so row 0 holds consistent outputs."""
+    controller), so row 0 holds consistent outputs. Algebraic loops being solved are
+    iterated in Initialization Mode first (``block``)."""
     for name, inst in run.instances.items():
         for (comp, var), value in start_values.items():
             if comp == name:
                 inst.set_value(var, value)
         inst.enter_initialization(t0, t_stop)
         inst.initialized = True
+    if block is not None:
+        block.initialize(t0)
     for name in reversed(system.order):
         inst = run.instances[name]
         inst.push_inputs(0, t0)
@@ -710,6 +715,170 @@ def _end_step(run: _Run, order: list, ci: int, k: int, t: float, h: float, jacob
         run.message += (
             "; it stopped inside the step: the others' columns of that row hold their previous outputs"
         )
+
+
+class _LoopBlock:
+    """The components of the system's algebraic loops, solved together at each step: the
+    unknowns are their connection-driven inputs that a loop member's output drives; one
+    evaluation restores every member's FMU state, sets the inputs (the unknowns from ``x``),
+    steps each member and reads what the loop's outputs say the unknowns are (``G(x)``)."""
+
+    def __init__(self, system: System, plan: Plan, run: _Run):
+        cfg = system.algebraic_loops
+        self.method, self.tol, self.max_it = cfg.method, cfg.tolerance, cfg.max_iterations
+        members = {m for loop in plan.loops for m in loop}
+        names = {m.split(".", 1)[0] for m in members}
+        self.insts = [run.instances[c] for c in system.order if c in names]
+        self.unknowns = []  # (inst, group, index, source group, source index, gain, offset)
+        for ln in plan.links:
+            if f"{ln.dst}.{ln.dst_var}" in members and f"{ln.src}.{ln.src_var}" in members:
+                dst = run.instances[ln.dst]
+                g = next(g for g in dst.in_groups if ln.dst_var in g.names)
+                sg, j = run.instances[ln.src].output_source(ln.src_var)
+                self.unknowns.append((dst, g, g.names.index(ln.dst_var), sg, j, ln.gain, ln.offset))
+        self.states: dict = {}
+        self.stats = {"method": self.method, "tolerance": self.tol, "max_iterations": self.max_it,
+                      "unknowns": [f"{u[0].name}.{u[1].names[u[2]]}" for u in self.unknowns],
+                      "steps": 0, "iterations_total": 0, "iterations_max": 0, "residual_max": 0.0,
+                      "initialization_iterations": 0, "initialization_residual": 0.0}  # fmt: skip
+
+    def _g(self) -> np.ndarray:
+        return np.array([gain * sg.val[j] + off for _, _, _, sg, j, gain, off in self.unknowns])
+
+    def _x0(self) -> np.ndarray:
+        return self._g()  # the unknowns as the latest outputs drive them
+
+    def _set(self, k: int, t: float, x: np.ndarray) -> None:
+        for inst in self.insts:
+            for g in inst.in_groups:
+                g.fill(k)
+            for m, (dst, g, i, *_rest) in enumerate(self.unknowns):
+                if dst is inst:
+                    g.val[i] = x[m]
+            for g in inst.in_groups:
+                status = inst._c(inst.api.set[g.ctype])(inst.fmu.component, *g.args)
+                if status > 1:
+                    raise inst._error(inst.api.set[g.ctype], t, STATUS.get(status, str(status)))
+
+    def _evaluate(self, k: int, t: float, h: float, x: np.ndarray, run: _Run) -> np.ndarray:
+        for inst in self.insts:
+            inst.fmu.setFMUState(self.states[inst.name])
+        self._set(k, t, x)
+        for inst in self.insts:
+            st = inst.do_step(t, h)
+            if st == 2:
+                raise SimulationError(_discard_message(inst, t), component=inst.name, time=t)
+            inst.pull_outputs(t)
+        return self._g()
+
+    def _solve(self, fn, x: np.ndarray, what: str, t: float) -> tuple[np.ndarray, int, float]:
+        """x with |fn(x) - x| <= tolerance by the configured method; (x, evaluations, residual).
+        ``fn`` leaves the FMUs at the x it was last called with."""
+        evals = 0
+        while True:
+            g = fn(x)
+            evals += 1
+            r = float(np.max(np.abs(g - x))) if len(x) else 0.0
+            if r <= self.tol:
+                return x, evals, r
+            if evals >= self.max_it:
+                raise SimulationError(
+                    f"algebraic loop ({', '.join(self.stats['unknowns'])}): {what} did not converge in "
+                    f"{self.max_it} evaluations (residual {r:.3g} > tolerance {self.tol:g})",
+                    time=t,
+                )
+            if self.method == "newton":
+                n = len(x)
+                jac = np.empty((n, n))
+                for m in range(n):
+                    d = 1e-7 * max(1.0, abs(x[m]))
+                    xp = x.copy()
+                    xp[m] += d
+                    jac[:, m] = (fn(xp) - g) / d
+                    evals += 1
+                x = x + np.linalg.solve(np.eye(n) - jac, g - x)
+            else:
+                x = g
+
+    def initialize(self, t0: float) -> None:
+        """The loop solved in Initialization Mode (inputs set, outputs read)."""
+
+        def fn(x):
+            self._set(0, t0, x)
+            for inst in self.insts:
+                inst.pull_outputs(t0)
+            return self._g()
+
+        x, evals, r = self._solve(fn, self._x0(), "initialization", t0)
+        fn(x)
+        self.stats["initialization_iterations"], self.stats["initialization_residual"] = evals, r
+
+    def step(self, k: int, t: float, h: float, run: _Run) -> None:
+        for inst in self.insts:
+            old = self.states.pop(inst.name, None)
+            if old is not None:
+                inst.fmu.freeFMUState(old)
+            self.states[inst.name] = inst.fmu.getFMUState()
+        last = {}
+
+        def fn(x):
+            last["x"] = x
+            return self._evaluate(k, t, h, x, run)
+
+        x, evals, r = self._solve(fn, self._x0(), f"the step at t = {t:.6g} s", t)
+        if last["x"] is not x:  # leave the FMUs stepped with the solution
+            fn(x)
+            evals += 1
+        st = self.stats
+        st["steps"] += 1
+        st["iterations_total"] += evals
+        st["iterations_max"] = max(st["iterations_max"], evals)
+        st["residual_max"] = max(st["residual_max"], r)
+
+    def close(self) -> None:
+        for inst in self.insts:
+            old = self.states.pop(inst.name, None)
+            if old is not None and inst.fmu is not None and getattr(inst.fmu, "component", None) is not None:
+                inst.fmu.freeFMUState(old)
+
+
+def _solved_step_loop(block: _LoopBlock, system: System, run: _Run, t0: float, h: float, n: int) -> None:
+    """Gauss-Seidel in the declared order with the algebraic loops' components stepped
+    together as one implicit block where the first of them comes (:class:`_LoopBlock`)."""
+    order = [run.instances[name] for name in system.order]
+    in_block = {inst.name for inst in block.insts}
+    wall, cpu = time.perf_counter(), time.thread_time()
+    try:
+        for k in range(n):
+            t = t0 + k * h
+            if run.interrupted:
+                run.status = "interrupted"
+                run.message = (
+                    f"interrupted by {run.interrupted} at t = {t:.6g} s (the steps before are recorded)"
+                )
+                return
+            done_block = False
+            for inst in order:
+                if inst.name in in_block:
+                    if not done_block:
+                        block.step(k, t, h, run)
+                        done_block = True
+                    continue
+                inst.push_inputs(k, t)
+                st = inst.do_step(t, h)
+                if st == 2:
+                    run.status, run.message = "incomplete", _discard_message(inst, t)
+                    return
+                if st == 1:
+                    run.warnings.append(
+                        f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Warning: {inst.last_message()}"
+                    )
+                inst.pull_outputs(t)
+            run.recorder.record(k + 1)
+    finally:
+        run.loop_seconds = time.perf_counter() - wall
+        run.loop_cpu_seconds = time.thread_time() - cpu
+        run.algebraic = dict(block.stats)
 
 
 def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
@@ -881,8 +1050,15 @@ def simulate(
         driven = bindings(plan, scen_cols)
         for inst in run.instances.values():
             inst.bind_inputs(driven, run.instances, scen, scen_cols)
-        _initialize(system, run, t0, float(grid[-1]), start_values)
-        _step_loop(system, run, t0, h, n, progress)
+        block = _LoopBlock(system, plan, run) if plan.loops and system.algebraic_loops else None
+        _initialize(system, run, t0, float(grid[-1]), start_values, block)
+        if block is None:
+            _step_loop(system, run, t0, h, n, progress)
+        else:
+            try:
+                _solved_step_loop(block, system, run, t0, h, n)
+            finally:
+                block.close()
     except SimulationError as exc:
         run.status, run.message = "failed", str(exc)
     finally:
@@ -903,6 +1079,7 @@ def simulate(
         loop_seconds=run.loop_seconds,
         loop_cpu_seconds=run.loop_cpu_seconds,
         units={c: plan.units.get(c, "") for c in columns[1:]},
+        algebraic=run.algebraic,
     )
 
 

@@ -67,6 +67,10 @@ class Simulation:
             metrics=False,
         )
         s = self.prep.system
+        if self.prep.plan.loops:
+            raise HelicosimError(
+                "Simulation: systems with algebraic loops run with helicosim.run (step by step: not supported)"
+            )
         self.h, self.t0, self.n = s.step, self.prep.t0, self.prep.n
         self.jacobi = s.coupling == "jacobi"
         self._run = None

@@ -58,6 +58,7 @@ _KNOWN_TOP = {
     "description",
     "start_time",
     "extends",
+    "algebraic_loops",
 }
 
 
@@ -209,6 +210,40 @@ def placeholders() -> dict[str, str]:
     return {"fmus": str(fmu_dir())}
 
 
+@dataclass(frozen=True)
+class AlgebraicLoops:
+    """``[algebraic_loops]``: solve loops of direct feedthrough at every step (and at
+    initialization) by ``fixed-point`` or ``newton`` iteration with FMU state rollback,
+    until the largest change of a connected input is below ``tolerance`` [input unit] or
+    after ``max_iterations`` (then the run fails)."""
+
+    method: str = "fixed-point"
+    tolerance: float = 1e-10
+    max_iterations: int = 50
+
+
+def parse_algebraic_loops(path: Path, doc) -> AlgebraicLoops | None:
+    if doc is None:
+        return None
+    if not isinstance(doc, dict):
+        raise SystemFileError(f"{path}: algebraic_loops must be a table")
+    unknown = sorted(set(doc) - {"method", "tolerance", "max_iterations"})
+    if unknown:
+        raise SystemFileError(f"{path}: algebraic_loops: unknown key(s) {', '.join(unknown)}")
+    method = doc.get("method", "fixed-point")
+    if method not in ("fixed-point", "newton"):
+        raise SystemFileError(
+            f"{path}: algebraic_loops.method = {method!r}: expected 'fixed-point' or 'newton'"
+        )
+    tol = doc.get("tolerance", 1e-10)
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
+        raise SystemFileError(f"{path}: algebraic_loops.tolerance = {tol!r}: expected a positive number")
+    its = doc.get("max_iterations", 50)
+    if isinstance(its, bool) or not isinstance(its, int) or its < 1:
+        raise SystemFileError(f"{path}: algebraic_loops.max_iterations = {its!r}: expected an integer >= 1")
+    return AlgebraicLoops(method, float(tol), its)
+
+
 @dataclass
 class System:
     path: Path
@@ -230,6 +265,8 @@ class System:
     scenario_transforms: dict[tuple[str, str, str], tuple[float, float]] = field(default_factory=dict)
     # what the system file says that the harness cannot honour (the check reports each)
     unsupported: list[str] = field(default_factory=list)
+    # [algebraic_loops]: how loops of direct feedthrough are solved (None: refused)
+    algebraic_loops: AlgebraicLoops | None = None
 
     @property
     def required_columns(self) -> list[str]:
@@ -406,6 +443,7 @@ def load_system(path: str | Path) -> System:
         choices=choices,
         metrics=parse_metrics(path, doc.get("metrics", {})),
         description=doc.get("description", ""),
+        algebraic_loops=parse_algebraic_loops(path, doc.get("algebraic_loops")),
     )
 
 

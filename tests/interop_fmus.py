@@ -187,3 +187,30 @@ def _alltypes_md() -> str:
 def alltypes_fmu(out_dir: Path) -> Path:
     """The AllTypes FMU (tests/c/alltypes_fmi3.c): an input and an output of every FMI 3.0 type."""
     return build("alltypes_fmi3.c", 3, "AllTypes3", _alltypes_md(), out_dir)
+
+
+GAIN2_MD = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Gain" guid="{gain-fmi2}" generationTool="helicosim tests"
+  variableNamingConvention="flat" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="Gain2" canGetAndSetFMUstate="true" canHandleVariableCommunicationStepSize="true"/>
+  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.01"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="2" causality="output" variability="continuous" initial="calculated">
+      <Real/></ScalarVariable>
+    <ScalarVariable name="k" valueReference="3" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.5"/></ScalarVariable>
+    <ScalarVariable name="c" valueReference="4" causality="parameter" variability="fixed" initial="exact">
+      <Real start="1"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="2" dependencies="1"/></Outputs>
+    <InitialUnknowns><Unknown index="2" dependencies="1 3 4"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def gain_fmu(out_dir: Path) -> Path:
+    """The Gain FMU (tests/c/gain_fmi2.c): y = k u + c + t, y depending directly on u."""
+    return build("gain_fmi2.c", 2, "Gain2", GAIN2_MD, out_dir)
