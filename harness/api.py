@@ -50,6 +50,8 @@ class RunResult:
     message: str = ""
     out: Path | None = None
     warnings: list[str] = field(default_factory=list)
+    #: String and Binary outputs (hexadecimal), one value a row of ``data``; in strings.csv
+    text: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def df(self):
@@ -409,6 +411,7 @@ def run(
         status=rec.status,
         message=rec.message,
         warnings=warnings,
+        text=rec.text,
     )
     manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
     if target is not None:
@@ -461,6 +464,14 @@ def write_results(result: RunResult, out: Path) -> None:
     with open(out / "results.csv", "w", newline="") as f:
         f.write(",".join(result.columns) + "\n")
         f.write(format_csv_rows(result.data))
+    if result.text:
+        import csv
+
+        with open(out / "strings.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time", *result.text])
+            for i in range(len(result.data)):
+                w.writerow([repr(float(result.data[i, 0])), *(v[i] for v in result.text.values())])
     (out / "metrics.json").write_text(strict_json(result.metrics))
     (out / "manifest.json").write_text(strict_json(result.manifest))
     result.out = out

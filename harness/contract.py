@@ -57,7 +57,8 @@ class Report:
     problems: list[str] = field(default_factory=list)
     undriven_inputs: list[str] = field(default_factory=list)
     unused_outputs: list[str] = field(default_factory=list)
-    unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
+    unsupported: list[str] = field(default_factory=list)  # not recorded or driven (String inputs, Clocks)
+    text_outputs: list[str] = field(default_factory=list)  # String/Binary outputs: recorded as text only
     plan: Plan = field(default_factory=Plan)
 
     @property
@@ -78,6 +79,11 @@ class Report:
             lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
         if self.unused_outputs:
             lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
+        if self.text_outputs:
+            lines.append(
+                "outputs recorded as text only (strings.csv; not connectable, no metrics): "
+                + ", ".join(f"{k} ({self.plan.types.get(k, '?')})" for k in self.text_outputs)
+            )
         if self.unsupported:
             lines.append(
                 "variables of a type not supported (not recorded, not driven): "
@@ -244,7 +250,12 @@ def check(system: System, load_binaries: bool = False) -> Report:
             key = f"{c}.{v.name}"
             rep.plan.types[key] = v.type
             if v.type not in SUPPORTED_TYPES:
-                if v.causality in ("input", "output") or v.type == "Clock":
+                text_output = v.causality == "output" and (
+                    v.type == "String" or (v.type == "Binary" and str(md.fmiVersion).startswith("3"))
+                )
+                if text_output:
+                    rep.text_outputs.append(key)
+                elif v.causality in ("input", "output") or v.type == "Clock":
                     rep.unsupported.append(key)
                 continue
             rep.plan.units[key] = (v.unit or "") if v.type == "Real" else ""

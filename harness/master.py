@@ -85,6 +85,7 @@ class RunRecord:
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
     loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
     algebraic: dict | None = None  # the algebraic loops' iterations and residuals, when solved
+    text: dict[str, list[str]] = field(default_factory=dict)  # String/Binary outputs, one value a row
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -263,12 +264,20 @@ class Recorder:
         self.data[:, 0] = grid
         self.data[:, first_scen:] = scen
         self.rows = 0  # rows recorded
+        # String and Binary outputs (Binary as hexadecimal text): one list of values a column
+        self.text = {f"{name}.{v.name}": [] for name, inst in instances.items() for v in inst.text_outputs}
 
     def record(self, k: int) -> None:
         row = self.data[k]
         for inst, start in self.starts:
             inst.record_into(row, start)
         self.rows = k + 1
+        if self.text:
+            for inst, _ in self.starts:
+                for v, value in zip(inst.text_outputs, inst.read_text(), strict=True):
+                    values = self.text[f"{inst.name}.{v.name}"]
+                    del values[k:]
+                    values.append(value)
 
 
 def _groups(variables, api: Api = FMI2, ctypes_order=GROUP_ORDER) -> list[PortGroup]:
@@ -304,6 +313,13 @@ class Instance:
         ]
         self.out_groups = _groups(outputs, self.api)
         self.output_names = [n for g in self.out_groups for n in g.names]
+        #: String (and FMI 3.0 Binary) outputs: recorded as text, read with one call a row
+        self.text_outputs = [
+            v
+            for v in md.modelVariables
+            if v.causality == "output"
+            and (v.type == "String" or (v.type == "Binary" and self.api.version == 3))
+        ]
         self.in_groups: list[PortGroup] = []
         try:
             cwd = os.getcwd()
@@ -485,6 +501,17 @@ class Instance:
             status = self._c(names[g.ctype])(comp, *g.args)
             if status > 1:
                 raise self._error(names[g.ctype], t, STATUS.get(status, str(status)))
+
+    def read_text(self) -> list[str]:
+        """The String outputs' values, and the Binary ones as hexadecimal text."""
+        out = []
+        for v in self.text_outputs:
+            fn = self.fmu.getString if v.type == "String" else self.fmu.getBinary
+            value = self.call(f"fmi{self.api.version}Get{v.type}", None, fn, [v.valueReference])[0]
+            if isinstance(value, bytes) and v.type == "String":
+                value = value.decode("utf-8", "replace")
+            out.append(value.hex() if v.type == "Binary" else str(value))
+        return out
 
     def record_into(self, row: np.ndarray, start: int) -> None:
         """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
@@ -884,7 +911,7 @@ def _solved_step_loop(block: _LoopBlock, system: System, run: _Run, t0: float, h
 def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
     """Steps 0..n-1 in the C loop (:mod:`.fastloop`), or in Python where it is not available."""
     lib = fastloop.library()
-    if lib is None:
+    if lib is None or run.recorder.text:  # text outputs are read in Python at every row
         _python_step_loop(system, run, t0, h, n, progress)
     else:
         _c_step_loop(lib, system, run, t0, h, n, progress)
@@ -1080,6 +1107,7 @@ def simulate(
         loop_cpu_seconds=run.loop_cpu_seconds,
         units={c: plan.units.get(c, "") for c in columns[1:]},
         algebraic=run.algebraic,
+        text={c: v[: rec.rows] for c, v in rec.text.items()} if rec is not None else {},
     )
 
 

@@ -292,6 +292,7 @@ class Simulation:
             status="complete" if self.status == "running" and self.k >= self.n else self.status,
             message=self.message,
             warnings=list(self.warnings),
+            text={c: v[: rec.rows] for c, v in rec.text.items()},
         )
 
     def _require(self, what: str, running: bool = True) -> None:

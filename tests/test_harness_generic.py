@@ -64,14 +64,19 @@ def test_bad_typed_scenario_value_names_row_and_column(counter_fmu, tmp_path, te
     assert where in str(exc.value) and what in str(exc.value), str(exc.value)
 
 
-def test_check_reports_string_variables_as_not_supported(counter_fmu, tmp_path):
+def test_string_outputs_are_recorded_as_text_in_strings_csv(counter_fmu, tmp_path):
     rep = harness.check_system(_system(tmp_path, counter_fmu))
     assert rep.ok
     assert (
-        "variables of a type not supported (not recorded, not driven): counter.label (String)" in rep.text()
+        "outputs recorded as text only (strings.csv; not connectable, no metrics): counter.label (String)"
+        in (rep.text())
     )
-    res = harness.run(None, system=_system(tmp_path, counter_fmu), stop_time=0.1)
-    assert "counter.label" not in res.columns
+    res = harness.run(None, system=_system(tmp_path, counter_fmu), stop_time=0.1, out=tmp_path / "out")
+    assert "counter.label" not in res.columns, "not a numeric column"
+    assert len(res.text["counter.label"]) == len(res.data) == 11
+    lines = (tmp_path / "out" / "strings.csv").read_text().splitlines()
+    assert lines[0] == "time,counter.label" and len(lines) == 12
+    assert lines[1].split(",", 1) == ["0.0", res.text["counter.label"][0]]
 
 
 def test_connections_between_types_are_checked(counter_fmu, tmp_path):

@@ -2,8 +2,8 @@
 output of every FMI 3.0 type (tests/c/alltypes_fmi3.c). Float32, Float64, Int8-UInt64,
 Boolean and Enumeration (as Int64) are recorded and driven from a scenario CSV, equal to
 fmpy's simulate_fmu on every port, in the C and the Python stepping loop; connections are
-type-checked across them; String and Binary outputs and Model Exchange FMUs are reported by
-name as not supported."""
+type-checked across them; String and Binary outputs are recorded as text (strings.csv);
+Model Exchange FMUs are reported by name as not supported."""
 
 from __future__ import annotations
 
@@ -125,9 +125,20 @@ def test_connections_of_every_type_and_a_mismatch_named(fmu, tmp_path, loop):
     assert "a.y_string is String but b.u_int32 is Int32" in text, text
 
 
+def test_string_and_binary_outputs_are_recorded_as_text(fmu, tmp_path, loop):
+    res = harness.run(_csv(tmp_path), system=_system(tmp_path, fmu), stop_time=0.5, out=tmp_path / "out")
+    assert res.ok
+    n = len(res.data)
+    assert res.text["a.y_string"] == [f"step {k}" for k in range(n)]
+    assert res.text["a.y_binary"] == [bytes([k % 256, (k + 1) % 256, (k + 2) % 256]).hex() for k in range(n)]
+    lines = (tmp_path / "out" / "strings.csv").read_text().splitlines()
+    assert lines[0] == "time,a.y_string,a.y_binary" and lines[2] == "0.01,step 1,010203"
+
+
 def test_string_and_binary_outputs_and_model_exchange_are_reported_by_name(fmu, tmp_path):
     rep = harness.check_system(_system(tmp_path, fmu))
     assert rep.ok
+    assert "outputs recorded as text only" in rep.text()
     assert "a.y_string (String)" in rep.text() and "a.y_binary (Binary)" in rep.text()
     import zipfile
 
