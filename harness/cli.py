@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | export-fmu | compare | doctor | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | calibrate | export-ssp | export-fmu | compare | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -239,6 +239,30 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="out/sweep", help="output folder")
     sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")
 
+    ca = command(
+        "calibrate",
+        "fit parameters to measured metrics or traces (default: the paper's Tables IV-VI)",
+        "Fit the start values a calibration specification names, within its bounds, to the\n"
+        "metrics of a target table (one row per run) or to measured traces (least squares on\n"
+        "the trajectories), with scipy.optimize (least_squares or differential_evolution).\n"
+        "Held-out runs or columns are reported, not fitted. The runs execute on the sweep\n"
+        "engine (local processes or Dask); each is cached in --out, so a rerun resumes.\n"
+        "Writes calibrated.toml (the fitted parameter set), system.toml (naming it\n"
+        "'calibrated'), report.md, report.html and convergence.png into --out.\n"
+        "Needs scipy: pip install 'helicosim[calibrate]'.",
+    )
+    ca.add_argument(
+        "spec",
+        nargs="?",
+        default=None,
+        help="calibration TOML (default: the shipped helicosim/scenarios/calibration.toml)",
+    )
+    ca.add_argument(
+        "--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)"
+    )
+    ca.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
+    ca.add_argument("--out", default="out/calibrate", help="output folder")
+
     ex = command(
         "export-ssp",
         "write a system as an SSP 1.0 archive (FMUs, connections, units, parameter sets)",
@@ -477,6 +501,13 @@ def _dispatch(args) -> int:
 
         spec = args.spec or package_dir("helicosim.scenarios") / "robustness.toml"
         return run_sweep(spec, out=Path(args.out), jobs=args.jobs, scheduler=args.scheduler, only=args.only)
+    if args.command == "calibrate":
+        from helicosim.paths import package_dir
+
+        from .calibrate import run_calibration
+
+        spec = args.spec or package_dir("helicosim.scenarios") / "calibration.toml"
+        return run_calibration(spec, out=Path(args.out), jobs=args.jobs, scheduler=args.scheduler)
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 

@@ -359,6 +359,7 @@ class Job:
     controller: str | None
     start: tuple  # ((component, variable), value), every start value of the run
     scale: tuple  # (column, factor)
+    trace: tuple = ()  # (record columns, times [s]): the run's record sampled there, returned
 
     @property
     def key(self) -> str:
@@ -388,17 +389,34 @@ def run_job(job: Job, bundle: Bundle) -> dict:
             scenario_scale=dict(job.scale),
         )
         status, message, metrics = res.status, res.message, res.metrics
+        trace = _sample_trace(res, job.trace) if job.trace else None
     except HelicosimError as exc:
-        status, message, metrics = "failed", str(exc), {}
+        status, message, metrics, trace = "failed", str(exc), {}, None
     except Exception as exc:  # noqa: BLE001 - one broken sample must not stop the sweep
-        status, message, metrics = "failed", f"{type(exc).__name__}: {exc}", {}
-    return {
+        status, message, metrics, trace = "failed", f"{type(exc).__name__}: {exc}", {}, None
+    out = {
         **base,
         "status": status,
         "message": message,
         "metrics": metrics,
         "seconds": time.perf_counter() - t0,
     }
+    if job.trace:
+        out["trace"] = trace
+    return out
+
+
+def _sample_trace(res, trace: tuple) -> dict[str, list[float]] | None:
+    """The record's ``columns`` at ``times`` (linear interpolation; None past the record's end)."""
+    columns, times = trace
+    idx = {c: i for i, c in enumerate(res.columns)}
+    missing = [c for c in columns if c not in idx]
+    if missing:
+        raise HelicosimError(f"no recorded column {missing[0]!r} (recorded: {', '.join(res.columns)})")
+    t = res.data[:, 0]
+    if len(t) == 0 or times[-1] > t[-1] + 1e-9:
+        return None  # the run ended before the last sample time
+    return {c: np.interp(np.asarray(times), t, res.data[:, idx[c]]).tolist() for c in columns}
 
 
 # -- the sweep -----------------------------------------------------------------------
