@@ -641,10 +641,13 @@ class Evaluator:
         cache = self.out / "cache"
         cache.mkdir(parents=True, exist_ok=True)
         results: list[dict[str, dict]] = [{} for _ in xs]
-        todo, where = [], []
+        todo, where, pending = [], [], {}
         for i, x in enumerate(xs):
             for run in runs:
                 job, key = self.job(len(todo), run, x, traces)
+                if key in pending:  # the same run twice in one batch: simulated once
+                    where[pending[key]][0].append((i, run.name))
+                    continue
                 path = cache / f"{key}.json"
                 if path.is_file():
                     try:
@@ -653,12 +656,14 @@ class Evaluator:
                         continue
                     except (OSError, json.JSONDecodeError):
                         pass  # a damaged entry is simulated again
+                pending[key] = len(todo)
                 todo.append(job)
-                where.append((i, run.name, path))
+                where.append(([(i, run.name)], path))
 
         def done(r: dict) -> None:
-            i, name, path = where[r["sample"]]
-            results[i][name] = r
+            targets, path = where[r["sample"]]
+            for i, name in targets:
+                results[i][name] = r
             self.counters.simulated += 1
             if r["status"] != "interrupted":
                 tmp = path.with_suffix(".part")
@@ -1104,6 +1109,17 @@ def run_calibration(
     system = load_system(spec.system)
     base = load_parameter_set(system, spec.params) if spec.params else {}
     written = write_outputs(spec, res, out, base, system, time.perf_counter() - t0)
+    marker.write_text(
+        strict_json(
+            {
+                "spec": str(spec.path),
+                "stopped": res.stopped,
+                **dataclasses.asdict(res.counters),
+                "cost_before": res.cost_before,
+                "cost_after": res.cost_after,
+            }
+        )
+    )
     for c in written["counts"]:
         print(
             f"  {c['cells']:<28} {c['within x2 before']:>3} -> {c['within x2 after']:>3} of {c['n']} within x2",

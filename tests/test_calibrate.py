@@ -1,0 +1,282 @@
+"""Calibration tier: specification errors, a synthetic fit that recovers a known parameter
+(from metrics and from traces), the same parameter file from the same seed, resume from the
+run cache, differential evolution, and the shipped specification against the paper's table."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helicosim.harness import calibrate
+from helicosim.harness.api import run
+from helicosim.harness.errors import HelicosimError, SystemFileError
+from helicosim.paths import default_system, package_dir
+
+M_H_TRUE = 1.5  # [kg] the plant that makes the synthetic measurements
+STOP, WINDOW = 6.0, (3.0, 6.0)  # [s] short runs: take-off and the first seconds of hover
+
+SPEC = """
+fmus = "native"
+params = "rig"
+seed = 3
+method = "{method}"
+max_evaluations = {n}
+popsize = 4
+window = [3.0, 6.0]
+stop_time = 6.0
+
+[physical]
+"plant.M_h" = {{ start = 1.426, bounds = [1.3, 1.7] }}
+
+[runs.pid]
+scenario = "stabilization"
+controller = "pid"
+row = {{ controller = "pid" }}
+
+[runs.astw]
+scenario = "stabilization"
+controller = "astw"
+role = "hold_out"
+row = {{ controller = "astw" }}
+
+[targets]
+table = "measured.csv"
+groups = {{ voltages = ["mean_Vf", "mean_Vb"] }}
+[targets.cells]
+mean_Vf = "mean_Vf"
+mean_Vb = "mean_Vb"
+"""
+
+
+def _measure(controller: str, **kw):
+    return run(
+        "stabilization",
+        system=default_system("native"),
+        controller=controller,
+        params="rig",
+        set_values={("plant", "M_h"): M_H_TRUE},
+        stop_time=STOP,
+        window=WINDOW,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory) -> Path:
+    """A metrics table made by the native pair at M_h = 1.5 kg."""
+    d = tmp_path_factory.mktemp("measured")
+    lines = ["# synthetic measurements", "controller,mean_Vf,mean_Vb"]
+    for c in ("pid", "astw"):
+        m = _measure(c).metrics
+        lines.append(f"{c},{m['mean_Vf']!r},{m['mean_Vb']!r}")
+    (d / "measured.csv").write_text("\n".join(lines) + "\n")
+    return d / "measured.csv"
+
+
+def write_spec(folder: Path, measured: Path, method="least_squares", n=12, text=None) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "measured.csv").write_bytes(measured.read_bytes())
+    p = folder / "spec.toml"
+    p.write_text(text if text is not None else SPEC.format(method=method, n=n))
+    return p
+
+
+def _fitted(out: Path) -> float:
+    import tomllib
+
+    return tomllib.loads((out / "calibrated.toml").read_text())["plant"]["M_h"]
+
+
+def test_least_squares_recovers_a_known_mass_and_reports_it(tmp_path, measured):
+    spec = write_spec(tmp_path, measured)
+    out = tmp_path / "out"
+    assert calibrate.run_calibration(spec, out=out, jobs=2, progress=False) == 0
+    assert _fitted(out) == pytest.approx(M_H_TRUE, rel=2e-3)
+    state = json.loads((out / "calibration.json").read_text())
+    assert state["cost_after"] < 1e-4 < state["cost_before"]
+    assert 1 <= state["evaluations"] <= 12
+    text = (out / "calibrated.toml").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("M_h"))
+    assert "fitted physical: bounds [1.3, 1.7], start 1.426; inside the bounds" in line
+    assert "base set rig" in next(x for x in text.splitlines() if x.startswith("K_F2"))
+    # the written system names the set: a run with it gives the fitted plant's voltages
+    r = run(
+        "stabilization",
+        system=out / "system.toml",
+        controller="pid",
+        params="calibrated",
+        stop_time=STOP,
+        window=WINDOW,
+    )
+    assert r.metrics["mean_Vf"] == pytest.approx(_measure("pid").metrics["mean_Vf"], rel=1e-3)
+    md = (out / "report.md").read_text()
+    assert "## Held-out cells (validation, not fitted)" in md and "## Fitted cells" in md
+    assert "| group voltages, held out | 2 |" in md
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "convergence.png" not in html.split("<body>")[1]
+    cells = (out / "cells.csv").read_text().splitlines()
+    assert len(cells) == 1 + 4 and cells[0].startswith("role,run,column,metric,target,before,ratio before")
+
+
+def test_same_seed_same_parameter_file_and_resume_from_the_cache(tmp_path, measured):
+    spec = write_spec(tmp_path, measured, n=6)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert calibrate.run_calibration(spec, out=a, jobs=1, progress=False) == 0
+    first = json.loads((a / "calibration.json").read_text())
+    assert first["simulated"] > 0
+    assert calibrate.run_calibration(spec, out=b, jobs=2, progress=False) == 0
+    assert (a / "calibrated.toml").read_bytes() == (b / "calibrated.toml").read_bytes()
+    # rerun into the same folder: every run comes from the cache, the result is the same
+    assert calibrate.run_calibration(spec, out=a, jobs=2, progress=False) == 0
+    again = json.loads((a / "calibration.json").read_text())
+    assert again["simulated"] == 0
+    assert again["cached"] == first["simulated"] + first["cached"]
+    assert again["evaluations"] == first["evaluations"]
+    assert (a / "calibrated.toml").read_bytes() == (b / "calibrated.toml").read_bytes()
+    # a damaged cache entry is simulated again, not trusted
+    entry = next(iter(sorted((a / "cache").glob("*.json"))))
+    entry.write_text("{not json")
+    assert calibrate.run_calibration(spec, out=a, jobs=1, progress=False) == 0
+    assert json.loads((a / "calibration.json").read_text())["simulated"] == 1
+
+
+def test_differential_evolution_is_reproducible_and_improves(tmp_path, measured):
+    spec = write_spec(tmp_path, measured, method="differential_evolution", n=12)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert calibrate.run_calibration(spec, out=a, jobs=2, progress=False) == 0
+    assert calibrate.run_calibration(spec, out=b, jobs=1, progress=False) == 0
+    assert (a / "calibrated.toml").read_bytes() == (b / "calibrated.toml").read_bytes()
+    state = json.loads((a / "calibration.json").read_text())
+    assert state["evaluations"] <= 12 and state["cost_after"] < state["cost_before"]
+    assert abs(_fitted(a) - M_H_TRUE) < abs(1.426 - M_H_TRUE)
+
+
+def test_traces_least_squares_on_trajectories(tmp_path):
+    """Measured traces (time + signals) of one run: the fit recovers the mass from them."""
+    res = _measure("pid")
+    t = res.data[:, 0]
+    cols = {c: i for i, c in enumerate(res.columns)}
+    keep = (t >= 1.0) & (np.round(t / 0.05, 6) % 1 == 0)
+    lines = ["time,elevation,pitch"] + [
+        f"{float(ti)!r},{float(e)!r},{float(p)!r}"
+        for ti, e, p in zip(
+            t[keep], res.data[keep, cols["plant.eps"]], res.data[keep, cols["plant.theta"]], strict=True
+        )
+    ]
+    (tmp_path / "trace.csv").write_text("\n".join(lines) + "\n")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        """
+fmus = "native"
+params = "rig"
+max_evaluations = 15
+stop_time = 6.0
+window = [1.0, 6.0]
+[physical]
+"plant.M_h" = { start = 1.426, bounds = [1.3, 1.7] }
+[runs.pid]
+scenario = "stabilization"
+controller = "pid"
+traces = "trace.csv"
+signals = { elevation = "plant.eps", pitch = "plant.theta" }
+scale = { pitch = 0.01 }
+"""
+    )
+    out = tmp_path / "out"
+    assert calibrate.run_calibration(spec, out=out, jobs=2, progress=False) == 0
+    assert _fitted(out) == pytest.approx(M_H_TRUE, rel=2e-3)
+    md = (out / "report.md").read_text()
+    assert "| pid | elevation | plant.eps |" in md and "rms before" in md
+
+
+BAD = [
+    ("seed = -1\n", "seed"),
+    ('method = "nelder_mead"\n', "method"),
+    ('residual = "squared"\n', "residual"),
+    ("max_evaluations = 0\n", "max_evaluations"),
+    ("surprise = 1\n", "unknown key(s) surprise"),
+]
+
+
+@pytest.mark.parametrize(("line", "key"), BAD)
+def test_spec_errors_name_file_and_key(tmp_path, measured, line, key):
+    text = SPEC.format(method="least_squares", n=5)
+    text = "\n".join(x for x in text.splitlines() if not x.startswith(line.split("=")[0].strip() + " "))
+    spec = write_spec(tmp_path, measured, text=line + text)
+    with pytest.raises(SystemFileError) as exc:
+        calibrate.load_spec(spec)
+    assert str(spec) in str(exc.value) and key in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("start = 1.426, bounds = [1.3, 1.7]", "start = 1.9, bounds = [1.3, 1.7]", "physical.plant.M_h"),
+        ("start = 1.426, bounds = [1.3, 1.7]", "start = 1.4, bounds = [1.7, 1.3]", "physical.plant.M_h"),
+        ("start = 1.426, bounds = [1.3, 1.7]", "start = 1.4", "physical.plant.M_h: needs bounds"),
+        ('role = "hold_out"', 'role = "maybe"', "runs.astw.role"),
+        ('row = { controller = "astw" }', "", "runs.astw: give row"),
+        ('mean_Vb = "mean_Vb"', "mean_Vb = 3", "targets.cells.mean_Vb"),
+        ('voltages = ["mean_Vf", "mean_Vb"]', 'voltages = ["std_Vf"]', "targets.groups.voltages"),
+        ("[physical]", '[tuning]\n"x" = { start = 1, bounds = [0, 2] }\n[physical]', "tuning.x"),
+    ],
+)
+def test_spec_value_errors_name_file_and_key(tmp_path, measured, old, new, key):
+    text = SPEC.format(method="least_squares", n=5)
+    assert old in text
+    spec = write_spec(tmp_path, measured, text=text.replace(old, new))
+    with pytest.raises(SystemFileError) as exc:
+        calibrate.load_spec(spec)
+    assert str(spec) in str(exc.value) and key in str(exc.value)
+
+
+def test_target_and_system_errors_name_file_row_and_variable(tmp_path, measured):
+    text = SPEC.format(method="least_squares", n=5)
+    spec = write_spec(tmp_path, measured, text=text.replace('"plant.M_h"', '"plant.M_hh"'))
+    with pytest.raises(SystemFileError, match=r"physical\.plant\.M_hh: no variable 'M_hh'"):
+        calibrate.fit(calibrate.load_spec(spec), tmp_path / "o1", 1, None, False)
+    spec = write_spec(tmp_path, measured, text=text)
+    (tmp_path / "measured.csv").write_text("controller,mean_Vf,mean_Vb\npid,11.0,x\nastw,11.0,12.0\n")
+    with pytest.raises(
+        SystemFileError, match=r"measured\.csv, line 2, column 'mean_Vb': 'x' is not a number"
+    ):
+        calibrate.fit(calibrate.load_spec(spec), tmp_path / "o2", 1, None, False)
+    (tmp_path / "measured.csv").write_text("controller,mean_Vf,mean_Vb\npid,11.0,12.0\n")
+    with pytest.raises(SystemFileError, match=r"0 rows with controller = astw \(runs\.astw\.row"):
+        calibrate.fit(calibrate.load_spec(spec), tmp_path / "o3", 1, None, False)
+    (tmp_path / "measured.csv").write_text("controller,mean_Vf,mean_Vb\npid,11.0,-1\nastw,11.0,12.0\n")
+    with pytest.raises(SystemFileError, match=r"line 2, column 'mean_Vb'.*positive"):
+        calibrate.fit(calibrate.load_spec(spec), tmp_path / "o4", 1, None, False)
+
+
+def test_cli_bad_spec_is_one_line_exit_2(tmp_path, measured):
+    spec = write_spec(tmp_path, measured, text=SPEC.format(method="simplex", n=5))
+    p = subprocess.run(
+        [sys.executable, "-m", "helicosim", "calibrate", str(spec), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert f"{spec}: method: 'simplex'" in p.stderr
+
+
+def test_missing_scipy_is_a_clear_error(tmp_path, measured, monkeypatch):
+    monkeypatch.setitem(sys.modules, "scipy", None)
+    spec = write_spec(tmp_path, measured, n=3)
+    with pytest.raises(HelicosimError, match=r"needs scipy: pip install 'helicosim\[calibrate\]'"):
+        calibrate.run_calibration(spec, out=tmp_path / "o", jobs=1, progress=False)
+
+
+def test_shipped_spec_reads_every_cell_of_the_paper_tables():
+    spec = calibrate.load_spec(package_dir("helicosim.scenarios") / "calibration.toml")
+    cells = calibrate._metric_cells(spec)
+    assert len(cells) == 40  # Tables IV-VI: 4 runs x (6 error + 4 voltage) cells
+    assert {c.role for c in cells if c.run.endswith("tracking")} == {"fit"}
+    assert {c.role for c in cells if c.run.endswith("stabilization")} == {"hold_out"}
+    assert spec.groups["Tables IV-V (errors)"] and len(spec.groups["Table VI (voltages)"]) == 4
+    assert all(c.metric == c.column for c in cells)  # the table names the metric of each cell
