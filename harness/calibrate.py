@@ -53,7 +53,8 @@ evaluated at once; ``differential_evolution`` evaluates each generation at once 
 hypercube initial population from the seed, the start vector in it, no polishing). Both
 stop at ``max_evaluations`` distinct parameter vectors; the result is the evaluated vector
 with the lowest cost, rounded to 6 significant digits, and the report's "after" columns
-are the runs of exactly that rounded vector.
+are the runs of exactly that rounded vector. An interrupted fit (Ctrl-C) writes nothing but
+the cache; rerun it to resume.
 
 Every run of an evaluation executes on the sweep engine (:mod:`helicosim.harness.sweep`:
 a local process pool, or Dask with ``--scheduler``). Each run's result is cached in
@@ -616,7 +617,7 @@ class Evaluator:
             ).encode()
         ).hexdigest()
         self.counters = Counters()
-        self.seen: dict[tuple, dict] = {}  # parameter vector -> {run: record}
+        self.next_job = 0  # jobs are numbered across batches: a Dask key is never reused
 
     def job(self, k: int, run: RunSpec, x: np.ndarray, traces: dict) -> tuple:
         from .api import start_values
@@ -641,10 +642,10 @@ class Evaluator:
         cache = self.out / "cache"
         cache.mkdir(parents=True, exist_ok=True)
         results: list[dict[str, dict]] = [{} for _ in xs]
-        todo, where, pending = [], [], {}
+        todo, where, pending = [], {}, {}
         for i, x in enumerate(xs):
             for run in runs:
-                job, key = self.job(len(todo), run, x, traces)
+                job, key = self.job(self.next_job, run, x, traces)
                 if key in pending:  # the same run twice in one batch: simulated once
                     where[pending[key]][0].append((i, run.name))
                     continue
@@ -656,9 +657,10 @@ class Evaluator:
                         continue
                     except (OSError, json.JSONDecodeError):
                         pass  # a damaged entry is simulated again
-                pending[key] = len(todo)
+                pending[key] = job.sample
                 todo.append(job)
-                where.append(([(i, run.name)], path))
+                where[job.sample] = ([(i, run.name)], path)
+                self.next_job += 1
 
         def done(r: dict) -> None:
             targets, path = where[r["sample"]]
@@ -690,7 +692,6 @@ class FitResult:
     cost_before: float
     cost_after: float
     stopped: str
-    interrupted: bool = False
 
 
 def _round(x: float) -> float:
@@ -804,16 +805,9 @@ def fit(spec: CalibrationSpec, out: Path, jobs: int, scheduler: str | None, prog
         if not obj.fit_cells:
             raise _err(spec.path, "targets", "no cell is fitted: every one is held out")
         u0 = np.array([p.unit(p.start) for p in spec.parameters])
-        interrupted = False
-        try:
-            np.random.seed(spec.seed)  # nothing should draw from it; fixed all the same
-            stopped = _optimize(spec, obj, u0)
-        except KeyboardInterrupt:
-            interrupted, stopped = True, "interrupted"
+        stopped = _optimize(spec, obj, u0)  # Ctrl-C propagates: the cache keeps every finished run
         if bar is not None:
             bar.close()
-        if not obj.history:
-            raise KeyboardInterrupt
         best = min(range(len(obj.history)), key=lambda i: (obj.history[i][1], i))
         x_best = np.array([_round(v) for v in obj.xs([np.array(obj.history[best][0])])[0]])
         x0 = np.array([p.start for p in spec.parameters])
@@ -832,7 +826,6 @@ def fit(spec: CalibrationSpec, out: Path, jobs: int, scheduler: str | None, prog
             cost_before=0.5 * float(r0 @ r0),
             cost_after=0.5 * float(r1 @ r1),
             stopped=stopped,
-            interrupted=interrupted,
         )
     finally:
         if bar is not None:
@@ -1018,11 +1011,6 @@ def write_outputs(
         f"{res.stopped}. {res.counters.evaluations} evaluations ({res.counters.simulated} runs simulated, "
         f"{res.counters.cached} taken from the cache in `{out / 'cache'}`) in {seconds:.1f} s. "
         f"Fit cost {res.cost_before:.6g} at the start, {res.cost_after:.6g} fitted."
-        + (
-            " The fit was interrupted: the result is the best vector evaluated so far."
-            if res.interrupted
-            else ""
-        )
     )
     if cnt:
         rep.heading(2, "Cells within x2 of the target")
@@ -1105,7 +1093,15 @@ def run_calibration(
         file=sys.stderr,
     )
     t0 = time.perf_counter()
-    res = fit(spec, out, jobs or os.cpu_count() or 1, scheduler, progress)
+    try:
+        res = fit(spec, out, jobs or os.cpu_count() or 1, scheduler, progress)
+    except KeyboardInterrupt:
+        print(
+            f"helicosim: calibration interrupted: the finished runs are cached in {out / 'cache'}; "
+            "rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 130
     system = load_system(spec.system)
     base = load_parameter_set(system, spec.params) if spec.params else {}
     written = write_outputs(spec, res, out, base, system, time.perf_counter() - t0)
@@ -1132,9 +1128,6 @@ def run_calibration(
         f"{res.counters.evaluations} evaluations ({res.counters.simulated} runs simulated, "
         f"{res.counters.cached} cached); results in {out} (calibrated.toml, report.html)"
     )
-    if res.interrupted:
-        print("helicosim: calibration interrupted: rerun the same command to resume", file=sys.stderr)
-        return 130
     return 0
 
 

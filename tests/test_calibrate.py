@@ -280,3 +280,14 @@ def test_shipped_spec_reads_every_cell_of_the_paper_tables():
     assert {c.role for c in cells if c.run.endswith("stabilization")} == {"hold_out"}
     assert spec.groups["Tables IV-V (errors)"] and len(spec.groups["Table VI (voltages)"]) == 4
     assert all(c.metric == c.column for c in cells)  # the table names the metric of each cell
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_parameter_file(tmp_path, measured):
+    pytest.importorskip("dask.distributed")
+    spec = write_spec(tmp_path, measured, n=3)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert calibrate.run_calibration(spec, out=a, jobs=2, progress=False) == 0
+    assert calibrate.run_calibration(spec, out=b, jobs=2, scheduler="local", progress=False) == 0
+    assert (a / "calibrated.toml").read_bytes() == (b / "calibrated.toml").read_bytes()
+    assert json.loads((b / "calibration.json").read_text())["simulated"] > 0
