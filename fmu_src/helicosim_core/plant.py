@@ -15,8 +15,13 @@ With Table I values G = +0.6108 N.m: the helicopter side is the heavier one, so 
 motors off the arm falls (eps'' = -0.590 rad/s^2 at eps = 0).
 
 State x = (eps, eps', theta, theta', psi, psi', V_f_motor, V_b_motor) [rad, rad/s, V].
-The two motor states follow the saturated commands through a first-order lag tau_m;
-with tau_m = 0 they equal the saturated commands (no lag).
+
+Motor lag. The two motor states follow the saturated commands V_cmd through the
+first-order lag tau_m V' = V_cmd - V. The command is held over a communication step, so
+the lag is integrated exactly, not by RK4 (RK4 diverges once tau_m is well below h_int):
+over a substep from t0, V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s/tau_m). The RK4 stages
+take the thrust of V at their own times (s = 0, dt/2, dt/2, dt), and the substep ends on
+V(t0 + dt). With tau_m = 0 the motor voltages are the saturated commands (no lag).
 """
 
 from __future__ import annotations
@@ -172,19 +177,13 @@ class HeliPlant:
         dd_psi = (p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi) / p.J_psi  # (4)
         return dd_eps, dd_th, dd_psi
 
-    def derivatives(self, x: list[float]) -> list[float]:
+    def derivatives(self, x: list[float], Vf: float, Vb: float) -> list[float]:
+        """The 6 derivatives of (eps, eps', theta, theta', psi, psi') for motor voltages Vf,
+        Vb [V] (after the lag), with the hard stops: resting on a stop while pushed into it,
+        the arm does not move."""
         p = self.p
-        Vf_cmd = saturate(self.Vf, p.V_max)
-        Vb_cmd = saturate(self.Vb, p.V_max)
-        if p.tau_m > 0.0:
-            Vf, Vb = x[6], x[7]
-            dVf = (Vf_cmd - Vf) / p.tau_m
-            dVb = (Vb_cmd - Vb) / p.tau_m
-        else:
-            Vf, Vb, dVf, dVb = Vf_cmd, Vb_cmd, 0.0, 0.0
         dd_eps, dd_th, dd_psi = self.accelerations(x, Vf, Vb)
         deps, dth = x[1], x[3]
-        # Hard stops: resting on a stop while pushed into it, the arm does not move.
         if x[0] <= p.eps_min and deps <= 0.0 and dd_eps < 0.0:
             deps, dd_eps = 0.0, 0.0
         elif x[0] >= p.eps_max and deps >= 0.0 and dd_eps > 0.0:
@@ -193,7 +192,16 @@ class HeliPlant:
             dth, dd_th = 0.0, 0.0
         elif x[2] >= p.theta_max and dth >= 0.0 and dd_th > 0.0:
             dth, dd_th = 0.0, 0.0
-        return [deps, dd_eps, dth, dd_th, x[5], dd_psi, dVf, dVb]
+        return [deps, dd_eps, dth, dd_th, x[5], dd_psi]
+
+    def motor_voltage(self, v0: float, command: float, s: float) -> float:
+        """Motor voltage [V] a time s [s] after it was v0 under the held, unsaturated command
+        [V]: the exact solution of the first-order lag; the saturated command if tau_m = 0."""
+        p = self.p
+        v_cmd = saturate(command, p.V_max)
+        if p.tau_m > 0.0:
+            return v_cmd + (v0 - v_cmd) * math.exp(-s / p.tau_m)
+        return v_cmd
 
     def _clamp_stops(self, x: list[float]) -> None:
         """Clamp positions to the stops; the velocity into a stop is set to zero."""
@@ -218,10 +226,12 @@ class HeliPlant:
     def advance(self, h: float) -> None:
         """Integrate over one communication interval of length h [s] by RK4 substeps.
 
-        The substeps are the classic RK4 of :meth:`derivatives` (stages k1..k4, then
-        x + dt/6 (k1 + 2 k2 + 2 k3 + k4), then the stops clamped), written out on scalar
-        locals: the same operations in the same order, so the same numbers, at a fraction
-        of the cost of the list form.
+        Each substep of dt: the motor voltages at the stage times t0, t0 + dt/2 and t0 + dt
+        from the exact lag (:meth:`motor_voltage`), their forces u1, u2; the classic RK4 of
+        :meth:`derivatives` on the 6 mechanical states (stages k1..k4, then
+        x + dt/6 (k1 + 2 k2 + 2 k3 + k4)); the stops clamped; the motor states set to their
+        values at t0 + dt. Written out on scalar locals: the same operations in the same
+        order as the list form, so the same numbers, at a fraction of the cost.
         """
         if not h > 0.0:
             raise ValueError(f"step size {h!r} must be > 0")
@@ -231,30 +241,43 @@ class HeliPlant:
         hdt = 0.5 * dt
         dt6 = dt / 6.0
         f = self._derivative_function()
+        forces = self._force_function()
+        Vf_cmd = saturate(self.Vf, p.V_max)
+        Vb_cmd = saturate(self.Vb, p.V_max)
+        lag = p.tau_m > 0.0
+        if lag:
+            decay_half = math.exp(-hdt / p.tau_m)  # the lag over dt/2 and over dt
+            decay_full = math.exp(-dt / p.tau_m)
+        else:
+            u1a, u2a = forces(Vf_cmd, Vb_cmd)  # no lag: the same forces at every stage
+            u1h, u2h, u1e, u2e = u1a, u2a, u1a, u2a
         eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
         e, de, th, dth, ps, dps, vf, vb = self.x
         for _ in range(n):
-            a0, a1, a2, a3, a4, a5, a6, a7 = f(e, de, th, dth, dps, vf, vb)
-            b0, b1, b2, b3, b4, b5, b6, b7 = f(
-                e + hdt * a0, de + hdt * a1, th + hdt * a2, dth + hdt * a3, dps + hdt * a5, vf + hdt * a6,
-                vb + hdt * a7,
-            )  # fmt: skip
-            c0, c1, c2, c3, c4, c5, c6, c7 = f(
-                e + hdt * b0, de + hdt * b1, th + hdt * b2, dth + hdt * b3, dps + hdt * b5, vf + hdt * b6,
-                vb + hdt * b7,
-            )  # fmt: skip
-            d0, d1, d2, d3, d4, d5, d6, d7 = f(
-                e + dt * c0, de + dt * c1, th + dt * c2, dth + dt * c3, dps + dt * c5, vf + dt * c6,
-                vb + dt * c7,
-            )  # fmt: skip
+            if lag:
+                vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half
+                vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half
+                vf_end = Vf_cmd + (vf - Vf_cmd) * decay_full
+                vb_end = Vb_cmd + (vb - Vb_cmd) * decay_full
+                u1a, u2a = forces(vf, vb)
+                u1h, u2h = forces(vf_half, vb_half)
+                u1e, u2e = forces(vf_end, vb_end)
+            a0, a1, a2, a3, a4, a5 = f(e, de, th, dth, dps, u1a, u2a)
+            b0, b1, b2, b3, b4, b5 = f(
+                e + hdt * a0, de + hdt * a1, th + hdt * a2, dth + hdt * a3, dps + hdt * a5, u1h, u2h
+            )
+            c0, c1, c2, c3, c4, c5 = f(
+                e + hdt * b0, de + hdt * b1, th + hdt * b2, dth + hdt * b3, dps + hdt * b5, u1h, u2h
+            )
+            d0, d1, d2, d3, d4, d5 = f(
+                e + dt * c0, de + dt * c1, th + dt * c2, dth + dt * c3, dps + dt * c5, u1e, u2e
+            )
             e = e + dt6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
             de = de + dt6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
             th = th + dt6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
             dth = dth + dt6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
             ps = ps + dt6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
             dps = dps + dt6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
-            vf = vf + dt6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
-            vb = vb + dt6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
             # the stops (_clamp_stops)
             if e < eps_min:
                 e, de = eps_min, max(de, 0.0)
@@ -264,17 +287,32 @@ class HeliPlant:
                 th, dth = th_min, max(dth, 0.0)
             elif th > th_max:
                 th, dth = th_max, min(dth, 0.0)
+            if lag:
+                vf, vb = vf_end, vb_end
         self.x = [e, de, th, dth, ps, dps, vf, vb]
 
+    def _force_function(self):
+        """``forces(V_f, V_b)`` -> (u1, u2) [N] of (5) for the motor voltages [V] (after the lag),
+        the thrust map of :func:`thrust` written out."""
+        p = self.p
+        quad, k2, kf, ratio = p.K_F2 > 0.0, p.K_F2, p.K_F, p.thrust_ratio_b
+
+        def forces(Vf, Vb):
+            if quad:
+                Ff = k2 * Vf * abs(Vf)
+                Fb = ratio * (k2 * Vb * abs(Vb))
+            else:
+                Ff = kf * Vf
+                Fb = ratio * (kf * Vb)
+            return Ff + Fb, Ff - Fb  # (5)
+
+        return forces
+
     def _derivative_function(self):
-        """:meth:`derivatives` for the inputs now held, as a function of scalars:
-        ``f(eps, eps', theta, theta', psi', V_f motor, V_b motor)`` -> the 8 derivatives.
+        """:meth:`derivatives` for the disturbances now held, as a function of scalars:
+        ``f(eps, eps', theta, theta', psi', u1, u2)`` -> the 6 derivatives.
         Same operations in the same order as :meth:`derivatives` and :meth:`accelerations`."""
         p = self.p
-        Vf_cmd = saturate(self.Vf, p.V_max)
-        Vb_cmd = saturate(self.Vb, p.V_max)
-        lag, tau = p.tau_m > 0.0, p.tau_m
-        quad, k2, kf, ratio = p.K_F2 > 0.0, p.K_F2, p.K_F, p.thrust_ratio_b
         mG, L_a, L_h, J_eps, J_th, J_psi = -p.G, p.L_a, p.L_h, p.J_eps, p.J_theta, p.J_psi
         r_eps, r_th, r_psi = p.r_eps, p.r_theta, p.r_psi
         pend = p.M_h * p.g * p.d_theta
@@ -282,21 +320,7 @@ class HeliPlant:
         eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
         cos, sin = math.cos, math.sin
 
-        def f(e, de, th, dth, dps, vf, vb):
-            if lag:
-                Vf, Vb = vf, vb
-                dvf = (Vf_cmd - vf) / tau
-                dvb = (Vb_cmd - vb) / tau
-            else:
-                Vf, Vb, dvf, dvb = Vf_cmd, Vb_cmd, 0.0, 0.0
-            if quad:
-                Ff = k2 * Vf * abs(Vf)
-                Fb = ratio * (k2 * Vb * abs(Vb))
-            else:
-                Ff = kf * Vf
-                Fb = ratio * (kf * Vb)
-            u1 = Ff + Fb  # (5)
-            u2 = Ff - Fb  # (5)
+        def f(e, de, th, dth, dps, u1, u2):
             ce, st = cos(e), sin(th)
             dd_e = (mG * ce + L_a * cos(th) * u1 + F_eps - r_eps * de) / J_eps  # (2)
             dd_th = (L_h * u2 + F_th - r_th * dth - pend * ce * st) / J_th  # (3)
@@ -309,7 +333,7 @@ class HeliPlant:
                 dth, dd_th = 0.0, 0.0
             elif th >= th_max and dth >= 0.0 and dd_th > 0.0:
                 dth, dd_th = 0.0, 0.0
-            return de, dd_e, dth, dd_th, dps, dd_psi, dvf, dvb
+            return de, dd_e, dth, dd_th, dps, dd_psi
 
         return f
 

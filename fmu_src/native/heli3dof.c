@@ -10,7 +10,9 @@
  * State x = (eps, eps', theta, theta', psi, psi', V_f motor, V_b motor) [rad, rad/s, V];
  * hard stops, voltage saturation, motor lag tau_m, thrust mismatch, friction, pendulum
  * offset and encoder quantization as in the Python model. Each communication step is RK4
- * substeps of at most h_int. Every expression is written in the operation order of the
+ * substeps of at most h_int on the mechanical states; the motor lag is integrated exactly
+ * under the held command, V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s / tau_m), the stages
+ * taking V at their own times. Every expression is written in the operation order of the
  * Python code, so that, compiled without contraction (-ffp-contract=off) or fast-math, it
  * gives the same numbers.
  */
@@ -114,18 +116,9 @@ static void publish(const ModelState *m, double *v) {
 
 void model_publish_initial(void *state, double *v) { publish((const ModelState *)state, v); }
 
-/* The 8 derivatives for the held inputs (HeliPlant._derivative_function): state
- * (e, de, th, dth, dps, vf, vb) and the saturated commands Vf_cmd, Vb_cmd [V]. */
-static void derivatives(const ModelState *m, double Vf_cmd, double Vb_cmd, double e, double de, double th,
-                        double dth, double dps, double vf, double vb, double d[8]) {
-    double Vf, Vb, dvf, dvb, Ff, Fb;
-    if (m->tau_m > 0.0) {
-        Vf = vf, Vb = vb;
-        dvf = (Vf_cmd - vf) / m->tau_m;
-        dvb = (Vb_cmd - vb) / m->tau_m;
-    } else {
-        Vf = Vf_cmd, Vb = Vb_cmd, dvf = 0.0, dvb = 0.0;
-    }
+/* (u1, u2) [N] of (5) for the motor voltages Vf, Vb [V] after the lag (HeliPlant._force_function). */
+static void forces(const ModelState *m, double Vf, double Vb, double *u1, double *u2) {
+    double Ff, Fb;
     if (m->K_F2 > 0.0) {
         Ff = m->K_F2 * Vf * fabs(Vf);
         Fb = m->thrust_ratio_b * (m->K_F2 * Vb * fabs(Vb));
@@ -133,8 +126,14 @@ static void derivatives(const ModelState *m, double Vf_cmd, double Vb_cmd, doubl
         Ff = m->K_F * Vf;
         Fb = m->thrust_ratio_b * (m->K_F * Vb);
     }
-    double u1 = Ff + Fb; /* (5) */
-    double u2 = Ff - Fb; /* (5) */
+    *u1 = Ff + Fb; /* (5) */
+    *u2 = Ff - Fb; /* (5) */
+}
+
+/* The 6 mechanical derivatives for the held disturbances (HeliPlant._derivative_function):
+ * state (e, de, th, dth, dps) and the forces u1, u2 [N] at the stage time. */
+static void derivatives(const ModelState *m, double e, double de, double th, double dth, double dps, double u1,
+                        double u2, double d[6]) {
     double ce = cos(e), st = sin(th);
     double dd_e = (m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps - m->r_eps * de) / m->J_eps; /* (2) */
     double dd_th = (m->L_h * u2 + m->F_theta - m->r_theta * dth - m->pend * ce * st) / m->J_theta; /* (3) */
@@ -144,7 +143,7 @@ static void derivatives(const ModelState *m, double Vf_cmd, double Vb_cmd, doubl
     else if (e >= m->eps_max && de >= 0.0 && dd_e > 0.0) de = 0.0, dd_e = 0.0;
     if (th <= m->theta_min && dth <= 0.0 && dd_th < 0.0) dth = 0.0, dd_th = 0.0;
     else if (th >= m->theta_max && dth >= 0.0 && dd_th > 0.0) dth = 0.0, dd_th = 0.0;
-    d[0] = de, d[1] = dd_e, d[2] = dth, d[3] = dd_th, d[4] = dps, d[5] = dd_psi, d[6] = dvf, d[7] = dvb;
+    d[0] = de, d[1] = dd_e, d[2] = dth, d[3] = dd_th, d[4] = dps, d[5] = dd_psi;
 }
 
 int model_step(void *state, double *v, double t, double h, char *msg) {
@@ -158,30 +157,49 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
     long n = nn < 1.0 ? 1 : (long)nn;
     double dt = h / (double)n, hdt = 0.5 * dt, dt6 = dt / 6.0;
     double Vf_cmd = saturate(m->Vf, m->V_max), Vb_cmd = saturate(m->Vb, m->V_max);
+    /* the motor lag, exact under the held command: V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s / tau_m) */
+    int lag = m->tau_m > 0.0;
+    double decay_half = 0.0, decay_full = 0.0, u1a = 0.0, u2a = 0.0, u1h = 0.0, u2h = 0.0, u1e = 0.0, u2e = 0.0;
+    if (lag) {
+        decay_half = exp(-hdt / m->tau_m); /* the lag over dt/2 and over dt */
+        decay_full = exp(-dt / m->tau_m);
+    } else {
+        forces(m, Vf_cmd, Vb_cmd, &u1a, &u2a); /* no lag: the same forces at every stage */
+        u1h = u1a, u2h = u2a, u1e = u1a, u2e = u2a;
+    }
     double *x = m->x;
     double e = x[0], de = x[1], th = x[2], dth = x[3], ps = x[4], dps = x[5], vf = x[6], vb = x[7];
-    double a[8], b[8], c[8], d[8];
+    double vf_end = vf, vb_end = vb;
+    double a[6], b[6], c[6], d[6];
     for (long i = 0; i < n; i++) {
-        derivatives(m, Vf_cmd, Vb_cmd, e, de, th, dth, dps, vf, vb, a);
-        derivatives(m, Vf_cmd, Vb_cmd, e + hdt * a[0], de + hdt * a[1], th + hdt * a[2], dth + hdt * a[3],
-                    dps + hdt * a[5], vf + hdt * a[6], vb + hdt * a[7], b);
-        derivatives(m, Vf_cmd, Vb_cmd, e + hdt * b[0], de + hdt * b[1], th + hdt * b[2], dth + hdt * b[3],
-                    dps + hdt * b[5], vf + hdt * b[6], vb + hdt * b[7], c);
-        derivatives(m, Vf_cmd, Vb_cmd, e + dt * c[0], de + dt * c[1], th + dt * c[2], dth + dt * c[3],
-                    dps + dt * c[5], vf + dt * c[6], vb + dt * c[7], d);
+        if (lag) {
+            double vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half;
+            double vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half;
+            vf_end = Vf_cmd + (vf - Vf_cmd) * decay_full;
+            vb_end = Vb_cmd + (vb - Vb_cmd) * decay_full;
+            forces(m, vf, vb, &u1a, &u2a);
+            forces(m, vf_half, vb_half, &u1h, &u2h);
+            forces(m, vf_end, vb_end, &u1e, &u2e);
+        }
+        derivatives(m, e, de, th, dth, dps, u1a, u2a, a);
+        derivatives(m, e + hdt * a[0], de + hdt * a[1], th + hdt * a[2], dth + hdt * a[3], dps + hdt * a[5], u1h,
+                    u2h, b);
+        derivatives(m, e + hdt * b[0], de + hdt * b[1], th + hdt * b[2], dth + hdt * b[3], dps + hdt * b[5], u1h,
+                    u2h, c);
+        derivatives(m, e + dt * c[0], de + dt * c[1], th + dt * c[2], dth + dt * c[3], dps + dt * c[5], u1e, u2e,
+                    d);
         e = e + dt6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]);
         de = de + dt6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]);
         th = th + dt6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]);
         dth = dth + dt6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]);
         ps = ps + dt6 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]);
         dps = dps + dt6 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]);
-        vf = vf + dt6 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6]);
-        vb = vb + dt6 * (a[7] + 2.0 * b[7] + 2.0 * c[7] + d[7]);
         /* the stops: positions clamped, the velocity into a stop set to zero */
         if (e < m->eps_min) e = m->eps_min, de = 0.0 > de ? 0.0 : de;
         else if (e > m->eps_max) e = m->eps_max, de = 0.0 < de ? 0.0 : de;
         if (th < m->theta_min) th = m->theta_min, dth = 0.0 > dth ? 0.0 : dth;
         else if (th > m->theta_max) th = m->theta_max, dth = 0.0 < dth ? 0.0 : dth;
+        if (lag) vf = vf_end, vb = vb_end;
     }
     x[0] = e, x[1] = de, x[2] = th, x[3] = dth, x[4] = ps, x[5] = dps, x[6] = vf, x[7] = vb;
     publish(m, v);
