@@ -46,6 +46,15 @@ _PARAM_DOC = {
     "eps0": ("rad", "Initial elevation", -0.5 * math.pi, 0.5 * math.pi),
     "theta0": ("rad", "Initial pitch", -0.5 * math.pi, 0.5 * math.pi),
     "psi0": ("rad", "Initial travel", None, None),
+    "Tc_eps": ("N.m", "Coulomb friction torque about the elevation axis, T_f of (2); 0 = off", 0.0, 5.0),
+    "Ts_eps": ("N.m", "Static (breakaway) friction torque about the elevation axis; >= Tc_eps", 0.0, 5.0),
+    "Tc_theta": ("N.m", "Coulomb friction torque about the pitch axis, T_f of (3); 0 = off", 0.0, 5.0),
+    "Ts_theta": ("N.m", "Static (breakaway) friction torque about the pitch axis; >= Tc_theta", 0.0, 5.0),
+    "Tc_psi": ("N.m", "Coulomb friction torque about the travel axis, T_f of (4); 0 = off", 0.0, 5.0),
+    "Ts_psi": ("N.m", "Static (breakaway) friction torque about the travel axis; >= Tc_psi", 0.0, 5.0),
+    "omega_stick": ("rad/s", "Stiction velocity band of the three axes: slower axes can stick", 0.0, 1.0),
+    "V_dz_f": ("V", "Thrust dead-zone of the front motor: no thrust for |Vf| <= V_dz_f; 0 = off", 0.0, 24.0),
+    "V_dz_b": ("V", "Thrust dead-zone of the back motor: no thrust for |Vb| <= V_dz_b; 0 = off", 0.0, 24.0),
 }
 
 

@@ -176,6 +176,7 @@ def _list_rk4(plant: HeliPlant, h: float) -> list[float]:
         k4 = f([xi + dt * ki for xi, ki in zip(m, k3)], *ve)
         m = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(m, k1, k2, k3, k4)]
         plant._clamp_stops(m)
+        plant.stick(m, (x[1], x[3], x[5]), *ve)
         x = m + (list(ve) if lag else [vf, vb])
     return x
 

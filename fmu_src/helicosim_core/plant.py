@@ -4,12 +4,34 @@ Standard library only, so the plant FMU runs in whatever Python a host tool embe
 
 Equations (paper numbering; SPEC §1 fixes the gravity sign of (2))::
 
-    J_eps   eps''   = -G cos(eps) + L_a cos(theta) u1 + F_eps - r_eps eps'            (2)
-    J_theta theta'' =  L_h u2 + F_theta - r_theta theta' - M_h g d_theta cos(eps) sin(theta)  (3)
-    J_psi   psi''   =  L_a cos(eps) sin(theta) u1 + F_psi - r_psi psi'                 (4)
+    J_eps   eps''   = T_eps + T_f,eps,      T_eps = -G cos(eps) + L_a cos(theta) u1 + F_eps - r_eps eps'  (2)
+    J_theta theta'' = T_theta + T_f,theta,  T_theta = L_h u2 + F_theta - r_theta theta'
+                                                       - M_h g d_theta cos(eps) sin(theta)            (3)
+    J_psi   psi''   = T_psi + T_f,psi,      T_psi = L_a cos(eps) sin(theta) u1 + F_psi - r_psi psi'       (4)
     u1 = F_f + F_b,  u2 = F_f - F_b                                                    (5)
-    F  = K_F V  (1), or F = K_F2 V|V| when the quadratic thrust map is on
-    G  = g (M_h L_a - M_w L_w)
+    F  = K_F V'  (1), or F = K_F2 V'|V'| when the quadratic thrust map is on (K_F2 > 0),
+         V' = 0 for |V| <= V_dz, (|V| - V_dz) sgn V beyond (thrust dead-zone, per motor)
+    G  = g (M_h L_a - M_w L_w);  F_b carries the factor thrust_ratio_b
+
+T_f is the Coulomb friction and stiction of the axis (Karnopp), the last term of the right
+side of (2), (3), (4): T (the "applied torque") is the rest of that side, viscous term
+included, and w the axis rate (eps', theta', psi')::
+
+    |w| <= omega_stick, |T| <= Ts:  T_f = -T          the axis sticks (w' = 0)
+    |w| <= omega_stick, |T| >  Ts:  T_f = -Tc sgn T   it breaks away
+    |w| >  omega_stick:             T_f = -Tc sgn w   it slides
+
+and after every RK4 substep an axis whose rate lies in the band or has changed sign over
+the substep is stuck (its rate set to exactly 0) if |T| at rate 0 is <= Ts; with
+omega_stick = 0 that sign change is what stops an axis. Tc = Ts = 0 is no friction. The
+hard stops act on the net torque T + T_f: resting on a stop while pushed into it, the arm
+does not move. Karnopp rather than a smooth tanh/Stribeck law, because the smooth law's
+slope Ts/omega_band about w = 0 is a time constant J omega_band / Ts that fixed-step RK4
+must resolve (unstable for h_int above about 2.8 J omega_band / Ts: 2.5 ms for the pitch
+axis with omega_band = 1e-3 rad/s, Ts = 0.05 N.m), and a loaded axis creeps at
+omega_band atanh(T/Ts) instead of sticking. Karnopp's friction adds no stiffness (the
+accelerations stay bounded by the torques, for every Tc, Ts, omega_stick and h_int), and a
+stuck axis holds exactly as long as |T| <= Ts.
 
 With Table I values G = +0.6108 N.m: the helicopter side is the heavier one, so with the
 motors off the arm falls (eps'' = -0.590 rad/s^2 at eps = 0).
@@ -69,6 +91,15 @@ class PlantParams:
     eps0: float = -27.5 * DEG  # [rad] initial elevation (resting on the lower stop)
     theta0: float = 0.0  # [rad] initial pitch
     psi0: float = 0.0  # [rad] initial travel
+    Tc_eps: float = 0.0  # [N.m] Coulomb friction torque, elevation; 0 = off
+    Ts_eps: float = 0.0  # [N.m] static (breakaway) friction torque, elevation; >= Tc_eps
+    Tc_theta: float = 0.0  # [N.m] Coulomb friction torque, pitch; 0 = off
+    Ts_theta: float = 0.0  # [N.m] static (breakaway) friction torque, pitch; >= Tc_theta
+    Tc_psi: float = 0.0  # [N.m] Coulomb friction torque, travel; 0 = off
+    Ts_psi: float = 0.0  # [N.m] static (breakaway) friction torque, travel; >= Tc_psi
+    omega_stick: float = 0.0  # [rad/s] stiction velocity band of all three axes
+    V_dz_f: float = 0.0  # [V] thrust dead-zone of the front motor; 0 = off
+    V_dz_b: float = 0.0  # [V] thrust dead-zone of the back motor; 0 = off
 
     @property
     def G(self) -> float:
@@ -95,11 +126,26 @@ class PlantParams:
             "encoder_counts_eps",
             "encoder_counts_theta",
             "encoder_counts_psi",
+            "Tc_eps",
+            "Ts_eps",
+            "Tc_theta",
+            "Ts_theta",
+            "Tc_psi",
+            "Ts_psi",
+            "omega_stick",
+            "V_dz_f",
+            "V_dz_b",
         )
         for name in nonneg:
             value = getattr(self, name)
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"parameter {name} = {value!r} must be finite and >= 0")
+        for axis in ("eps", "theta", "psi"):
+            Tc, Ts = getattr(self, f"Tc_{axis}"), getattr(self, f"Ts_{axis}")
+            if not Ts >= Tc:
+                raise ValueError(
+                    f"parameter Ts_{axis} = {Ts!r} must be >= Tc_{axis} = {Tc!r} (static >= Coulomb)"
+                )
         if not self.d_theta == self.d_theta:
             raise ValueError("parameter d_theta is NaN")
         if not self.eps_min < self.eps_max:
@@ -129,11 +175,35 @@ def quantize(angle: float, counts: int) -> float:
     return q * math.floor(angle / q + 0.5)
 
 
-def thrust(p: PlantParams, voltage: float) -> float:
-    """Propeller thrust [N] for a motor voltage [V]: (1), or the quadratic map if K_F2 > 0."""
+def dead_zone(voltage: float, width: float) -> float:
+    """The voltage [V] that makes thrust: 0 for |V| <= width, (|V| - width) sgn V beyond."""
+    if voltage > width:
+        return voltage - width
+    if voltage < -width:
+        return voltage + width
+    return 0.0
+
+
+def thrust(p: PlantParams, voltage: float, dead: float = 0.0) -> float:
+    """Propeller thrust [N] for a motor voltage [V] with a dead-zone of ``dead`` [V]:
+    (1), or the quadratic map if K_F2 > 0, of the voltage past the dead-zone."""
+    if dead > 0.0:
+        voltage = dead_zone(voltage, dead)
     if p.K_F2 > 0.0:
         return p.K_F2 * voltage * abs(voltage)
     return p.K_F * voltage
+
+
+def karnopp(torque: float, rate: float, Tc: float, Ts: float, band: float) -> float:
+    """Net torque [N.m] about an axis: the applied ``torque`` plus the Karnopp friction for
+    the axis ``rate`` [rad/s]. Sticking (|rate| <= band) while |torque| <= Ts: the friction
+    cancels the torque (0). Breaking away (|torque| > Ts): torque - Tc sgn(torque).
+    Sliding (|rate| > band): torque - Tc sgn(rate)."""
+    if abs(rate) <= band:
+        if abs(torque) <= Ts:
+            return 0.0
+        return torque - Tc if torque > 0.0 else torque + Tc
+    return torque - Tc if rate > 0.0 else torque + Tc
 
 
 def saturate(value: float, limit: float) -> float:
@@ -162,20 +232,50 @@ class HeliPlant:
 
     # -- model ---------------------------------------------------------------------
     def accelerations(self, x: list[float], Vf: float, Vb: float) -> tuple[float, float, float]:
-        """(eps'', theta'', psi'') [rad/s2] of (2)-(4) for state x and motor voltages [V]."""
+        """(eps'', theta'', psi'') [rad/s2] of (2)-(4) for state x and motor voltages [V]
+        (after the lag), with the friction T_f (:func:`karnopp`), without the stops."""
+        p = self.p
+        deps, dth, dpsi = x[1], x[3], x[5]
+        T_eps, T_th, T_psi = self.applied_torques(x, Vf, Vb)
+        if p.Tc_eps > 0.0 or p.Ts_eps > 0.0:
+            T_eps = karnopp(T_eps, deps, p.Tc_eps, p.Ts_eps, p.omega_stick)  # (2): + T_f,eps
+        if p.Tc_theta > 0.0 or p.Ts_theta > 0.0:
+            T_th = karnopp(T_th, dth, p.Tc_theta, p.Ts_theta, p.omega_stick)  # (3): + T_f,theta
+        if p.Tc_psi > 0.0 or p.Ts_psi > 0.0:
+            T_psi = karnopp(T_psi, dpsi, p.Tc_psi, p.Ts_psi, p.omega_stick)  # (4): + T_f,psi
+        return T_eps / p.J_eps, T_th / p.J_theta, T_psi / p.J_psi
+
+    def applied_torques(self, x: list[float], Vf: float, Vb: float) -> tuple[float, float, float]:
+        """(T_eps, T_theta, T_psi) [N.m]: the right sides of (2)-(4) without T_f, for state x
+        and motor voltages [V] (after the lag)."""
         p = self.p
         eps, deps, th, dth, dpsi = x[0], x[1], x[2], x[3], x[5]
-        Ff = thrust(p, Vf)
-        Fb = p.thrust_ratio_b * thrust(p, Vb)
+        Ff = thrust(p, Vf, p.V_dz_f)
+        Fb = p.thrust_ratio_b * thrust(p, Vb, p.V_dz_b)
         u1 = Ff + Fb  # (5)
         u2 = Ff - Fb  # (5)
         ce, st = math.cos(eps), math.sin(th)
-        dd_eps = (-p.G * ce + p.L_a * math.cos(th) * u1 + self.F_eps - p.r_eps * deps) / p.J_eps  # (2)
-        dd_th = (
-            p.L_h * u2 + self.F_theta - p.r_theta * dth - p.M_h * p.g * p.d_theta * ce * st
-        ) / p.J_theta  # (3)
-        dd_psi = (p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi) / p.J_psi  # (4)
-        return dd_eps, dd_th, dd_psi
+        T_eps = -p.G * ce + p.L_a * math.cos(th) * u1 + self.F_eps - p.r_eps * deps  # (2)
+        T_th = p.L_h * u2 + self.F_theta - p.r_theta * dth - p.M_h * p.g * p.d_theta * ce * st  # (3)
+        T_psi = p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi  # (4)
+        return T_eps, T_th, T_psi
+
+    def stick(self, x: list[float], rates0: tuple[float, float, float], Vf: float, Vb: float) -> None:
+        """The end of a substep (after the stops): each axis with friction whose rate lies in
+        the band, or changed sign since ``rates0`` (the rates at the substep's start), sticks
+        (rate set to 0) if the torque on it at rate 0 is at most its Ts."""
+        p = self.p
+        rest = [x[0], 0.0, x[2], 0.0, x[4], 0.0]
+        torques = self.applied_torques(rest, Vf, Vb)
+        axes = ((1, p.Tc_eps, p.Ts_eps), (3, p.Tc_theta, p.Ts_theta), (5, p.Tc_psi, p.Ts_psi))
+        for (i, Tc, Ts), w0, T in zip(axes, rates0, torques):
+            w = x[i]
+            if not (Tc > 0.0 or Ts > 0.0):
+                continue
+            if (abs(w) <= p.omega_stick or (w0 > 0.0 and w <= 0.0) or (w0 < 0.0 and w >= 0.0)) and abs(
+                T
+            ) <= Ts:
+                x[i] = 0.0
 
     def derivatives(self, x: list[float], Vf: float, Vb: float) -> list[float]:
         """The 6 derivatives of (eps, eps', theta, theta', psi, psi') for motor voltages Vf,
@@ -230,7 +330,7 @@ class HeliPlant:
         from the exact lag (:meth:`motor_voltage`), their forces u1, u2; the classic RK4 of
         :meth:`derivatives` on the 6 mechanical states (stages k1..k4, then
         x + dt/6 (k1 + 2 k2 + 2 k3 + k4)); the stops clamped; the motor states set to their
-        values at t0 + dt. Written out on scalar locals: the same operations in the same
+        values at t0 + dt; the friction's stick rule (:meth:`stick`). Written out on scalar locals: the same operations in the same
         order as the list form, so the same numbers, at a fraction of the cost.
         """
         if not h > 0.0:
@@ -252,8 +352,10 @@ class HeliPlant:
             u1a, u2a = forces(Vf_cmd, Vb_cmd)  # no lag: the same forces at every stage
             u1h, u2h, u1e, u2e = u1a, u2a, u1a, u2a
         eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
+        stuck = self._stick_function()
         e, de, th, dth, ps, dps, vf, vb = self.x
         for _ in range(n):
+            de0, dth0, dps0 = de, dth, dps
             if lag:
                 vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half
                 vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half
@@ -289,6 +391,8 @@ class HeliPlant:
                 th, dth = th_max, min(dth, 0.0)
             if lag:
                 vf, vb = vf_end, vb_end
+            if stuck is not None:  # the friction's stick rule (stick)
+                de, dth, dps = stuck(e, de, th, dth, dps, de0, dth0, dps0, u1e, u2e)
         self.x = [e, de, th, dth, ps, dps, vf, vb]
 
     def _force_function(self):
@@ -296,8 +400,13 @@ class HeliPlant:
         the thrust map of :func:`thrust` written out."""
         p = self.p
         quad, k2, kf, ratio = p.K_F2 > 0.0, p.K_F2, p.K_F, p.thrust_ratio_b
+        dz_f, dz_b = p.V_dz_f, p.V_dz_b
 
         def forces(Vf, Vb):
+            if dz_f > 0.0:  # dead_zone
+                Vf = Vf - dz_f if Vf > dz_f else (Vf + dz_f if Vf < -dz_f else 0.0)
+            if dz_b > 0.0:
+                Vb = Vb - dz_b if Vb > dz_b else (Vb + dz_b if Vb < -dz_b else 0.0)
             if quad:
                 Ff = k2 * Vf * abs(Vf)
                 Fb = ratio * (k2 * Vb * abs(Vb))
@@ -319,12 +428,42 @@ class HeliPlant:
         F_eps, F_th, F_psi = self.F_eps, self.F_theta, self.F_psi
         eps_min, eps_max, th_min, th_max = p.eps_min, p.eps_max, p.theta_min, p.theta_max
         cos, sin = math.cos, math.sin
+        fr_e, fr_th, fr_psi = self._friction_flags()
+        Tc_e, Ts_e, Tc_th, Ts_th, Tc_psi, Ts_psi = (
+            p.Tc_eps,
+            p.Ts_eps,
+            p.Tc_theta,
+            p.Ts_theta,
+            p.Tc_psi,
+            p.Ts_psi,
+        )
+        band = p.omega_stick
 
         def f(e, de, th, dth, dps, u1, u2):
             ce, st = cos(e), sin(th)
-            dd_e = (mG * ce + L_a * cos(th) * u1 + F_eps - r_eps * de) / J_eps  # (2)
-            dd_th = (L_h * u2 + F_th - r_th * dth - pend * ce * st) / J_th  # (3)
-            dd_psi = (L_a * ce * st * u1 + F_psi - r_psi * dps) / J_psi  # (4)
+            T_e = mG * ce + L_a * cos(th) * u1 + F_eps - r_eps * de  # (2)
+            T_th = L_h * u2 + F_th - r_th * dth - pend * ce * st  # (3)
+            T_psi = L_a * ce * st * u1 + F_psi - r_psi * dps  # (4)
+            if fr_e:  # (2): + T_f,eps (karnopp)
+                if abs(de) <= band:
+                    T_e = 0.0 if abs(T_e) <= Ts_e else (T_e - Tc_e if T_e > 0.0 else T_e + Tc_e)
+                else:
+                    T_e = T_e - Tc_e if de > 0.0 else T_e + Tc_e
+            if fr_th:  # (3): + T_f,theta
+                if abs(dth) <= band:
+                    T_th = 0.0 if abs(T_th) <= Ts_th else (T_th - Tc_th if T_th > 0.0 else T_th + Tc_th)
+                else:
+                    T_th = T_th - Tc_th if dth > 0.0 else T_th + Tc_th
+            if fr_psi:  # (4): + T_f,psi
+                if abs(dps) <= band:
+                    T_psi = (
+                        0.0 if abs(T_psi) <= Ts_psi else (T_psi - Tc_psi if T_psi > 0.0 else T_psi + Tc_psi)
+                    )
+                else:
+                    T_psi = T_psi - Tc_psi if dps > 0.0 else T_psi + Tc_psi
+            dd_e = T_e / J_eps
+            dd_th = T_th / J_th
+            dd_psi = T_psi / J_psi
             if e <= eps_min and de <= 0.0 and dd_e < 0.0:
                 de, dd_e = 0.0, 0.0
             elif e >= eps_max and de >= 0.0 and dd_e > 0.0:
@@ -336,6 +475,43 @@ class HeliPlant:
             return de, dd_e, dth, dd_th, dps, dd_psi
 
         return f
+
+    def _friction_flags(self) -> tuple[bool, bool, bool]:
+        p = self.p
+        return (
+            p.Tc_eps > 0.0 or p.Ts_eps > 0.0,
+            p.Tc_theta > 0.0 or p.Ts_theta > 0.0,
+            p.Tc_psi > 0.0 or p.Ts_psi > 0.0,
+        )
+
+    def _stick_function(self):
+        """:meth:`stick` on scalars for the disturbances now held, or None without friction:
+        ``stuck(eps, eps', theta, theta', psi', eps'0, theta'0, psi'0, u1, u2)`` -> the rates
+        (eps', theta', psi') after the rule, u1, u2 [N] the forces at the substep's end."""
+        p = self.p
+        fr_e, fr_th, fr_psi = self._friction_flags()
+        if not (fr_e or fr_th or fr_psi):
+            return None
+        mG, L_a, L_h = -p.G, p.L_a, p.L_h
+        pend = p.M_h * p.g * p.d_theta
+        F_eps, F_th, F_psi = self.F_eps, self.F_theta, self.F_psi
+        Ts_e, Ts_th, Ts_psi, band = p.Ts_eps, p.Ts_theta, p.Ts_psi, p.omega_stick
+        cos, sin = math.cos, math.sin
+
+        def stuck(e, de, th, dth, dps, de0, dth0, dps0, u1, u2):
+            ce, st = cos(e), sin(th)
+            if fr_e and (abs(de) <= band or (de0 > 0.0 and de <= 0.0) or (de0 < 0.0 and de >= 0.0)):
+                if abs(mG * ce + L_a * cos(th) * u1 + F_eps) <= Ts_e:  # T_eps at rest (2)
+                    de = 0.0
+            if fr_th and (abs(dth) <= band or (dth0 > 0.0 and dth <= 0.0) or (dth0 < 0.0 and dth >= 0.0)):
+                if abs(L_h * u2 + F_th - pend * ce * st) <= Ts_th:  # T_theta at rest (3)
+                    dth = 0.0
+            if fr_psi and (abs(dps) <= band or (dps0 > 0.0 and dps <= 0.0) or (dps0 < 0.0 and dps >= 0.0)):
+                if abs(L_a * ce * st * u1 + F_psi) <= Ts_psi:  # T_psi at rest (4)
+                    dps = 0.0
+            return de, dth, dps
+
+        return stuck
 
     # -- outputs -------------------------------------------------------------------
     def outputs(self) -> dict[str, float]:

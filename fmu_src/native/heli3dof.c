@@ -1,11 +1,12 @@
 /* Heli3Dof in C: the Quanser 3-DOF tandem helicopter, the twin of helicosim.core.plant
  * (HeliPlant) and of the facade plant_fmu/heli3dof.py.
  *
- *   J_eps   eps''   = -G cos(eps) + L_a cos(theta) u1 + F_eps - r_eps eps'                    (2)
- *   J_theta theta'' =  L_h u2 + F_theta - r_theta theta' - M_h g d_theta cos(eps) sin(theta)  (3)
- *   J_psi   psi''   =  L_a cos(eps) sin(theta) u1 + F_psi - r_psi psi'                        (4)
+ *   J_eps   eps''   = -G cos(eps) + L_a cos(theta) u1 + F_eps - r_eps eps' + T_f,eps                    (2)
+ *   J_theta theta'' =  L_h u2 + F_theta - r_theta theta' - M_h g d_theta cos(eps) sin(theta) + T_f,theta  (3)
+ *   J_psi   psi''   =  L_a cos(eps) sin(theta) u1 + F_psi - r_psi psi' + T_f,psi                        (4)
  *   u1 = F_f + F_b,  u2 = F_f - F_b                                                            (5)
- *   F  = K_F V (1), or F = K_F2 V|V| with the quadratic map;  G = g (M_h L_a - M_w L_w)
+ *   F  = K_F V' (1), or F = K_F2 V'|V'| with the quadratic map, V' the voltage past the
+ *   dead-zone V_dz;  G = g (M_h L_a - M_w L_w);  T_f the Karnopp friction (see plant.py)
  *
  * State x = (eps, eps', theta, theta', psi, psi', V_f motor, V_b motor) [rad, rad/s, V];
  * hard stops, voltage saturation, motor lag tau_m, thrust mismatch, friction, pendulum
@@ -30,6 +31,8 @@ typedef struct {
     double K_F, K_F2, thrust_ratio_b, g, M_h, M_w, L_a, L_w, L_h, J_eps, J_theta, J_psi, V_max;
     double eps_min, eps_max, theta_min, theta_max, r_eps, r_theta, r_psi, d_theta, tau_m, h_int;
     double eps0, theta0, psi0;
+    double Tc_eps, Ts_eps, Tc_theta, Ts_theta, Tc_psi, Ts_psi, omega_stick, V_dz_f, V_dz_b;
+    int fr_eps, fr_theta, fr_psi; /* friction on, per axis */
     int encoder_counts_eps, encoder_counts_theta, encoder_counts_psi;
     /* derived: -G [N.m], M_h g d_theta [N.m] */
     double mG, pend;
@@ -60,6 +63,8 @@ int model_setup(void *state, const double *v, char *msg) {
     P(K_F); P(K_F2); P(thrust_ratio_b); P(g); P(M_h); P(M_w); P(L_a); P(L_w); P(L_h); P(J_eps);
     P(J_theta); P(J_psi); P(V_max); P(eps_min); P(eps_max); P(theta_min); P(theta_max); P(r_eps);
     P(r_theta); P(r_psi); P(d_theta); P(tau_m); P(h_int); P(eps0); P(theta0); P(psi0);
+    P(Tc_eps); P(Ts_eps); P(Tc_theta); P(Ts_theta); P(Tc_psi); P(Ts_psi); P(omega_stick); P(V_dz_f);
+    P(V_dz_b);
 #undef P
     m->encoder_counts_eps = (int)v[VR_encoder_counts_eps];
     m->encoder_counts_theta = (int)v[VR_encoder_counts_theta];
@@ -75,10 +80,19 @@ int model_setup(void *state, const double *v, char *msg) {
         {"K_F", m->K_F}, {"K_F2", m->K_F2}, {"thrust_ratio_b", m->thrust_ratio_b}, {"M_w", m->M_w},
         {"L_w", m->L_w}, {"r_eps", m->r_eps}, {"r_theta", m->r_theta}, {"r_psi", m->r_psi},
         {"tau_m", m->tau_m}, {"encoder_counts_eps", m->encoder_counts_eps},
-        {"encoder_counts_theta", m->encoder_counts_theta}, {"encoder_counts_psi", m->encoder_counts_psi}};
+        {"encoder_counts_theta", m->encoder_counts_theta}, {"encoder_counts_psi", m->encoder_counts_psi},
+        {"Tc_eps", m->Tc_eps}, {"Ts_eps", m->Ts_eps}, {"Tc_theta", m->Tc_theta}, {"Ts_theta", m->Ts_theta},
+        {"Tc_psi", m->Tc_psi}, {"Ts_psi", m->Ts_psi}, {"omega_stick", m->omega_stick}, {"V_dz_f", m->V_dz_f},
+        {"V_dz_b", m->V_dz_b}};
     for (size_t i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
         if (!(nonneg[i].value >= 0.0 && isfinite(nonneg[i].value)))
             FAIL("parameter %s = %s must be finite and >= 0", nonneg[i].name, NUM(nonneg[i].value));
+    const struct { const char *axis; double Tc, Ts; } friction[] = {
+        {"eps", m->Tc_eps, m->Ts_eps}, {"theta", m->Tc_theta, m->Ts_theta}, {"psi", m->Tc_psi, m->Ts_psi}};
+    for (size_t i = 0; i < 3; i++)
+        if (!(friction[i].Ts >= friction[i].Tc))
+            FAIL("parameter Ts_%s = %s must be >= Tc_%s = %s (static >= Coulomb)", friction[i].axis,
+                 NUM(friction[i].Ts), friction[i].axis, NUM(friction[i].Tc));
     if (isnan(m->d_theta)) FAIL("parameter d_theta is NaN");
     if (!(m->eps_min < m->eps_max)) FAIL("parameter eps_min must be below eps_max");
     if (!(m->theta_min < m->theta_max)) FAIL("parameter theta_min must be below theta_max");
@@ -88,6 +102,9 @@ int model_setup(void *state, const double *v, char *msg) {
         FAIL("parameter theta0 = %s lies outside the pitch stops", NUM(m->theta0));
     m->mG = -(m->g * (m->M_h * m->L_a - m->M_w * m->L_w));
     m->pend = m->M_h * m->g * m->d_theta;
+    m->fr_eps = m->Tc_eps > 0.0 || m->Ts_eps > 0.0;
+    m->fr_theta = m->Tc_theta > 0.0 || m->Ts_theta > 0.0;
+    m->fr_psi = m->Tc_psi > 0.0 || m->Ts_psi > 0.0;
     /* HeliPlant.reset, then the facade's make_model: the inputs now, HeliPlant.initialize */
     double x0[8] = {m->eps0, 0.0, m->theta0, 0.0, m->psi0, 0.0, 0.0, 0.0};
     memcpy(m->x, x0, sizeof x0);
@@ -119,6 +136,10 @@ void model_publish_initial(void *state, double *v) { publish((const ModelState *
 /* (u1, u2) [N] of (5) for the motor voltages Vf, Vb [V] after the lag (HeliPlant._force_function). */
 static void forces(const ModelState *m, double Vf, double Vb, double *u1, double *u2) {
     double Ff, Fb;
+    if (m->V_dz_f > 0.0) /* dead_zone */
+        Vf = Vf > m->V_dz_f ? Vf - m->V_dz_f : (Vf < -m->V_dz_f ? Vf + m->V_dz_f : 0.0);
+    if (m->V_dz_b > 0.0)
+        Vb = Vb > m->V_dz_b ? Vb - m->V_dz_b : (Vb < -m->V_dz_b ? Vb + m->V_dz_b : 0.0);
     if (m->K_F2 > 0.0) {
         Ff = m->K_F2 * Vf * fabs(Vf);
         Fb = m->thrust_ratio_b * (m->K_F2 * Vb * fabs(Vb));
@@ -130,14 +151,48 @@ static void forces(const ModelState *m, double Vf, double Vb, double *u1, double
     *u2 = Ff - Fb; /* (5) */
 }
 
+/* Net torque [N.m]: the applied torque plus the Karnopp friction for the axis rate [rad/s]
+ * (plant.karnopp): stuck in the band while |torque| <= Ts, else -Tc sgn torque; sliding: -Tc sgn rate. */
+static double karnopp(double torque, double rate, double Tc, double Ts, double band) {
+    if (fabs(rate) <= band) {
+        if (fabs(torque) <= Ts) return 0.0;
+        return torque > 0.0 ? torque - Tc : torque + Tc;
+    }
+    return rate > 0.0 ? torque - Tc : torque + Tc;
+}
+
+/* The stick rule at the end of a substep (HeliPlant._stick_function): an axis with friction
+ * whose rate lies in the band or changed sign since the substep's start (r0) sticks if the
+ * torque on it at rate 0 is at most its Ts. u1, u2 [N]: the forces at the substep's end. */
+static int crossed(double r0, double r, double band) {
+    return fabs(r) <= band || (r0 > 0.0 && r <= 0.0) || (r0 < 0.0 && r >= 0.0);
+}
+
+static void stick(const ModelState *m, double e, double *de, double th, double *dth, double *dps, double de0,
+                  double dth0, double dps0, double u1, double u2) {
+    double ce = cos(e), st = sin(th);
+    if (m->fr_eps && crossed(de0, *de, m->omega_stick))
+        if (fabs(m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps) <= m->Ts_eps) *de = 0.0; /* T_eps at rest (2) */
+    if (m->fr_theta && crossed(dth0, *dth, m->omega_stick))
+        if (fabs(m->L_h * u2 + m->F_theta - m->pend * ce * st) <= m->Ts_theta) *dth = 0.0; /* T_theta (3) */
+    if (m->fr_psi && crossed(dps0, *dps, m->omega_stick))
+        if (fabs(m->L_a * ce * st * u1 + m->F_psi) <= m->Ts_psi) *dps = 0.0; /* T_psi at rest (4) */
+}
+
 /* The 6 mechanical derivatives for the held disturbances (HeliPlant._derivative_function):
  * state (e, de, th, dth, dps) and the forces u1, u2 [N] at the stage time. */
 static void derivatives(const ModelState *m, double e, double de, double th, double dth, double dps, double u1,
                         double u2, double d[6]) {
     double ce = cos(e), st = sin(th);
-    double dd_e = (m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps - m->r_eps * de) / m->J_eps; /* (2) */
-    double dd_th = (m->L_h * u2 + m->F_theta - m->r_theta * dth - m->pend * ce * st) / m->J_theta; /* (3) */
-    double dd_psi = (m->L_a * ce * st * u1 + m->F_psi - m->r_psi * dps) / m->J_psi; /* (4) */
+    double T_e = m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps - m->r_eps * de; /* (2) */
+    double T_th = m->L_h * u2 + m->F_theta - m->r_theta * dth - m->pend * ce * st; /* (3) */
+    double T_psi = m->L_a * ce * st * u1 + m->F_psi - m->r_psi * dps; /* (4) */
+    if (m->fr_eps) T_e = karnopp(T_e, de, m->Tc_eps, m->Ts_eps, m->omega_stick); /* (2): + T_f,eps */
+    if (m->fr_theta) T_th = karnopp(T_th, dth, m->Tc_theta, m->Ts_theta, m->omega_stick); /* (3): + T_f,theta */
+    if (m->fr_psi) T_psi = karnopp(T_psi, dps, m->Tc_psi, m->Ts_psi, m->omega_stick); /* (4): + T_f,psi */
+    double dd_e = T_e / m->J_eps;
+    double dd_th = T_th / m->J_theta;
+    double dd_psi = T_psi / m->J_psi;
     /* hard stops: resting on a stop while pushed into it, the arm does not move */
     if (e <= m->eps_min && de <= 0.0 && dd_e < 0.0) de = 0.0, dd_e = 0.0;
     else if (e >= m->eps_max && de >= 0.0 && dd_e > 0.0) de = 0.0, dd_e = 0.0;
@@ -171,7 +226,9 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
     double e = x[0], de = x[1], th = x[2], dth = x[3], ps = x[4], dps = x[5], vf = x[6], vb = x[7];
     double vf_end = vf, vb_end = vb;
     double a[6], b[6], c[6], d[6];
+    int friction = m->fr_eps || m->fr_theta || m->fr_psi;
     for (long i = 0; i < n; i++) {
+        double de0 = de, dth0 = dth, dps0 = dps;
         if (lag) {
             double vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half;
             double vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half;
@@ -200,6 +257,7 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
         if (th < m->theta_min) th = m->theta_min, dth = 0.0 > dth ? 0.0 : dth;
         else if (th > m->theta_max) th = m->theta_max, dth = 0.0 < dth ? 0.0 : dth;
         if (lag) vf = vf_end, vb = vb_end;
+        if (friction) stick(m, e, &de, th, &dth, &dps, de0, dth0, dps0, u1e, u2e); /* the stick rule */
     }
     x[0] = e, x[1] = de, x[2] = th, x[3] = dth, x[4] = ps, x[5] = dps, x[6] = vf, x[7] = vb;
     publish(m, v);
