@@ -18,6 +18,8 @@ a complete one)::
     "plant.M_h" = { start = 1.6, bounds = [1.4, 1.8] }
     [tuning]                                 # controller parameters the source leaves open
     "controller.lambda_theta" = { start = 1.0, bounds = [0.5, 4.0] }
+    [tied]                                   # not fitted: factor x a fitted value
+    "plant.Ts_eps" = { to = "plant.Tc_eps", factor = 1.0 }
 
     [runs.pid_tracking]                      # one run: scenario x controller choice
     scenario = "tracking_gust"               # shipped name or CSV path
@@ -105,6 +107,7 @@ _TOP_KEYS = {
     "popsize",
     "physical",
     "tuning",
+    "tied",
     "runs",
     "targets",
 }
@@ -178,6 +181,7 @@ class CalibrationSpec:
     popsize: int
     parameters: list[FitParameter]
     runs: list[RunSpec]
+    tied: dict[str, tuple[str, float]] = field(default_factory=dict)  # name -> (fitted name, factor)
     table: Path | None = None
     cells: dict[str, str] = field(default_factory=dict)  # table column -> metric
     hold_out_columns: list[str] = field(default_factory=list)
@@ -339,6 +343,18 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise _err(path, twice[0], "is named in both [physical] and [tuning]")
+    tied = {}
+    for name, t in _table(path, "tied", doc.get("tied", {})).items():
+        key = f"tied.{name}"
+        t = _table(path, key, t)
+        _unknown(path, key, t, {"to", "factor"})
+        if name.count(".") < 1:
+            raise _err(path, key, "name a start value as component.variable")
+        if name in names:
+            raise _err(path, key, "is fitted: a tied value follows a fitted one")
+        if t.get("to") not in names:
+            raise _err(path, f"{key}.to", f"{t.get('to')!r} must name a parameter of [physical] or [tuning]")
+        tied[name] = (t["to"], _num(path, f"{key}.factor", t.get("factor", 1.0)))
     runs_doc = _table(path, "runs", doc.get("runs", {}))
     if not runs_doc:
         raise SystemFileError(f"{path}: [runs] must name at least one run")
@@ -400,6 +416,7 @@ def load_spec(path: str | Path) -> CalibrationSpec:
         popsize=popsize,
         parameters=parameters,
         runs=runs,
+        tied=tied,
         table=table,
         cells=cells,
         hold_out_columns=list(hold),
@@ -552,6 +569,13 @@ def cell_value(c: Cell, record: dict) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
+def tied_values(spec: CalibrationSpec, x) -> dict[tuple[str, str], float]:
+    """Start-value overrides of a parameter vector: the fitted values and the tied ones."""
+    values = {p.name: float(v) for p, v in zip(spec.parameters, x, strict=True)}
+    values.update({name: factor * values[to] for name, (to, factor) in spec.tied.items()})
+    return {tuple(name.split(".", 1)): v for name, v in values.items()}
+
+
 # -- evaluations on the sweep engine -------------------------------------------------------
 def _plain(x):
     """``x`` with every mapping's keys as text and tuples as lists (JSON for a digest)."""
@@ -587,16 +611,16 @@ class Evaluator:
         if rep.problems:
             raise HelicosimError(f"{system.path}: " + "; ".join(rep.problems[:3]))
         self.system = system
-        for p in spec.parameters:
-            comp, var = p.target
+        for key, name in [(f"{p.kind}.{p.name}", p.name) for p in spec.parameters] + [
+            (f"tied.{n}", n) for n in spec.tied
+        ]:
+            comp, var = name.split(".", 1)
             md = rep.plan.descriptions.get(comp)
             v = next((x for x in md.modelVariables if x.name == var), None) if md else None
             if v is None:
-                raise SystemFileError(
-                    f"{spec.path}: {p.kind}.{p.name}: no variable {var!r} in component {comp!r}"
-                )
-            if rep.plan.types.get(p.name) != "Real":
-                raise SystemFileError(f"{spec.path}: {p.kind}.{p.name}: only Real parameters can be fitted")
+                raise SystemFileError(f"{spec.path}: {key}: no variable {var!r} in component {comp!r}")
+            if rep.plan.types.get(name) != "Real":
+                raise SystemFileError(f"{spec.path}: {key}: only Real parameters can be fitted or tied")
         for r in spec.runs:
             start_values(system, r.controller, spec.params)  # unknown controller / set: an error now
             resolve_scenario(r.scenario)
@@ -623,7 +647,7 @@ class Evaluator:
         from .api import start_values
         from .sweep import Job
 
-        overrides = {p.target: float(v) for p, v in zip(self.spec.parameters, x, strict=True)}
+        overrides = tied_values(self.spec, x)
         start = tuple(sorted(start_values(self.system, run.controller, self.spec.params, overrides).items()))
         trace = traces.get(run.name, ())
         job = Job(k, run.scenario, run.controller, start, (), trace)
@@ -859,7 +883,8 @@ def parameter_file(spec: CalibrationSpec, base: dict, res: FitResult) -> str:
     comment per value (deterministic text: the same fit gives the same bytes)."""
     fitted = {p.target: (p, float(x)) for p, x in zip(spec.parameters, res.x, strict=True)}
     values = dict(base)
-    values.update({k: x for k, (_, x) in fitted.items()})
+    values.update(tied_values(spec, res.x))
+    tied = {tuple(n.split(".", 1)): t for n, t in spec.tied.items()}
     lines = [
         f"# Parameter set fitted by `helicosim calibrate {spec.path.name}` "
         f"({spec.method}, seed {spec.seed}, {res.counters.evaluations} evaluations).",
@@ -881,6 +906,9 @@ def parameter_file(spec: CalibrationSpec, base: dict, res: FitResult) -> str:
                 edge = p.bound(x)
                 note = f"on its {edge} bound" if edge else "inside the bounds"
                 comment = f"fitted {p.kind}: bounds [{p.lo:g}, {p.hi:g}], start {p.start:g}; {note}"
+            elif (c, var) in tied:
+                to, factor = tied[(c, var)]
+                comment = f"tied: {factor:g} x {to}"
             else:
                 comment = f"base set {spec.params}" if spec.params else "system start value"
             lines.append(f"{text:<32} # {comment}")
@@ -1038,6 +1066,21 @@ def write_outputs(
                         "on a bound": p.bound(x) or "no",
                     }
                     for p, x in ps
+                ]
+            )
+        )
+    if spec.tied:
+        rep.heading(3, "Tied parameters")
+        tv = tied_values(spec, res.x)
+        rep.table(
+            pd.DataFrame(
+                [
+                    {
+                        "parameter": n,
+                        "follows": f"{factor:g} x {to}",
+                        "value": _fmt(tv[tuple(n.split(".", 1))]),
+                    }
+                    for n, (to, factor) in spec.tied.items()
                 ]
             )
         )

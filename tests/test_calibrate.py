@@ -291,3 +291,40 @@ def test_dask_local_cluster_gives_the_same_parameter_file(tmp_path, measured):
     assert calibrate.run_calibration(spec, out=b, jobs=2, scheduler="local", progress=False) == 0
     assert (a / "calibrated.toml").read_bytes() == (b / "calibrated.toml").read_bytes()
     assert json.loads((b / "calibration.json").read_text())["simulated"] > 0
+
+
+def test_tied_values_follow_the_fitted_ones_into_the_parameter_file(tmp_path, measured):
+    text = SPEC.format(method="least_squares", n=5).replace(
+        "[runs.pid]", '[tied]\n"plant.Ts_eps" = { to = "plant.M_h", factor = 0.1 }\n\n[runs.pid]'
+    )
+    spec = calibrate.load_spec(write_spec(tmp_path, measured, text=text))
+    assert spec.tied == {"plant.Ts_eps": ("plant.M_h", 0.1)}
+    assert calibrate.tied_values(spec, [1.5]) == {("plant", "M_h"): 1.5, ("plant", "Ts_eps"): 0.1 * 1.5}
+    res = calibrate.FitResult(
+        x0=np.array([1.426]),
+        x=np.array([1.7]),
+        history=[(1, 1.0)],
+        counters=calibrate.Counters(1, 2, 0),
+        before={},
+        after={},
+        cells=[],
+        cost_before=1.0,
+        cost_after=0.5,
+        stopped="converged",
+    )
+    text = calibrate.parameter_file(spec, {("plant", "K_F2"): 3.79e-3}, res)
+    lines = {x.split("=")[0].strip(): x for x in text.splitlines() if "=" in x and not x.startswith("#")}
+    assert lines["M_h"].startswith("M_h = 1.7 ") and "on its upper bound" in lines["M_h"]
+    assert (
+        lines["Ts_eps"].startswith(f"Ts_eps = {0.1 * 1.7!r} ") and "tied: 0.1 x plant.M_h" in lines["Ts_eps"]
+    )
+    assert "base set rig" in lines["K_F2"]
+    tied = SPEC.format(method="least_squares", n=5).replace(
+        "[runs.pid]", '[tied]\n"plant.Ts_eps" = { to = "plant.M_h", factor = 0.1 }\n\n[runs.pid]'
+    )
+    for old, new, key in (
+        ('to = "plant.M_h"', 'to = "plant.J_eps"', r"tied\.plant\.Ts_eps\.to: 'plant\.J_eps' must name"),
+        ('"plant.Ts_eps" = {', '"plant.M_h" = {', r"tied\.plant\.M_h: is fitted"),
+    ):
+        with pytest.raises(SystemFileError, match=key):
+            calibrate.load_spec(write_spec(tmp_path, measured, text=tied.replace(old, new)))
