@@ -43,7 +43,8 @@ def _doc(name: str):
         "zeta_f": ("1", "Pitch reference filter damping (Fig. 4)", 0.0, None),
         "theta_d_max": (
             "rad",
-            "Saturation of the computed pitch reference theta_d* (15)",
+            "Pitch-reference limit (not in the paper): |nu1| <= |nu2| cos(eps) tan(theta_d_max) "
+            "before u1 (12) and theta_d* (15), so that |theta_d*| <= theta_d_max and (6) holds",
             0.0,
             0.5 * math.pi,
         ),

@@ -6,8 +6,12 @@ Per sample T_e [s] (the communication step the controller is given):
 2. errors e = x - x_d and the per-axis laws (ASTW (20)-(22) or PID (32)) -> demands a;
 3. virtual controls (24): v1* = (J_psi/L_a)(a_psi + psi_d''), v2* = (J_eps/L_a)(a_eps + eps_d'');
 4. gravity compensation (16): nu1 = v1*, nu2 = v2* + (G/L_a) cos(eps), same sign as plant (2);
-5. u1 = S sqrt(nu1^2/cos^2(eps) + nu2^2), S = sgn(nu2) (12)-(13); theta_d* from (14)-(15);
-6. theta_d, theta_d', theta_d'' from the second-order filter of Fig. 4 on sat(theta_d*);
+5. pitch-reference limit (not in the paper): nu1 is first limited to
+   |nu1| <= |nu2| cos(eps) tan(theta_d_max), then u1 = S sqrt(nu1^2/cos^2(eps) + nu2^2),
+   S = sgn(nu2) (12)-(13), and theta_d* from (14)-(15) of the limited nu1, so that u1 and
+   theta_d* describe one thrust vector, (6): nu1 = u1 cos(eps) sin(theta_d*),
+   nu2 = u1 cos(theta_d*), and |theta_d*| <= theta_d_max;
+6. theta_d, theta_d', theta_d'' from the second-order filter of Fig. 4 on theta_d*;
 7. u2 = (J_theta/L_h)(a_theta + theta_d'') (24);
 8. voltages (31) V_f = (u1 + u2)/(2 K_F), V_b = (u1 - u2)/(2 K_F), saturated at +-V_max; the
    integrators that push further into a saturated motor hold for this sample.
@@ -63,7 +67,7 @@ class ControllerParams:
     # pitch reference filter (Fig. 4)
     omega_f: float = 10.0  # [rad/s]
     zeta_f: float = 1.0  # [1]
-    theta_d_max: float = 30.0 * DEG  # [rad] saturation of theta_d*
+    theta_d_max: float = 45.0 * DEG  # [rad] pitch-reference limit of step 5 (the pitch stops)
     # rate estimation (step 9)
     use_rate_inputs: bool = False  # True: use the rate inputs instead of the estimator
     rate_cutoff: float = 10.0  # [Hz]
@@ -132,7 +136,12 @@ class Outputs:
     alpha_eps: float = 0.0  # [1] ASTW gain (21); 0 for PID
     alpha_theta: float = 0.0
     alpha_psi: float = 0.0
-    saturated: bool = False  # a motor voltage is at its limit
+    saturated: bool = False  # a motor voltage (31) before saturation exceeds V_max
+    # diagnostics of the math only (no FMU port): the virtual controls (16) after the
+    # pitch-reference limit [N] and the computed pitch reference theta_d* (15) [rad]
+    nu1: float = 0.0
+    nu2: float = 0.0
+    theta_star: float = 0.0
 
 
 def make_laws(p: ControllerParams) -> tuple[AxisLaw, AxisLaw, AxisLaw]:
@@ -164,6 +173,15 @@ def decouple(nu1: float, nu2: float, eps: float) -> tuple[float, float]:
     return u1, theta_star
 
 
+def limit_nu1(nu1: float, nu2: float, eps: float, tan_max: float) -> float:
+    """nu1 limited to |nu1| <= |nu2| cos(eps) tan(theta_d_max) (SPEC §2 step 5).
+
+    (15) of the limited nu1 then lies within +-theta_d_max, and u1 (12) of the same nu1
+    keeps (6): the thrust vector and the pitch reference agree. tan_max = tan(theta_d_max).
+    """
+    return saturate(nu1, abs(nu2) * abs(math.cos(eps)) * tan_max)
+
+
 def voltages(u1: float, u2: float, K_F: float) -> tuple[float, float]:
     """Motor voltages (31) [V] before saturation."""
     return (u1 + u2) / (2.0 * K_F), (u1 - u2) / (2.0 * K_F)
@@ -185,6 +203,9 @@ class Autopilot:
         # the design-model quotients of (24) and (16), computed once: J_psi/L_a, J_eps/L_a,
         # G/L_a, J_theta/L_h
         self._gains = (p.J_psi / p.L_a, p.J_eps / p.L_a, p.G / p.L_a, p.J_theta / p.L_h)
+        if not p.theta_d_max <= 0.5 * math.pi:
+            raise ValueError(f"controller parameter theta_d_max = {p.theta_d_max!r} must be <= pi/2")
+        self._tan_theta_d_max = math.tan(p.theta_d_max)  # step 5
         self.theta_filter = SecondOrderFilter(p.omega_f, p.zeta_f)
         wc = 2.0 * math.pi * p.rate_cutoff
         self.rate_est = [SecondOrderFilter(wc, p.rate_zeta) for _ in range(3)]
@@ -232,11 +253,12 @@ class Autopilot:
         k_psi, k_eps, g_comp, k_th = self._gains
         v1s = k_psi * (a_psi + ddpsi_d)  # (24)
         v2s = k_eps * (a_eps + ddeps_d)  # (24)
-        nu1 = v1s  # (16)
         nu2 = v2s + g_comp * math.cos(eps)  # (16)
+        nu1 = limit_nu1(v1s, nu2, eps, self._tan_theta_d_max)  # (16), step 5
         u1, theta_star = decouple(nu1, nu2, eps)  # (12)-(15)
-        tf = self.theta_filter
+        # (15) of the limited nu1 is within +-theta_d_max; its rounding may pass it by an ulp
         theta_cmd = saturate(theta_star, p.theta_d_max)
+        tf = self.theta_filter
         th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)  # Fig. 4
         a_th = self.law_theta.output(th - th_d, dth - dth_d)
         u2 = k_th * (a_th + ddth_d)  # (24)
@@ -256,6 +278,9 @@ class Autopilot:
             alpha_theta=self.law_theta.alpha,
             alpha_psi=self.law_psi.alpha,
             saturated=(Vf != Vf_raw) or (Vb != Vb_raw),
+            nu1=nu1,
+            nu2=nu2,
+            theta_star=theta_cmd,
         )
 
     def _holds(self, Vf_raw: float, Vb_raw: float, nu1: float, nu2: float, u1: float):

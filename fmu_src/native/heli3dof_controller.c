@@ -4,8 +4,9 @@
  *
  * Per sample T_e (the communication step, SPEC §2 steps 1-9): rates from the encoder
  * angles (filtered differentiator) or the rate inputs; errors and the per-axis laws, ASTW
- * (20)-(22) or PID (32); virtual controls (24); gravity compensation (16); u1 and theta_d*
- * (12)-(15); the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
+ * (20)-(22) or PID (32); virtual controls (24); gravity compensation (16); the pitch-reference
+ * limit |nu1| <= |nu2| cos(eps) tan(theta_d_max) (SPEC §2 step 5); u1 and theta_d* (12)-(15)
+ * of the limited nu1; the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
  * with the integrators that push a saturated motor further held for the sample.
  *
  * Every expression is written in the operation order of the Python code (pow() where it
@@ -166,7 +167,7 @@ static void law_commit(Law *l, double T_e, int hold) {
 /* -- the autopilot (autopilot.py) ----------------------------------------------------------- */
 typedef struct {
     int mode, use_rate_inputs, prefilter;
-    double theta_d_max, K_F, V_max;
+    double theta_d_max, tan_theta_d_max, K_F, V_max;
     double k_psi, k_eps, g_comp, k_th; /* J_psi/L_a, J_eps/L_a, G/L_a, J_theta/L_h */
     Law law[3];                        /* psi, eps, theta */
     Filter theta_filter, rate_est[3], ref_filters[2];
@@ -201,6 +202,9 @@ int model_setup(void *state, const double *v, char *msg) {
     m->use_rate_inputs = v[VR_use_rate_inputs] != 0.0;
     m->prefilter = v[VR_prefilter] != 0.0;
     m->theta_d_max = v[VR_theta_d_max], m->K_F = v[VR_K_F], m->V_max = v[VR_V_max];
+    if (!(m->theta_d_max <= 0.5 * PI))
+        FAIL("controller parameter theta_d_max = %s must be <= pi/2", NUM(m->theta_d_max));
+    m->tan_theta_d_max = tan(m->theta_d_max); /* step 5 */
     /* make_laws: (psi, eps, theta) */
     static const char *axis[3] = {"psi", "eps", "theta"};
     if (m->mode == ASTW_MODE) {
@@ -294,16 +298,18 @@ static void compute(ModelState *m, double *v) {
     double a_eps = law_output(&m->law[EPS], eps - eps_d, deps - deps_d);
     double v1s = m->k_psi * (a_psi + ddpsi_d);        /* (24) */
     double v2s = m->k_eps * (a_eps + ddeps_d);        /* (24) */
-    double nu1 = v1s;                                 /* (16) */
     double nu2 = v2s + m->g_comp * cos(eps);          /* (16) */
+    /* (16), step 5: limit_nu1, |nu1| <= |nu2| cos(eps) tan(theta_d_max) */
+    double nu1 = saturate(v1s, fabs(nu2) * fabs(cos(eps)) * m->tan_theta_d_max);
     /* decouple (12)-(15) */
     double ce = cos(eps);
     double S = sgn(nu2);                                        /* (13) */
     double u1 = S * sqrt(nu1 * nu1 / (ce * ce) + nu2 * nu2);    /* (12) */
     double theta_star = nu2 != 0.0 ? atan(nu1 / (ce * nu2))     /* (15) */
                                    : sgn(nu1) * 0.5 * PI;
-    const Filter *tf = &m->theta_filter;
+    /* (15) of the limited nu1 is within +-theta_d_max; its rounding may pass it by an ulp */
     double theta_cmd = saturate(theta_star, m->theta_d_max);
+    const Filter *tf = &m->theta_filter;
     double th_d = tf->y, dth_d = tf->y_dot, ddth_d = filter_acceleration(tf, theta_cmd); /* Fig. 4 */
     double a_th = law_output(&m->law[THETA], th - th_d, dth - dth_d);
     double u2 = m->k_th * (a_th + ddth_d); /* (24) */
