@@ -50,7 +50,8 @@ def _doc(name: str):
         ),
         "use_rate_inputs": (
             None,
-            "Use the rate inputs instead of estimating rates from the angles",
+            "Rate source: false = filtered differentiator on the measured angles (SPEC section 2, step 9), "
+            "true = the rate inputs eps_dot, theta_dot, psi_dot (the plant's rate outputs)",
             None,
             None,
         ),
@@ -75,6 +76,22 @@ def _doc(name: str):
         "J_theta": ("kg.m2", "Design model: pitch inertia (24)", 0.0, None),
         "J_psi": ("kg.m2", "Design model: travel inertia (24)", 0.0, None),
         "V_max": ("V", "Motor voltage limit of the saturation in (31)", 0.0, None),
+        "adapt_hold_saturated": (
+            None,
+            "Saturation-aware adaptation (not in the paper): true = no ASTW gain alpha (21) "
+            "increases while a voltage (31) before saturation exceeds V_max; false = (21) as published",
+            None,
+            None,
+        ),
+        "allocation": (
+            None,
+            "Voltage allocation: 1 = paper, each voltage (31) saturated at +-V_max on its own; "
+            "2 = differential priority (not in the paper): when a voltage (31) exceeds V_max, u2 (24) "
+            "is kept (saturated at +-2 K_F V_max only if it alone exceeds it) and u1 (12) shrunk, "
+            "sign kept, to |u1| <= 2 K_F V_max - |u2|, so both voltages (31) lie within +-V_max",
+            1,
+            2,
+        ),
     }
     return table[name]
 

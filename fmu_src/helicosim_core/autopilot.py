@@ -16,6 +16,21 @@ Per sample T_e [s] (the communication step the controller is given):
 8. voltages (31) V_f = (u1 + u2)/(2 K_F), V_b = (u1 - u2)/(2 K_F), saturated at +-V_max; the
    integrators that push further into a saturated motor hold for this sample.
 
+Two choices that the paper does not have, off by default (the defaults are the paper's):
+
+- ``allocation``: 1 = the paper's, each voltage (31) saturated at +-V_max on its own;
+  2 = differential priority: when a voltage (31) exceeds V_max, u2 (24) is kept (saturated
+  at +-2 K_F V_max only if it alone exceeds it) and u1 (12) is shrunk, sign kept, to the
+  margin left, |u1| <= 2 K_F V_max - |u2|, so that (31) of the pair lies within +-V_max:
+  the pitch loop keeps its authority and the collective thrust gives way. Below the
+  limits both allocations are the same, bit for bit.
+- ``adapt_hold_saturated``: while a voltage (31) before saturation exceeds V_max, no ASTW
+  gain alpha (21) increases (a decrease is still made): a saturated motor cannot act on a
+  larger gain, so the gain would only wind up.
+
+The rate source of step 1 is the third such choice: ``use_rate_inputs`` false = the
+filtered differentiator (the rig's), true = the rate inputs (the plant's rate outputs).
+
 (15) is evaluated as theta_d* = atan(nu1 / (cos(eps) nu2)), the principal value the paper
 writes: it equals atan2(nu1, cos(eps) nu2) for nu2 > 0 and keeps (6) consistent with
 S = sgn(nu2) when nu2 < 0.
@@ -32,6 +47,7 @@ from .plant import saturate
 
 DEG = math.pi / 180.0
 ASTW_MODE, PID_MODE = 1, 2
+PAPER_ALLOCATION, PRIORITY_ALLOCATION = 1, 2
 
 
 @dataclass(frozen=True)
@@ -88,6 +104,9 @@ class ControllerParams:
     J_theta: float = 0.0451  # [kg.m2]
     J_psi: float = 1.0348  # [kg.m2]
     V_max: float = 24.0  # [V]
+    # saturation handling (not in the paper; the defaults are the paper's)
+    adapt_hold_saturated: bool = False  # True: no alpha (21) increase while a voltage (31) exceeds V_max
+    allocation: int = PAPER_ALLOCATION  # 1 = paper (31) saturated per motor, 2 = differential priority
 
     @property
     def G(self) -> float:
@@ -128,15 +147,15 @@ class Outputs:
     Vf: float = 0.0
     Vb: float = 0.0
     theta_d: float = 0.0  # [rad]
-    u1: float = 0.0  # [N] collective thrust demand (12)
-    u2: float = 0.0  # [N] differential thrust demand (24)
+    u1: float = 0.0  # [N] collective thrust demand (12), before the allocation
+    u2: float = 0.0  # [N] differential thrust demand (24), before the allocation
     sigma_eps: float = 0.0  # [rad/s] (22)
     sigma_theta: float = 0.0
     sigma_psi: float = 0.0
     alpha_eps: float = 0.0  # [1] ASTW gain (21); 0 for PID
     alpha_theta: float = 0.0
     alpha_psi: float = 0.0
-    saturated: bool = False  # a motor voltage (31) before saturation exceeds V_max
+    saturated: bool = False  # a motor voltage (31) before saturation and allocation exceeds V_max
     # diagnostics of the math only (no FMU port): the virtual controls (16) after the
     # pitch-reference limit [N] and the computed pitch reference theta_d* (15) [rad]
     nu1: float = 0.0
@@ -187,6 +206,19 @@ def voltages(u1: float, u2: float, K_F: float) -> tuple[float, float]:
     return (u1 + u2) / (2.0 * K_F), (u1 - u2) / (2.0 * K_F)
 
 
+def allocate_priority(u1: float, u2: float, K_F: float, V_max: float) -> tuple[float, float]:
+    """Differential-priority allocation [N]: (u1', u2') with |u1'| + |u2'| <= 2 K_F V_max.
+
+    u2 (24) is kept unless it alone exceeds 2 K_F V_max; u1 (12) keeps its sign and is
+    shrunk to the margin that u2 leaves. (31) of the pair then lies within +-V_max (up to
+    rounding, which the final saturation takes).
+    """
+    U = 2.0 * K_F * V_max
+    u2a = saturate(u2, U)
+    u1a = saturate(u1, U - abs(u2a))
+    return u1a, u2a
+
+
 class Autopilot:
     """The shared autopilot structure; the per-axis laws are pluggable (:mod:`.laws`)."""
 
@@ -199,6 +231,10 @@ class Autopilot:
             v = getattr(p, name)
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"controller parameter {name} = {v!r} must be finite and > 0")
+        if p.allocation not in (PAPER_ALLOCATION, PRIORITY_ALLOCATION):
+            raise ValueError(
+                f"allocation = {p.allocation!r}: expected 1 (paper) or 2 (differential priority)"
+            )
         self.law_psi, self.law_eps, self.law_theta = laws or make_laws(p)
         # the design-model quotients of (24) and (16), computed once: J_psi/L_a, J_eps/L_a,
         # G/L_a, J_theta/L_h
@@ -263,8 +299,13 @@ class Autopilot:
         a_th = self.law_theta.output(th - th_d, dth - dth_d)
         u2 = k_th * (a_th + ddth_d)  # (24)
         Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)  # (31)
-        Vf, Vb = saturate(Vf_raw, p.V_max), saturate(Vb_raw, p.V_max)
-        self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1)
+        saturated = saturate(Vf_raw, p.V_max) != Vf_raw or saturate(Vb_raw, p.V_max) != Vb_raw
+        if saturated and p.allocation == PRIORITY_ALLOCATION:
+            Vf_a, Vb_a = voltages(*allocate_priority(u1, u2, p.K_F, p.V_max), p.K_F)  # (31)
+        else:
+            Vf_a, Vb_a = Vf_raw, Vb_raw
+        Vf, Vb = saturate(Vf_a, p.V_max), saturate(Vb_a, p.V_max)
+        self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1, saturated)
         return Outputs(
             Vf=Vf,
             Vb=Vb,
@@ -277,7 +318,7 @@ class Autopilot:
             alpha_eps=self.law_eps.alpha,
             alpha_theta=self.law_theta.alpha,
             alpha_psi=self.law_psi.alpha,
-            saturated=(Vf != Vf_raw) or (Vb != Vb_raw),
+            saturated=saturated,
             nu1=nu1,
             nu2=nu2,
             theta_star=theta_cmd,
@@ -308,11 +349,12 @@ class Autopilot:
 
     def commit(self, T_e: float) -> None:
         """Advance every state by one sample T_e [s] after :meth:`compute`."""
-        theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1 = self._pending
+        theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1, saturated = self._pending
         h_psi, h_eps, h_th = self._holds(Vf_raw, Vb_raw, nu1, nu2, u1)
-        self.law_psi.commit(T_e, h_psi)
-        self.law_eps.commit(T_e, h_eps)
-        self.law_theta.commit(T_e, h_th)
+        hold_gain = self.p.adapt_hold_saturated and saturated
+        self.law_psi.commit(T_e, h_psi, hold_gain)
+        self.law_eps.commit(T_e, h_eps, hold_gain)
+        self.law_theta.commit(T_e, h_th, hold_gain)
         self.theta_filter.advance(theta_cmd, T_e)
         self._pending = None
 

@@ -40,8 +40,12 @@ class AxisLaw:
         """Sign of the change the pending integrator update makes to the output (0 = none)."""
         raise NotImplementedError
 
-    def commit(self, T_e: float, hold_integrator: bool) -> None:
-        """Advance the law's state by one sample of length T_e [s]."""
+    def commit(self, T_e: float, hold_integrator: bool, hold_gain_increase: bool = False) -> None:
+        """Advance the law's state by one sample of length T_e [s].
+
+        hold_integrator: leave the integrator as it is (a motor saturates in its direction);
+        hold_gain_increase: no adaptive gain may grow in this sample (laws without one ignore it).
+        """
         raise NotImplementedError
 
 
@@ -55,7 +59,9 @@ class ASTW(AxisLaw):
             alpha + T_e alpha_m                    otherwise                 (21)
 
     The acceleration demand is w - lam e', the bracket of (24) without x_d''.
-    The test alpha > alpha_m ignores roundoff (``ALPHA_ROUNDOFF``).
+    The test alpha > alpha_m ignores roundoff (``ALPHA_ROUNDOFF``). With
+    ``hold_gain_increase`` (the autopilot's saturation-aware adaptation, not in the paper) an
+    update of (21) that would raise alpha is skipped; one that lowers it is made.
 
     Parameters: lam [1/s], c_alpha [1/s], c_beta [1], mu [rad/s], alpha_m [1].
     """
@@ -91,14 +97,16 @@ class ASTW(AxisLaw):
     def integrator_direction(self) -> float:
         return -sgn(self.sigma)
 
-    def commit(self, T_e: float, hold_integrator: bool) -> None:
+    def commit(self, T_e: float, hold_integrator: bool, hold_gain_increase: bool = False) -> None:
         s = self.sigma
         if not hold_integrator:
             self.z -= T_e * 0.5 * self.beta * sgn(s)  # (20)
         if self.alpha > self.alpha_m * (1.0 + ALPHA_ROUNDOFF):  # (21)
-            self.alpha += T_e * self.c_alpha * sgn(abs(s) - self.mu)
+            d_alpha = T_e * self.c_alpha * sgn(abs(s) - self.mu)
         else:
-            self.alpha += T_e * self.alpha_m
+            d_alpha = T_e * self.alpha_m
+        if not (hold_gain_increase and d_alpha > 0.0):
+            self.alpha += d_alpha
 
 
 class PID(AxisLaw):
@@ -140,7 +148,7 @@ class PID(AxisLaw):
     def integrator_direction(self) -> float:
         return -sgn(self._e)  # int e' grows with e' = -e
 
-    def commit(self, T_e: float, hold_integrator: bool) -> None:
+    def commit(self, T_e: float, hold_integrator: bool, hold_gain_increase: bool = False) -> None:
         if hold_integrator:
             return
         limit = self.a_i_max / self.K_i

@@ -7,7 +7,9 @@
  * (20)-(22) or PID (32); virtual controls (24); gravity compensation (16); the pitch-reference
  * limit |nu1| <= |nu2| cos(eps) tan(theta_d_max) (SPEC §2 step 5); u1 and theta_d* (12)-(15)
  * of the limited nu1; the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
- * with the integrators that push a saturated motor further held for the sample.
+ * with the integrators that push a saturated motor further held for the sample. Not in the
+ * paper, off by default: the differential-priority allocation (allocation = 2) and the
+ * saturation-aware adaptation (adapt_hold_saturated), as in autopilot.py.
  *
  * Every expression is written in the operation order of the Python code (pow() where it
  * writes **, the same summation order in the matrix exponential), so that, compiled
@@ -22,6 +24,8 @@
 #define PI 3.141592653589793
 #define ASTW_MODE 1
 #define PID_MODE 2
+#define PAPER_ALLOCATION 1
+#define PRIORITY_ALLOCATION 2
 /* laws.ALPHA_ROUNDOFF and filters.T_REL_TOL */
 #define ALPHA_ROUNDOFF 1e-9
 #define T_REL_TOL 1e-9
@@ -147,14 +151,17 @@ static double law_integrator_direction(const Law *l) {
     return l->mode == ASTW_MODE ? -sgn(l->sigma) : -sgn(l->e);
 }
 
-static void law_commit(Law *l, double T_e, int hold) {
+/* hold: the integrator holds; hold_gain_increase: alpha (21) may not grow in this sample */
+static void law_commit(Law *l, double T_e, int hold, int hold_gain_increase) {
     if (l->mode == ASTW_MODE) {
         double s = l->sigma;
         if (!hold) l->z -= T_e * 0.5 * (l->c_beta * l->alpha) * sgn(s); /* (20), beta = c_beta alpha (21) */
-        if (l->alpha > l->alpha_m * (1.0 + ALPHA_ROUNDOFF))              /* (21) */
-            l->alpha += T_e * l->c_alpha * sgn(fabs(s) - l->mu);
+        double d_alpha;
+        if (l->alpha > l->alpha_m * (1.0 + ALPHA_ROUNDOFF)) /* (21) */
+            d_alpha = T_e * l->c_alpha * sgn(fabs(s) - l->mu);
         else
-            l->alpha += T_e * l->alpha_m;
+            d_alpha = T_e * l->alpha_m;
+        if (!(hold_gain_increase && d_alpha > 0.0)) l->alpha += d_alpha;
         return;
     }
     if (hold) return;
@@ -166,7 +173,7 @@ static void law_commit(Law *l, double T_e, int hold) {
 
 /* -- the autopilot (autopilot.py) ----------------------------------------------------------- */
 typedef struct {
-    int mode, use_rate_inputs, prefilter;
+    int mode, use_rate_inputs, prefilter, adapt_hold_saturated, allocation;
     double theta_d_max, tan_theta_d_max, K_F, V_max;
     double k_psi, k_eps, g_comp, k_th; /* J_psi/L_a, J_eps/L_a, G/L_a, J_theta/L_h */
     Law law[3];                        /* psi, eps, theta */
@@ -174,6 +181,7 @@ typedef struct {
     int initialized, has_T_e;
     double T_e;
     double theta_cmd, Vf_raw, Vb_raw, nu1, nu2; /* computed, committed at the end of the sample */
+    int saturated;                              /* a voltage (31) exceeds V_max, idem */
 } ModelState;
 
 enum { PSI, EPS, THETA };
@@ -201,6 +209,10 @@ int model_setup(void *state, const double *v, char *msg) {
     m->mode = (int)v[VR_mode];
     m->use_rate_inputs = v[VR_use_rate_inputs] != 0.0;
     m->prefilter = v[VR_prefilter] != 0.0;
+    m->adapt_hold_saturated = v[VR_adapt_hold_saturated] != 0.0;
+    m->allocation = (int)v[VR_allocation];
+    if (m->allocation != PAPER_ALLOCATION && m->allocation != PRIORITY_ALLOCATION)
+        FAIL("allocation = %d: expected 1 (paper) or 2 (differential priority)", m->allocation);
     m->theta_d_max = v[VR_theta_d_max], m->K_F = v[VR_K_F], m->V_max = v[VR_V_max];
     if (!(m->theta_d_max <= 0.5 * PI))
         FAIL("controller parameter theta_d_max = %s must be <= pi/2", NUM(m->theta_d_max));
@@ -314,9 +326,19 @@ static void compute(ModelState *m, double *v) {
     double a_th = law_output(&m->law[THETA], th - th_d, dth - dth_d);
     double u2 = m->k_th * (a_th + ddth_d); /* (24) */
     double Vf_raw = (u1 + u2) / (2.0 * m->K_F), Vb_raw = (u1 - u2) / (2.0 * m->K_F); /* (31) */
+    int saturated = saturate(Vf_raw, m->V_max) != Vf_raw || saturate(Vb_raw, m->V_max) != Vb_raw;
+    double Vf_a = Vf_raw, Vb_a = Vb_raw;
+    if (saturated && m->allocation == PRIORITY_ALLOCATION) {
+        /* allocate_priority: u2 kept within 2 K_F V_max, u1 shrunk to the margin left */
+        double U = 2.0 * m->K_F * m->V_max;
+        double u2a = saturate(u2, U);
+        double u1a = saturate(u1, U - fabs(u2a));
+        Vf_a = (u1a + u2a) / (2.0 * m->K_F), Vb_a = (u1a - u2a) / (2.0 * m->K_F); /* (31) */
+    }
     m->theta_cmd = theta_cmd, m->Vf_raw = Vf_raw, m->Vb_raw = Vb_raw, m->nu1 = nu1, m->nu2 = nu2;
-    v[VR_Vf] = saturate(Vf_raw, m->V_max);
-    v[VR_Vb] = saturate(Vb_raw, m->V_max);
+    m->saturated = saturated;
+    v[VR_Vf] = saturate(Vf_a, m->V_max);
+    v[VR_Vb] = saturate(Vb_a, m->V_max);
     v[VR_theta_d] = th_d;
     v[VR_u1] = u1;
     v[VR_u2] = u2;
@@ -345,7 +367,8 @@ static void commit(ModelState *m, double T_e) {
             hold[a] = d * effect[a][0] * sat[0] > 0.0 || d * effect[a][1] * sat[1] > 0.0;
         }
     }
-    for (int a = 0; a < 3; a++) law_commit(&m->law[a], T_e, hold[a]);
+    int hold_gain = m->adapt_hold_saturated && m->saturated;
+    for (int a = 0; a < 3; a++) law_commit(&m->law[a], T_e, hold[a], hold_gain);
     filter_advance(&m->theta_filter, m->theta_cmd, T_e);
 }
 
