@@ -15,7 +15,11 @@ from pathlib import Path
 
 DIGESTS = Path(__file__).resolve().parent / "data" / "record_digests.json"
 #: (controller, parameter set, scenario, stop time [s])
-CASES = [(c, p, "tracking_gust", 30.0) for p in ("paper", "rig") for c in ("astw", "pid")]
+#: the named choices beyond the paper's two: astw-retuned differs from the start; astw-robust
+#: equals astw until a voltage saturates, which on the rig set first happens in the gust
+CASES = [(c, p, "tracking_gust", 30.0) for p in ("paper", "rig") for c in ("astw", "pid", "astw-retuned")] + [
+    ("astw-robust", "rig", "tracking_gust", 200.0)
+]
 
 
 def case_id(case) -> str:
