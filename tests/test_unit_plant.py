@@ -8,7 +8,7 @@ import random
 import pytest
 
 from conftest import load_params
-from helicosim.core.plant import HeliPlant, PlantParams, quantize, thrust
+from helicosim.core.plant import HeliPlant, PlantParams, dead_zone, karnopp, quantize, thrust
 
 DEG = math.pi / 180.0
 
@@ -176,7 +176,7 @@ def _list_rk4(plant: HeliPlant, h: float) -> list[float]:
         k4 = f([xi + dt * ki for xi, ki in zip(m, k3)], *ve)
         m = [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(m, k1, k2, k3, k4)]
         plant._clamp_stops(m)
-        plant.stick(m, (x[1], x[3], x[5]), *ve)
+        plant.stick(m, x, (k2, k3, k4), *ve)
         x = m + (list(ve) if lag else [vf, vb])
     return x
 
@@ -202,3 +202,161 @@ def test_scalar_rk4_is_bit_identical_to_the_list_form(params):
         at_stop |= {"eps_min"} if plant.x[0] == plant.p.eps_min else set()
         at_stop |= {"theta"} if plant.x[2] in (plant.p.theta_min, plant.p.theta_max) else set()
     assert at_stop == {"eps_min", "theta"}, f"the run must rest on the stops: {at_stop}"
+
+
+# -- thrust dead-zone ---------------------------------------------------------------
+def test_dead_zone_thrust_curve_linear_and_quadratic():
+    lin, quad = PlantParams(), PlantParams(K_F2=3.79e-3)
+    for V in (0.0, 0.3, -0.3, 0.5, -0.5):  # inside the dead-zone (its edge included): no thrust
+        assert thrust(lin, V, 0.5) == 0.0 and thrust(quad, V, 0.5) == 0.0
+    assert thrust(lin, 2.0, 0.5) == pytest.approx(0.1188 * 1.5, rel=1e-15)
+    assert thrust(lin, -2.0, 0.5) == pytest.approx(-0.1188 * 1.5, rel=1e-15)
+    assert thrust(quad, 11.5, 0.5) == pytest.approx(3.79e-3 * 11.0 * 11.0, rel=1e-15)
+    assert thrust(quad, -11.5, 0.5) == pytest.approx(-3.79e-3 * 11.0 * 11.0, rel=1e-15)
+    for V in (-24.0, -3.2, -1e-300, 0.0, 1e-300, 0.7, 24.0):  # width 0: the map itself
+        assert thrust(lin, V, 0.0) == 0.1188 * V and dead_zone(V, 0.0) == V
+
+
+def test_dead_zone_per_motor_in_the_plant():
+    """At eps = 0 the elevation torque is -G + L_a (F_f + F_b) (2): hand-computed values."""
+    p = PlantParams(eps0=0.0, V_dz_f=0.5, V_dz_b=1.0)
+    plant = HeliPlant(p)
+    dd_eps, dd_th, _ = plant.accelerations(plant.x, 0.5, 1.0)  # both on their edge: no thrust
+    assert dd_eps == pytest.approx(-p.G / p.J_eps, rel=1e-15) and dd_th == 0.0
+    dd_eps, dd_th, _ = plant.accelerations(plant.x, 4.5, 5.0)  # 4 V past each dead-zone
+    assert dd_eps == pytest.approx((-p.G + p.L_a * 0.1188 * 8.0) / p.J_eps, rel=1e-14)
+    assert dd_th == pytest.approx(0.0, abs=1e-15)
+    dd_eps, dd_th, _ = plant.accelerations(plant.x, 1.0, 1.0)  # only the front motor pushes
+    assert dd_th == pytest.approx(p.L_h * 0.1188 * 0.5 / p.J_theta, rel=1e-14)
+    with pytest.raises(ValueError, match="V_dz_b"):
+        HeliPlant(PlantParams(V_dz_b=-0.1))
+
+
+# -- Coulomb friction and stiction (Karnopp) ------------------------------------------
+def test_karnopp_torque_by_hand():
+    Tc, Ts = 0.05, 0.1
+    assert karnopp(0.09, 0.0, Tc, Ts, 0.0) == 0.0  # stuck: friction cancels the torque
+    assert karnopp(-0.1, 0.0, Tc, Ts, 0.0) == 0.0  # |T| = Ts still sticks
+    assert karnopp(0.11, 0.0, Tc, Ts, 0.0) == pytest.approx(0.06, rel=1e-14)  # breaks away
+    assert karnopp(-0.11, 0.0, Tc, Ts, 0.0) == pytest.approx(-0.06, rel=1e-14)
+    assert karnopp(0.09, 0.001, Tc, Ts, 0.002) == 0.0  # in the band: sticks
+    assert karnopp(0.09, 0.003, Tc, Ts, 0.002) == pytest.approx(0.04, rel=1e-14)  # slides: -Tc sgn w
+    assert karnopp(0.09, -0.003, Tc, Ts, 0.002) == pytest.approx(0.14, rel=1e-14)
+
+
+def _travel_plant(F_psi: float, **friction) -> HeliPlant:
+    """The arm resting on the lower stop, motors off: the travel axis feels only F_psi (4)."""
+    plant = HeliPlant(PlantParams(**friction))
+    plant.F_psi = F_psi
+    plant.initialize()
+    return plant
+
+
+def test_stuck_travel_axis_stays_stuck_below_Ts_and_breaks_away_above():
+    fr = dict(Tc_psi=0.05, Ts_psi=0.1)
+    plant = _travel_plant(0.099, **fr)
+    for _ in range(100):
+        plant.advance(0.01)
+    assert plant.x[4] == 0.0 and plant.x[5] == 0.0, "below Ts the axis does not move at all"
+    plant = _travel_plant(0.11, **fr)
+    for _ in range(100):
+        plant.advance(0.01)
+    a = (0.11 - 0.05) / plant.p.J_psi  # psi'' = (F_psi - Tc) / J_psi after break-away
+    assert plant.x[5] == pytest.approx(a * 1.0, rel=1e-12)
+    assert plant.x[4] == pytest.approx(0.5 * a * 1.0, rel=1e-12)
+    # torque removed: it slides to rest with -Tc/J_psi, then sticks (F_psi = 0 < Ts)
+    plant.F_psi = 0.0
+    for _ in range(300):
+        plant.advance(0.01)
+    v = a * 1.0
+    d = plant.p.Tc_psi / plant.p.J_psi
+    assert plant.x[5] == 0.0
+    assert plant.x[4] == pytest.approx(0.5 * a + v * v / (2.0 * d), abs=d * 1e-6)
+
+
+def test_negative_torque_breaks_away_downwards_and_the_band_sticks_a_slow_axis():
+    """Elevation held near hover at eps = 0: T = -G + L_a u1 (2), hand-set by the voltage."""
+    p = PlantParams(eps0=0.0, Tc_eps=0.05, Ts_eps=0.1)
+    for T, moves in ((-0.09, False), (-0.12, True)):
+        V = (p.G + T) / p.L_a / (2.0 * p.K_F)
+        plant = HeliPlant(p)
+        plant.Vf = plant.Vb = V
+        plant.initialize()
+        plant.advance(0.5)
+        if moves:
+            a = (T + 0.05) / p.J_eps  # (T + Tc) / J: T < 0 breaks away downwards
+            assert plant.x[1] == pytest.approx(a * 0.5, rel=1e-3)  # cos(eps) ~ 1 over 0.5 s
+        else:
+            assert plant.x[0] == 0.0 and plant.x[1] == 0.0
+    # a slow axis inside the band with the torque below Ts sticks after one substep
+    plant = _travel_plant(0.0, Tc_psi=0.05, Ts_psi=0.1, omega_stick=0.002)
+    plant.x[5] = 0.0015
+    plant.advance(0.001)
+    assert plant.x[5] == 0.0 and plant.x[4] == pytest.approx(0.0015 * 0.001, rel=1e-12)
+    plant = _travel_plant(0.0, Tc_psi=0.05, Ts_psi=0.1)  # band 0: it sticks where the rate changes sign
+    plant.x[5] = 0.0015
+    plant.advance(0.1)
+    d = 0.05 / plant.p.J_psi
+    # it stops within a substep of the exact time: the position within d h_int^2
+    assert plant.x[5] == 0.0 and plant.x[4] == pytest.approx(0.0015**2 / (2 * d), abs=d * 1e-6)
+
+
+def test_hard_stops_with_friction():
+    """Stiction above the gravity torque: resting on the lower stop at 0 V it stays; full
+    voltage takes it off and to the upper stop, never past it; back at 0 V it leaves the
+    upper stop only if the net torque pulls it down (gravity 0.53 N.m there > Ts)."""
+    p = PlantParams(Tc_eps=0.2, Ts_eps=0.3, Tc_theta=0.01, Ts_theta=0.02, omega_stick=1e-3)
+    plant = HeliPlant(p)
+    plant.initialize()
+    for _ in range(50):
+        plant.advance(0.01)
+    assert plant.x[0] == p.eps_min and plant.x[1] == 0.0
+    plant.Vf = plant.Vb = 24.0
+    seen = []
+    for _ in range(300):
+        plant.advance(0.01)
+        seen.append(plant.x[0])
+        assert p.eps_min <= plant.x[0] <= p.eps_max
+    assert max(seen) == p.eps_max
+    plant.Vf = plant.Vb = 0.0
+    for _ in range(300):
+        plant.advance(0.01)
+        assert p.eps_min <= plant.x[0] <= p.eps_max
+    assert plant.x[0] == p.eps_min and plant.x[1] == 0.0
+
+
+def test_friction_parameters_are_checked():
+    with pytest.raises(ValueError, match="Ts_theta = 0.01 must be >= Tc_theta = 0.02"):
+        HeliPlant(PlantParams(Tc_theta=0.02, Ts_theta=0.01))
+    for name in ("Tc_eps", "Ts_psi", "omega_stick"):
+        with pytest.raises(ValueError, match=name):
+            HeliPlant(PlantParams(**{name: -1.0}))
+    with pytest.raises(ValueError, match="Ts_eps"):
+        HeliPlant(PlantParams(Ts_eps=math.nan))
+    HeliPlant(PlantParams(Tc_eps=0.1, Ts_eps=0.1))  # Coulomb only: Ts = Tc
+
+
+FRICTION_ON = dict(
+    Tc_eps=0.05, Ts_eps=0.08, Tc_theta=0.004, Ts_theta=0.006, Tc_psi=0.03, Ts_psi=0.05,
+    omega_stick=2e-3, V_dz_f=0.4, V_dz_b=0.6,
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("extra", [FRICTION_ON, {**FRICTION_ON, "omega_stick": 0.0, "tau_m": 7e-5}])
+def test_scalar_rk4_with_friction_and_dead_zone_is_bit_identical_to_the_list_form(extra):
+    plant = HeliPlant(PlantParams.from_mapping({**load_params("rig"), **extra}))
+    plant.initialize()
+    rng = random.Random(11)
+    stuck = 0
+    for k in range(400):
+        base = 1.0 if k < 20 else 11.5
+        plant.Vf = base + 1.5 * math.sin(0.05 * k) * (k >= 20) + rng.uniform(-0.3, 0.3)
+        plant.Vb = base - 1.5 * math.sin(0.05 * k) * (k >= 20) + rng.uniform(-0.3, 0.3)
+        if 150 < k < 200:
+            plant.Vf, plant.Vb = 0.0, 24.0
+        plant.F_theta, plant.F_psi = rng.uniform(-0.02, 0.02), rng.uniform(-0.1, 0.1)
+        expected = _list_rk4(plant, 0.01)
+        plant.advance(0.01)
+        assert plant.x == expected, f"step {k}"
+        stuck += (plant.x[1] == 0.0) + (plant.x[3] == 0.0) + (plant.x[5] == 0.0)
+    assert stuck > 50, "the run must stick some axis"

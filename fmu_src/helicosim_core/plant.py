@@ -21,9 +21,11 @@ included, and w the axis rate (eps', theta', psi')::
     |w| <= omega_stick, |T| >  Ts:  T_f = -Tc sgn T   it breaks away
     |w| >  omega_stick:             T_f = -Tc sgn w   it slides
 
-and after every RK4 substep an axis whose rate lies in the band or has changed sign over
-the substep is stuck (its rate set to exactly 0) if |T| at rate 0 is <= Ts; with
-omega_stick = 0 that sign change is what stops an axis. Tc = Ts = 0 is no friction. The
+and after every RK4 substep an axis whose rate lies in the band, or has reached zero or
+changed sign over the substep (at one of the RK4 stages or at the end), is stuck (its rate
+set to exactly 0) if |T| at rate 0 is <= Ts. With omega_stick = 0 that sign change is
+what stops an axis; the stages count because a rate below (Tc/J) dt/2 makes the stages
+straddle zero and the RK4 average of +-Tc cancel: without them the axis would creep on. Tc = Ts = 0 is no friction. The
 hard stops act on the net torque T + T_f: resting on a stop while pushed into it, the arm
 does not move. Karnopp rather than a smooth tanh/Stribeck law, because the smooth law's
 slope Ts/omega_band about w = 0 is a time constant J omega_band / Ts that fixed-step RK4
@@ -260,21 +262,23 @@ class HeliPlant:
         T_psi = p.L_a * ce * st * u1 + self.F_psi - p.r_psi * dpsi  # (4)
         return T_eps, T_th, T_psi
 
-    def stick(self, x: list[float], rates0: tuple[float, float, float], Vf: float, Vb: float) -> None:
+    def stick(self, x: list[float], x0: list[float], stages, Vf: float, Vb: float) -> None:
         """The end of a substep (after the stops): each axis with friction whose rate lies in
-        the band, or changed sign since ``rates0`` (the rates at the substep's start), sticks
-        (rate set to 0) if the torque on it at rate 0 is at most its Ts."""
+        the band, or reached zero or changed sign since the substep's start ``x0`` at one of
+        the ``stages`` (the RK4 derivatives k2, k3, k4 at the stages: their entries 0, 2, 4
+        are the stages' rates) or at the end, sticks (rate set to 0) if the torque on it at
+        rate 0 is at most its Ts. Vf, Vb [V]: the motor voltages at the end."""
         p = self.p
         rest = [x[0], 0.0, x[2], 0.0, x[4], 0.0]
         torques = self.applied_torques(rest, Vf, Vb)
         axes = ((1, p.Tc_eps, p.Ts_eps), (3, p.Tc_theta, p.Ts_theta), (5, p.Tc_psi, p.Ts_psi))
-        for (i, Tc, Ts), w0, T in zip(axes, rates0, torques):
-            w = x[i]
+        for (i, Tc, Ts), T in zip(axes, torques):
             if not (Tc > 0.0 or Ts > 0.0):
                 continue
-            if (abs(w) <= p.omega_stick or (w0 > 0.0 and w <= 0.0) or (w0 < 0.0 and w >= 0.0)) and abs(
-                T
-            ) <= Ts:
+            w0, w = x0[i], x[i]
+            rates = [k[i - 1] for k in stages] + [w]
+            crossed = (w0 > 0.0 and min(rates) <= 0.0) or (w0 < 0.0 and max(rates) >= 0.0)
+            if (abs(w) <= p.omega_stick or crossed) and abs(T) <= Ts:
                 x[i] = 0.0
 
     def derivatives(self, x: list[float], Vf: float, Vb: float) -> list[float]:
@@ -355,7 +359,6 @@ class HeliPlant:
         stuck = self._stick_function()
         e, de, th, dth, ps, dps, vf, vb = self.x
         for _ in range(n):
-            de0, dth0, dps0 = de, dth, dps
             if lag:
                 vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half
                 vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half
@@ -374,6 +377,7 @@ class HeliPlant:
             d0, d1, d2, d3, d4, d5 = f(
                 e + dt * c0, de + dt * c1, th + dt * c2, dth + dt * c3, dps + dt * c5, u1e, u2e
             )
+            rates0 = (de, dth, dps)  # the rates at the substep's start (stick)
             e = e + dt6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
             de = de + dt6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
             th = th + dt6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
@@ -392,7 +396,8 @@ class HeliPlant:
             if lag:
                 vf, vb = vf_end, vb_end
             if stuck is not None:  # the friction's stick rule (stick)
-                de, dth, dps = stuck(e, de, th, dth, dps, de0, dth0, dps0, u1e, u2e)
+                w = (de, dth, dps)
+                de, dth, dps = stuck(e, th, w, rates0, (b0, c0, d0), (b2, c2, d2), (b4, c4, d4), u1e, u2e)
         self.x = [e, de, th, dth, ps, dps, vf, vb]
 
     def _force_function(self):
@@ -486,8 +491,10 @@ class HeliPlant:
 
     def _stick_function(self):
         """:meth:`stick` on scalars for the disturbances now held, or None without friction:
-        ``stuck(eps, eps', theta, theta', psi', eps'0, theta'0, psi'0, u1, u2)`` -> the rates
-        (eps', theta', psi') after the rule, u1, u2 [N] the forces at the substep's end."""
+        ``stuck(eps, theta, rates, rates0, eps' stages, theta' stages, psi' stages, u1, u2)``
+        -> the rates (eps', theta', psi') after the rule; rates and rates0 at the substep's
+        end and start, each axis's rates at the stages k2, k3, k4, u1, u2 [N] the forces
+        at the end."""
         p = self.p
         fr_e, fr_th, fr_psi = self._friction_flags()
         if not (fr_e or fr_th or fr_psi):
@@ -498,15 +505,24 @@ class HeliPlant:
         Ts_e, Ts_th, Ts_psi, band = p.Ts_eps, p.Ts_theta, p.Ts_psi, p.omega_stick
         cos, sin = math.cos, math.sin
 
-        def stuck(e, de, th, dth, dps, de0, dth0, dps0, u1, u2):
+        def crossed(w0, stages, w):
+            # the rate reached zero or changed sign at a stage (k2, k3, k4) or at the end
+            if w0 > 0.0:
+                return stages[0] <= 0.0 or stages[1] <= 0.0 or stages[2] <= 0.0 or w <= 0.0
+            if w0 < 0.0:
+                return stages[0] >= 0.0 or stages[1] >= 0.0 or stages[2] >= 0.0 or w >= 0.0
+            return False
+
+        def stuck(e, th, w, w0, s_e, s_th, s_psi, u1, u2):
+            de, dth, dps = w
             ce, st = cos(e), sin(th)
-            if fr_e and (abs(de) <= band or (de0 > 0.0 and de <= 0.0) or (de0 < 0.0 and de >= 0.0)):
+            if fr_e and (abs(de) <= band or crossed(w0[0], s_e, de)):
                 if abs(mG * ce + L_a * cos(th) * u1 + F_eps) <= Ts_e:  # T_eps at rest (2)
                     de = 0.0
-            if fr_th and (abs(dth) <= band or (dth0 > 0.0 and dth <= 0.0) or (dth0 < 0.0 and dth >= 0.0)):
+            if fr_th and (abs(dth) <= band or crossed(w0[1], s_th, dth)):
                 if abs(L_h * u2 + F_th - pend * ce * st) <= Ts_th:  # T_theta at rest (3)
                     dth = 0.0
-            if fr_psi and (abs(dps) <= band or (dps0 > 0.0 and dps <= 0.0) or (dps0 < 0.0 and dps >= 0.0)):
+            if fr_psi and (abs(dps) <= band or crossed(w0[2], s_psi, dps)):
                 if abs(L_a * ce * st * u1 + F_psi) <= Ts_psi:  # T_psi at rest (4)
                     dps = 0.0
             return de, dth, dps

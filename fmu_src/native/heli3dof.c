@@ -162,21 +162,24 @@ static double karnopp(double torque, double rate, double Tc, double Ts, double b
 }
 
 /* The stick rule at the end of a substep (HeliPlant._stick_function): an axis with friction
- * whose rate lies in the band or changed sign since the substep's start (r0) sticks if the
- * torque on it at rate 0 is at most its Ts. u1, u2 [N]: the forces at the substep's end. */
-static int crossed(double r0, double r, double band) {
-    return fabs(r) <= band || (r0 > 0.0 && r <= 0.0) || (r0 < 0.0 && r >= 0.0);
+ * whose rate lies in the band, or reached zero or changed sign since the substep's start (w0)
+ * at one of the RK4 stages k2, k3, k4 (s[0..2]) or at the end (w), sticks if the torque on it
+ * at rate 0 is at most its Ts. u1, u2 [N]: the forces at the substep's end. */
+static int crossed(double w0, const double s[3], double w) {
+    if (w0 > 0.0) return s[0] <= 0.0 || s[1] <= 0.0 || s[2] <= 0.0 || w <= 0.0;
+    if (w0 < 0.0) return s[0] >= 0.0 || s[1] >= 0.0 || s[2] >= 0.0 || w >= 0.0;
+    return 0;
 }
 
-static void stick(const ModelState *m, double e, double *de, double th, double *dth, double *dps, double de0,
-                  double dth0, double dps0, double u1, double u2) {
+static void stick(const ModelState *m, double e, double th, double w[3], const double w0[3], const double s_e[3],
+                  const double s_th[3], const double s_psi[3], double u1, double u2) {
     double ce = cos(e), st = sin(th);
-    if (m->fr_eps && crossed(de0, *de, m->omega_stick))
-        if (fabs(m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps) <= m->Ts_eps) *de = 0.0; /* T_eps at rest (2) */
-    if (m->fr_theta && crossed(dth0, *dth, m->omega_stick))
-        if (fabs(m->L_h * u2 + m->F_theta - m->pend * ce * st) <= m->Ts_theta) *dth = 0.0; /* T_theta (3) */
-    if (m->fr_psi && crossed(dps0, *dps, m->omega_stick))
-        if (fabs(m->L_a * ce * st * u1 + m->F_psi) <= m->Ts_psi) *dps = 0.0; /* T_psi at rest (4) */
+    if (m->fr_eps && (fabs(w[0]) <= m->omega_stick || crossed(w0[0], s_e, w[0])))
+        if (fabs(m->mG * ce + m->L_a * cos(th) * u1 + m->F_eps) <= m->Ts_eps) w[0] = 0.0; /* T_eps at rest (2) */
+    if (m->fr_theta && (fabs(w[1]) <= m->omega_stick || crossed(w0[1], s_th, w[1])))
+        if (fabs(m->L_h * u2 + m->F_theta - m->pend * ce * st) <= m->Ts_theta) w[1] = 0.0; /* T_theta (3) */
+    if (m->fr_psi && (fabs(w[2]) <= m->omega_stick || crossed(w0[2], s_psi, w[2])))
+        if (fabs(m->L_a * ce * st * u1 + m->F_psi) <= m->Ts_psi) w[2] = 0.0; /* T_psi at rest (4) */
 }
 
 /* The 6 mechanical derivatives for the held disturbances (HeliPlant._derivative_function):
@@ -228,7 +231,6 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
     double a[6], b[6], c[6], d[6];
     int friction = m->fr_eps || m->fr_theta || m->fr_psi;
     for (long i = 0; i < n; i++) {
-        double de0 = de, dth0 = dth, dps0 = dps;
         if (lag) {
             double vf_half = Vf_cmd + (vf - Vf_cmd) * decay_half;
             double vb_half = Vb_cmd + (vb - Vb_cmd) * decay_half;
@@ -245,6 +247,7 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
                     u2h, c);
         derivatives(m, e + dt * c[0], de + dt * c[1], th + dt * c[2], dth + dt * c[3], dps + dt * c[5], u1e, u2e,
                     d);
+        double rates0[3] = {de, dth, dps}; /* the rates at the substep's start (stick) */
         e = e + dt6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]);
         de = de + dt6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]);
         th = th + dt6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]);
@@ -257,7 +260,12 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
         if (th < m->theta_min) th = m->theta_min, dth = 0.0 > dth ? 0.0 : dth;
         else if (th > m->theta_max) th = m->theta_max, dth = 0.0 < dth ? 0.0 : dth;
         if (lag) vf = vf_end, vb = vb_end;
-        if (friction) stick(m, e, &de, th, &dth, &dps, de0, dth0, dps0, u1e, u2e); /* the stick rule */
+        if (friction) { /* the stick rule */
+            double w[3] = {de, dth, dps};
+            const double s_e[3] = {b[0], c[0], d[0]}, s_th[3] = {b[2], c[2], d[2]}, s_psi[3] = {b[4], c[4], d[4]};
+            stick(m, e, th, w, rates0, s_e, s_th, s_psi, u1e, u2e);
+            de = w[0], dth = w[1], dps = w[2];
+        }
     }
     x[0] = e, x[1] = de, x[2] = th, x[3] = dth, x[4] = ps, x[5] = dps, x[6] = vf, x[7] = vb;
     publish(m, v);
