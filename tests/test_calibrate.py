@@ -328,3 +328,14 @@ def test_tied_values_follow_the_fitted_ones_into_the_parameter_file(tmp_path, me
     ):
         with pytest.raises(SystemFileError, match=key):
             calibrate.load_spec(write_spec(tmp_path, measured, text=tied.replace(old, new)))
+
+
+@pytest.mark.slow
+def test_shipped_calibration_reproduces_the_shipped_parameter_set(tmp_path):
+    """The shipped spec from its seed gives systems/params/calibrated.toml byte for byte
+    (about 400 runs of 200 s on the native FMUs); regenerate that file after a change of the
+    models' numbers with `helicosim calibrate --out DIR` and copy DIR/calibrated.toml."""
+    spec = package_dir("helicosim.scenarios") / "calibration.toml"
+    assert calibrate.run_calibration(spec, out=tmp_path / "out", jobs=2, progress=False) == 0
+    shipped = package_dir("helicosim.systems") / "params" / "calibrated.toml"
+    assert (tmp_path / "out" / "calibrated.toml").read_bytes() == shipped.read_bytes()
