@@ -55,6 +55,7 @@ _PARAM_DOC = {
     "omega_stick": ("rad/s", "Stiction velocity band of the three axes: slower axes can stick", 0.0, 1.0),
     "V_dz_f": ("V", "Thrust dead-zone of the front motor: no thrust for |Vf| <= V_dz_f; 0 = off", 0.0, 24.0),
     "V_dz_b": ("V", "Thrust dead-zone of the back motor: no thrust for |Vb| <= V_dz_b; 0 = off", 0.0, 24.0),
+    "T_delay": ("s", "Transport delay of both voltage commands; 0 = none", 0.0, 0.25),
 }
 
 

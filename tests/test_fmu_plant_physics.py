@@ -15,17 +15,17 @@ from helicosim.paths import package_dir
 OUTPUTS = ["eps", "theta", "psi", "eps_dot", "theta_dot", "psi_dot", "eps_meas", "theta_meas", "psi_meas"]
 NEW_OFF = dict(
     Tc_eps=0.0, Ts_eps=0.0, Tc_theta=0.0, Ts_theta=0.0, Tc_psi=0.0, Ts_psi=0.0, omega_stick=0.0,
-    V_dz_f=0.0, V_dz_b=0.0, tau_m=0.0,
+    V_dz_f=0.0, V_dz_b=0.0, tau_m=0.0, T_delay=0.0,
 )  # fmt: skip
 NEW_ON = dict(
     Tc_eps=0.02, Ts_eps=0.03, Tc_theta=0.002, Ts_theta=0.003, Tc_psi=0.01, Ts_psi=0.02, omega_stick=2e-3,
-    V_dz_f=0.05, V_dz_b=0.08, tau_m=0.05, encoder_counts_eps=4096, r_psi=0.25,
+    V_dz_f=0.05, V_dz_b=0.08, tau_m=0.05, encoder_counts_eps=4096, r_psi=0.25, T_delay=0.025,
 )  # fmt: skip
 CASES = {
     "off": NEW_OFF,
     "on": NEW_ON,
     # a lag far below h_int (RK4 on it gave NaN at 0.1 s) and the stick rule without a band
-    "short-lag": {**NEW_ON, "tau_m": 7e-5, "omega_stick": 0.0},
+    "short-lag": {**NEW_ON, "tau_m": 7e-5, "omega_stick": 0.0, "T_delay": 0.02},
 }
 SECONDS = 20.0
 
@@ -66,6 +66,7 @@ def test_the_new_parameters_change_the_run(variant_fmus, variant):
         ({"V_dz_f": 0.4}, "eps"),
         ({"Tc_psi": 0.03, "Ts_psi": 0.03}, "psi"),
         ({"tau_m": 0.05}, "theta"),
+        ({"T_delay": 0.025}, "theta"),
     ):
         moved = _run(fmu, start)
         assert np.max(np.abs(moved[axis] - base[axis])) > 1e-4, start
@@ -99,5 +100,40 @@ def test_bad_friction_and_dead_zone_parameters_are_refused_naming_them(variant_f
         p.instance.initialized = True
         p.step()
         assert np.isfinite(p.get("eps")[0])
+    finally:
+        p.close()
+
+
+@pytest.mark.parametrize("variant", ["python", "native", "fmi3"])
+def test_fmu_state_with_commands_in_flight_repeats_the_steps_exactly(variant_fmus, variant):
+    """Saved mid-run with delayed commands in flight, a stuck axis and the lag moving, the
+    restored state (also through bytes) gives the same steps again."""
+    from test_fmu_native import Native
+
+    p = Native(variant_fmus[variant]["plant"], "state")
+    try:
+        reals = {k: v for k, v in NEW_ON.items() if k != "encoder_counts_eps"}  # set() sets Reals
+        p.init(**{**reals, "eps0": 0.0, "T_delay": 0.035})
+
+        def drive(k0, k1):
+            rows = []
+            for k in range(k0, k1):
+                p.set(Vf=11.0 + 0.8 * np.sin(0.3 * k), Vb=11.5 - 0.6 * np.cos(0.2 * k))
+                p.step()
+                rows.append(p.get("eps", "theta", "psi", "eps_dot", "theta_dot", "psi_dot"))
+            return rows
+
+        drive(0, 30)  # travel still stuck
+        get, put = (p.fmu.getFMUState, p.fmu.setFMUState) if p.v3 else (p.fmu.getFMUstate, p.fmu.setFMUstate)
+        state = get()
+        data = p.fmu.serializeFMUState(state) if p.v3 else p.fmu.serializeFMUstate(state)
+        first = drive(30, 200)
+        assert any(r[5] == 0.0 for r in first) and any(r[5] != 0.0 for r in first), "travel sticks and slides"
+        put(state)
+        p.t = 0.3
+        assert drive(30, 200) == first
+        put(p.fmu.deserializeFMUState(data) if p.v3 else p.fmu.deSerializeFMUstate(data))
+        p.t = 0.3
+        assert drive(30, 200) == first
     finally:
         p.close()

@@ -360,3 +360,49 @@ def test_scalar_rk4_with_friction_and_dead_zone_is_bit_identical_to_the_list_for
         assert plant.x == expected, f"step {k}"
         stuck += (plant.x[1] == 0.0) + (plant.x[3] == 0.0) + (plant.x[5] == 0.0)
     assert stuck > 50, "the run must stick some axis"
+
+
+# -- transport delay ------------------------------------------------------------------
+def _commands(k: int) -> tuple[float, float]:
+    return 11.0 + 0.8 * math.sin(0.3 * k) + (0.5 if k % 7 < 3 else -0.5), 11.5 - 0.6 * math.cos(0.2 * k)
+
+
+def _delayed_run(
+    T_delay: float, steps: int, h: float = 0.01, shift: int = 0, sub: int = 1
+) -> list[list[float]]:
+    """The rig plant flying from eps = 0; with shift/sub the no-delay twin: steps of h/sub
+    fed the command of step k - shift (the initial command before)."""
+    plant = HeliPlant(PlantParams.from_mapping({**load_params("rig"), "eps0": 0.0, "T_delay": T_delay}))
+    plant.Vf, plant.Vb = _commands(0)
+    plant.initialize()
+    rows = []
+    for k in range(steps * sub):
+        plant.Vf, plant.Vb = _commands(max(0, (k - shift) // sub) if k >= shift else 0)
+        plant.advance(h / sub)
+        if (k + 1) % sub == 0:
+            rows.append(list(plant.x))
+    return rows
+
+
+def test_a_delay_of_whole_steps_is_the_shifted_command_bit_for_bit():
+    assert _delayed_run(0.02, 300) == _delayed_run(0.0, 300, shift=2)
+    assert _delayed_run(0.02, 300) != _delayed_run(0.0, 300)
+
+
+def test_a_delay_inside_a_step_switches_the_command_there():
+    """T_delay = 25 ms with 10 ms steps: the command of step k acts on [t_k + 25 ms, t_k + 35 ms),
+    the same as a no-delay plant stepped at 5 ms fed the command 5 half-steps back."""
+    got = _delayed_run(0.025, 300)
+    want = _delayed_run(0.0, 300, shift=5, sub=2)
+    assert _largest_difference(got, want) < 1e-10  # the split points agree to rounding
+    assert _largest_difference(got, _delayed_run(0.0, 300, shift=4, sub=2)) > 1e-4
+
+
+def test_too_many_commands_in_flight_are_refused_naming_the_delay():
+    plant = HeliPlant(PlantParams(T_delay=0.25))
+    plant.initialize()
+    with pytest.raises(ValueError, match="transport delay T_delay = 0.25 s holds more than 64 commands"):
+        for _ in range(300):
+            plant.advance(0.001)
+    for _ in range(100):  # at 10 ms steps 25 are in flight: fine
+        HeliPlant(PlantParams(T_delay=0.25)).advance(0.01)

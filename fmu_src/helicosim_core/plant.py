@@ -46,6 +46,11 @@ the lag is integrated exactly, not by RK4 (RK4 diverges once tau_m is well below
 over a substep from t0, V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s/tau_m). The RK4 stages
 take the thrust of V at their own times (s = 0, dt/2, dt/2, dt), and the substep ends on
 V(t0 + dt). With tau_m = 0 the motor voltages are the saturated commands (no lag).
+
+Transport delay. With T_delay > 0 the voltage commands act T_delay after they arrive
+(before saturation and lag): a communication step splits where a delayed command starts to
+act; until the first arrives, the commands at initialization act. At most MAX_PENDING
+commands can be in flight (T_delay / step size); more is a refused step.
 """
 
 from __future__ import annotations
@@ -55,6 +60,8 @@ from dataclasses import dataclass, fields, replace
 
 TWO_PI = 2.0 * math.pi
 DEG = math.pi / 180.0
+#: the most voltage commands a transport delay holds in flight (T_delay / step size)
+MAX_PENDING = 64
 
 
 @dataclass(frozen=True)
@@ -102,6 +109,7 @@ class PlantParams:
     omega_stick: float = 0.0  # [rad/s] stiction velocity band of all three axes
     V_dz_f: float = 0.0  # [V] thrust dead-zone of the front motor; 0 = off
     V_dz_b: float = 0.0  # [V] thrust dead-zone of the back motor; 0 = off
+    T_delay: float = 0.0  # [s] transport delay of both voltage commands; 0 = none
 
     @property
     def G(self) -> float:
@@ -137,6 +145,7 @@ class PlantParams:
             "omega_stick",
             "V_dz_f",
             "V_dz_b",
+            "T_delay",
         )
         for name in nonneg:
             value = getattr(self, name)
@@ -231,6 +240,10 @@ class HeliPlant:
         self.x = [p.eps0, 0.0, p.theta0, 0.0, p.psi0, 0.0, 0.0, 0.0]
         self.Vf = self.Vb = 0.0  # [V] voltage commands
         self.F_eps = self.F_theta = self.F_psi = 0.0  # [N.m] disturbance torques
+        # transport delay: the commands in flight [[time until they act [s], Vf, Vb]] and
+        # the commands acting now [V]
+        self.pending: list[list[float]] = []
+        self.acting = [0.0, 0.0]
 
     # -- model ---------------------------------------------------------------------
     def accelerations(self, x: list[float], Vf: float, Vb: float) -> tuple[float, float, float]:
@@ -323,6 +336,8 @@ class HeliPlant:
         """Make the motor states consistent with the current commands (call before stepping)."""
         p = self.p
         self._clamp_stops(self.x)
+        self.pending = []
+        self.acting = [self.Vf, self.Vb]  # delayed: as if the commands had always been these
         if p.tau_m > 0.0:
             self.x[6] = saturate(self.Vf, p.V_max)
             self.x[7] = saturate(self.Vb, p.V_max)
@@ -330,15 +345,51 @@ class HeliPlant:
     def advance(self, h: float) -> None:
         """Integrate over one communication interval of length h [s] by RK4 substeps.
 
+        With a transport delay T_delay the interval splits where a delayed command starts
+        to act (:meth:`delayed_segments`), each part integrated as below with its command.
+        """
+        if not h > 0.0:
+            raise ValueError(f"step size {h!r} must be > 0")
+        if self.p.T_delay > 0.0:
+            for length, Vf, Vb in self.delayed_segments(h):
+                self._integrate(length, Vf, Vb)
+        else:
+            self._integrate(h, self.Vf, self.Vb)
+
+    def delayed_segments(self, h: float) -> list[tuple[float, float, float]]:
+        """The parts (length [s], Vf, Vb [V]) of the interval h [s] starting now, the commands
+        delayed by T_delay: the commands now held start to act T_delay later. A command due
+        within 1e-9 h of a boundary acts from that boundary (no sliver of an interval)."""
+        p, tol = self.p, 1e-9 * h
+        if len(self.pending) >= MAX_PENDING:
+            raise ValueError(
+                f"transport delay T_delay = {p.T_delay!r} s holds more than {MAX_PENDING} commands "
+                f"in flight at the step size {h!r} s: take a larger step or a shorter delay"
+            )
+        self.pending.append([p.T_delay, self.Vf, self.Vb])
+        parts, start = [], 0.0
+        while self.pending and self.pending[0][0] < h - tol:
+            due, Vf, Vb = self.pending.pop(0)
+            if due > start + tol:
+                parts.append((due - start, self.acting[0], self.acting[1]))
+                start = due
+            self.acting = [Vf, Vb]
+        parts.append((h - start, self.acting[0], self.acting[1]))
+        for q in self.pending:
+            q[0] = q[0] - h
+        return parts
+
+    def _integrate(self, h: float, Vf_in: float, Vb_in: float) -> None:
+        """Integrate over h [s] by RK4 substeps with the voltage commands Vf_in, Vb_in [V].
+
         Each substep of dt: the motor voltages at the stage times t0, t0 + dt/2 and t0 + dt
         from the exact lag (:meth:`motor_voltage`), their forces u1, u2; the classic RK4 of
         :meth:`derivatives` on the 6 mechanical states (stages k1..k4, then
         x + dt/6 (k1 + 2 k2 + 2 k3 + k4)); the stops clamped; the motor states set to their
-        values at t0 + dt; the friction's stick rule (:meth:`stick`). Written out on scalar locals: the same operations in the same
-        order as the list form, so the same numbers, at a fraction of the cost.
+        values at t0 + dt; the friction's stick rule (:meth:`stick`). Written out on
+        scalar locals: the same operations in the same order as the list form, so the
+        same numbers, at a fraction of the cost.
         """
-        if not h > 0.0:
-            raise ValueError(f"step size {h!r} must be > 0")
         p = self.p
         n = max(1, math.ceil(h / p.h_int - 1e-9))
         dt = h / n
@@ -346,8 +397,8 @@ class HeliPlant:
         dt6 = dt / 6.0
         f = self._derivative_function()
         forces = self._force_function()
-        Vf_cmd = saturate(self.Vf, p.V_max)
-        Vb_cmd = saturate(self.Vb, p.V_max)
+        Vf_cmd = saturate(Vf_in, p.V_max)
+        Vb_cmd = saturate(Vb_in, p.V_max)
         lag = p.tau_m > 0.0
         if lag:
             decay_half = math.exp(-hdt / p.tau_m)  # the lag over dt/2 and over dt

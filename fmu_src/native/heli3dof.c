@@ -24,6 +24,7 @@
 #include "model.h"
 
 #define PI 3.141592653589793
+#define MAX_PENDING 64 /* the most voltage commands a transport delay holds in flight (plant.MAX_PENDING) */
 #define TWO_PI (2.0 * PI)
 
 typedef struct {
@@ -31,7 +32,7 @@ typedef struct {
     double K_F, K_F2, thrust_ratio_b, g, M_h, M_w, L_a, L_w, L_h, J_eps, J_theta, J_psi, V_max;
     double eps_min, eps_max, theta_min, theta_max, r_eps, r_theta, r_psi, d_theta, tau_m, h_int;
     double eps0, theta0, psi0;
-    double Tc_eps, Ts_eps, Tc_theta, Ts_theta, Tc_psi, Ts_psi, omega_stick, V_dz_f, V_dz_b;
+    double Tc_eps, Ts_eps, Tc_theta, Ts_theta, Tc_psi, Ts_psi, omega_stick, V_dz_f, V_dz_b, T_delay;
     int fr_eps, fr_theta, fr_psi; /* friction on, per axis */
     int encoder_counts_eps, encoder_counts_theta, encoder_counts_psi;
     /* derived: -G [N.m], M_h g d_theta [N.m] */
@@ -39,6 +40,11 @@ typedef struct {
     /* the state and the held inputs [V, N.m] */
     double x[8];
     double Vf, Vb, F_eps, F_theta, F_psi;
+    /* transport delay: the commands in flight {time until they act [s], Vf, Vb}, oldest
+     * first, and the commands acting now [V] */
+    double pending[MAX_PENDING][3];
+    int n_pending;
+    double acting[2];
 } ModelState;
 
 size_t model_state_size(void) { return sizeof(ModelState); }
@@ -64,7 +70,7 @@ int model_setup(void *state, const double *v, char *msg) {
     P(J_theta); P(J_psi); P(V_max); P(eps_min); P(eps_max); P(theta_min); P(theta_max); P(r_eps);
     P(r_theta); P(r_psi); P(d_theta); P(tau_m); P(h_int); P(eps0); P(theta0); P(psi0);
     P(Tc_eps); P(Ts_eps); P(Tc_theta); P(Ts_theta); P(Tc_psi); P(Ts_psi); P(omega_stick); P(V_dz_f);
-    P(V_dz_b);
+    P(V_dz_b); P(T_delay);
 #undef P
     m->encoder_counts_eps = (int)v[VR_encoder_counts_eps];
     m->encoder_counts_theta = (int)v[VR_encoder_counts_theta];
@@ -83,7 +89,7 @@ int model_setup(void *state, const double *v, char *msg) {
         {"encoder_counts_theta", m->encoder_counts_theta}, {"encoder_counts_psi", m->encoder_counts_psi},
         {"Tc_eps", m->Tc_eps}, {"Ts_eps", m->Ts_eps}, {"Tc_theta", m->Tc_theta}, {"Ts_theta", m->Ts_theta},
         {"Tc_psi", m->Tc_psi}, {"Ts_psi", m->Ts_psi}, {"omega_stick", m->omega_stick}, {"V_dz_f", m->V_dz_f},
-        {"V_dz_b", m->V_dz_b}};
+        {"V_dz_b", m->V_dz_b}, {"T_delay", m->T_delay}};
     for (size_t i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
         if (!(nonneg[i].value >= 0.0 && isfinite(nonneg[i].value)))
             FAIL("parameter %s = %s must be finite and >= 0", nonneg[i].name, NUM(nonneg[i].value));
@@ -115,6 +121,8 @@ int model_setup(void *state, const double *v, char *msg) {
     else if (x[0] > m->eps_max) x[0] = m->eps_max, x[1] = 0.0 < x[1] ? 0.0 : x[1];
     if (x[2] < m->theta_min) x[2] = m->theta_min, x[3] = 0.0 > x[3] ? 0.0 : x[3];
     else if (x[2] > m->theta_max) x[2] = m->theta_max, x[3] = 0.0 < x[3] ? 0.0 : x[3];
+    m->n_pending = 0;
+    m->acting[0] = m->Vf, m->acting[1] = m->Vb; /* delayed: as if the commands had always been these */
     if (m->tau_m > 0.0) {
         x[6] = saturate(m->Vf, m->V_max);
         x[7] = saturate(m->Vb, m->V_max);
@@ -204,17 +212,13 @@ static void derivatives(const ModelState *m, double e, double de, double th, dou
     d[0] = de, d[1] = dd_e, d[2] = dth, d[3] = dd_th, d[4] = dps, d[5] = dd_psi;
 }
 
-int model_step(void *state, double *v, double t, double h, char *msg) {
-    ModelState *m = (ModelState *)state;
-    (void)t;
-    m->Vf = v[VR_Vf], m->Vb = v[VR_Vb];
-    m->F_eps = v[VR_F_eps], m->F_theta = v[VR_F_theta], m->F_psi = v[VR_F_psi];
-    if (!(h > 0.0)) FAIL("step size %s must be > 0", NUM(h));
-    /* HeliPlant.advance: n = max(1, ceil(h / h_int - 1e-9)) RK4 substeps of h / n */
+/* HeliPlant._integrate: h [s] by n = max(1, ceil(h / h_int - 1e-9)) RK4 substeps of h / n with
+ * the voltage commands Vf_in, Vb_in [V]. */
+static void integrate(ModelState *m, double h, double Vf_in, double Vb_in) {
     double nn = ceil(h / m->h_int - 1e-9);
     long n = nn < 1.0 ? 1 : (long)nn;
     double dt = h / (double)n, hdt = 0.5 * dt, dt6 = dt / 6.0;
-    double Vf_cmd = saturate(m->Vf, m->V_max), Vb_cmd = saturate(m->Vb, m->V_max);
+    double Vf_cmd = saturate(Vf_in, m->V_max), Vb_cmd = saturate(Vb_in, m->V_max);
     /* the motor lag, exact under the held command: V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s / tau_m) */
     int lag = m->tau_m > 0.0;
     double decay_half = 0.0, decay_full = 0.0, u1a = 0.0, u2a = 0.0, u1h = 0.0, u2h = 0.0, u1e = 0.0, u2e = 0.0;
@@ -268,6 +272,40 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
         }
     }
     x[0] = e, x[1] = de, x[2] = th, x[3] = dth, x[4] = ps, x[5] = dps, x[6] = vf, x[7] = vb;
+}
+
+int model_step(void *state, double *v, double t, double h, char *msg) {
+    ModelState *m = (ModelState *)state;
+    (void)t;
+    m->Vf = v[VR_Vf], m->Vb = v[VR_Vb];
+    m->F_eps = v[VR_F_eps], m->F_theta = v[VR_F_theta], m->F_psi = v[VR_F_psi];
+    if (!(h > 0.0)) FAIL("step size %s must be > 0", NUM(h));
+    if (!(m->T_delay > 0.0)) {
+        integrate(m, h, m->Vf, m->Vb);
+        publish(m, v);
+        return 0;
+    }
+    /* HeliPlant.delayed_segments: the commands now held act T_delay later; a command due
+     * within 1e-9 h of a boundary acts from that boundary */
+    double tol = 1e-9 * h;
+    if (m->n_pending >= MAX_PENDING)
+        FAIL("transport delay T_delay = %s s holds more than %d commands in flight at the step size %s s: "
+             "take a larger step or a shorter delay", NUM(m->T_delay), MAX_PENDING, NUM(h));
+    m->pending[m->n_pending][0] = m->T_delay, m->pending[m->n_pending][1] = m->Vf;
+    m->pending[m->n_pending][2] = m->Vb, m->n_pending++;
+    double start = 0.0;
+    while (m->n_pending > 0 && m->pending[0][0] < h - tol) {
+        double due = m->pending[0][0], Vf = m->pending[0][1], Vb = m->pending[0][2];
+        memmove(m->pending[0], m->pending[1], (size_t)(m->n_pending - 1) * sizeof m->pending[0]);
+        m->n_pending--;
+        if (due > start + tol) {
+            integrate(m, due - start, m->acting[0], m->acting[1]);
+            start = due;
+        }
+        m->acting[0] = Vf, m->acting[1] = Vb;
+    }
+    integrate(m, h - start, m->acting[0], m->acting[1]);
+    for (int i = 0; i < m->n_pending; i++) m->pending[i][0] = m->pending[i][0] - h;
     publish(m, v);
     return 0;
 }
