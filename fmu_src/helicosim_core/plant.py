@@ -25,9 +25,9 @@ and after every RK4 substep an axis whose rate lies in the band, or has reached 
 changed sign over the substep (at one of the RK4 stages or at the end), is stuck (its rate
 set to exactly 0) if |T| at rate 0 is <= Ts. With omega_stick = 0 that sign change is
 what stops an axis; the stages count because a rate below (Tc/J) dt/2 makes the stages
-straddle zero and the RK4 average of +-Tc cancel: without them the axis would creep on. Tc = Ts = 0 is no friction. The
-hard stops act on the net torque T + T_f: resting on a stop while pushed into it, the arm
-does not move. Karnopp rather than a smooth tanh/Stribeck law, because the smooth law's
+straddle zero and the RK4 average of +-Tc cancel: without them the axis would creep on.
+Tc = Ts = 0 is no friction. The hard stops act on the net torque T + T_f: resting on a
+stop while pushed into it, the arm does not move. Karnopp rather than a smooth tanh/Stribeck law, because the smooth law's
 slope Ts/omega_band about w = 0 is a time constant J omega_band / Ts that fixed-step RK4
 must resolve (unstable for h_int above about 2.8 J omega_band / Ts: 2.5 ms for the pitch
 axis with omega_band = 1e-3 rad/s, Ts = 0.05 N.m), and a loaded axis creeps at
@@ -45,7 +45,10 @@ first-order lag tau_m V' = V_cmd - V. The command is held over a communication s
 the lag is integrated exactly, not by RK4 (RK4 diverges once tau_m is well below h_int):
 over a substep from t0, V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s/tau_m). The RK4 stages
 take the thrust of V at their own times (s = 0, dt/2, dt/2, dt), and the substep ends on
-V(t0 + dt). With tau_m = 0 the motor voltages are the saturated commands (no lag).
+V(t0 + dt). With tau_m = 0 the motor voltages are the saturated commands (no lag). For
+tau_m far below h_int a command jump still weighs the old voltage 1/6 of the first
+substep (the stage at s = 0): the plant then acts as with a lag of about h_int/6, not
+tau_m; the difference from the no-lag plant shrinks with h_int.
 
 Transport delay. With T_delay > 0 the voltage commands act T_delay after they arrive
 (before saturation and lag): a communication step splits where a delayed command starts to

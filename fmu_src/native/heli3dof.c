@@ -13,7 +13,8 @@
  * offset and encoder quantization as in the Python model. Each communication step is RK4
  * substeps of at most h_int on the mechanical states; the motor lag is integrated exactly
  * under the held command, V(t0 + s) = V_cmd + (V0 - V_cmd) exp(-s / tau_m), the stages
- * taking V at their own times. Every expression is written in the operation order of the
+ * taking V at their own times; a transport delay T_delay splits a step where a delayed
+ * command starts to act. Every expression is written in the operation order of the
  * Python code, so that, compiled without contraction (-ffp-contract=off) or fast-math, it
  * gives the same numbers.
  */
