@@ -10,7 +10,6 @@ complete one)::
     samples = 64
     sampling = "lhs"                         # or "random"
     seed = 2026
-    window = [80.0, 200.0]                   # [s] metric window (default: the system's)
 
     [vary]                                   # name = distribution; the name is the target
     "plant.J_eps" = { relative = 0.2 }       # base value +-20 % (uniform)
@@ -19,13 +18,39 @@ complete one)::
     "plant.encoder_counts_eps" = { choice = [1024, 2048, 4096] }
     gust = { scale = ["F_theta", "F_psi"], uniform = [0.5, 2.0] }  # scenario columns x factor
 
-    [criteria]                               # the suite's bounds on metrics
+    [feasibility]                            # optional: a screen of every sample
+    screen = "package.module:function"       # called once per sample and scenario
+    run_infeasible = true                    # run infeasible samples too (never counted)
+    options = { margin = 1.0 }               # keyword arguments of the screen
+
+    [windows.early]                          # metric windows, each with its criteria
+    span = [20.0, 100.0]                     # [s]
     max = { max_abs_e_eps_deg = 5.0, saturation_time_s = 2.0 }
+    [windows.late]
+    span = [100.0, 200.0]
+    max = { max_abs_e_eps_deg = 5.0, settling_in_window_psi_s = 30.0 }
 
     [report]
-    metrics = ["mean_abs_e_psi_deg", "max_abs_e_eps_deg"]  # percentiles (default: criteria)
+    metrics = ["mean_abs_e_psi_deg", "max_abs_e_eps_deg"]  # percentiles per window
     worst = "max_abs_e_psi_deg"              # ranks the worst sample (default: metrics[0])
     compare = "mean_abs_e_psi_deg"           # paired comparison of the controllers
+    protections = { pid = "integral clamp" } # a line per controller: what protects it
+
+Instead of ``[windows]``, ``window = [T0, T1]`` and ``[criteria]`` (``max``/``min`` tables)
+give one window named ``window``. Each window's metrics are the system's metrics over that
+span of the run (those of ``helicosim run --window T0 T1``; ``settling_time_*`` count from
+the run's start as there), plus ``settling_in_window_<error>_s``: the time from the window's
+start after which the error stays within the system's ``settle_threshold`` up to the window's
+end (absent when it never does). Table columns are ``<window>/<metric>``; a run passes a
+window when it completes and meets every criterion of it, and passes when it passes every
+window.
+
+The screen is ``function(start, scenario, **options)``: ``start`` maps every start value
+``component.variable`` of the sample (before a controller choice) to its value, ``scenario``
+maps ``time`` and every scenario column to an array, as the run sees them (factors applied).
+It returns a mapping with ``feasible`` (bool), ``reason`` (text) and any numbers, recorded as
+``screen.<name>``. A sample the screen finds infeasible is reported as such with its reason
+and is left out of every pass rate (``passed`` is empty for it), whether or not it ran.
 
 Sample k's values depend only on the seed and k (``random``), or on the seed, k and the
 number of samples (``lhs``: a Latin hypercube over all of them): any sample reruns alone
@@ -78,8 +103,13 @@ _TOP_KEYS = {
     "stop_time",
     "vary",
     "criteria",
+    "windows",
+    "feasibility",
     "report",
 }
+_WINDOW_KEYS = {"span", "max", "min"}
+_FEASIBILITY_KEYS = {"screen", "options", "run_infeasible"}
+_REPORT_KEYS = {"metrics", "worst", "compare", "protections"}
 _DISTRIBUTIONS = ("uniform", "normal", "relative", "choice")
 
 
@@ -112,6 +142,49 @@ class Varied:
         return nd.inv_cdf(min(max(q, 1e-15), 1.0 - 1e-15))
 
 
+@dataclass(frozen=True)
+class Window:
+    """A metric window of every run, with the criteria on its metrics."""
+
+    name: str
+    span: tuple[float, float] | None  # [s]; None: the system's metric window
+    max: dict = field(default_factory=dict)
+    min: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Screen:
+    """The feasibility screen: ``module:function`` and its keyword arguments."""
+
+    target: str
+    options: dict = field(default_factory=dict)
+    run_infeasible: bool = True
+
+    def function(self):
+        import importlib
+
+        module, _, name = self.target.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+
+def criterion_kind(metric: str) -> str:
+    """What a metric measures, by the family the harness computes it in (harness/metrics.py
+    and the windows of this module): peak, mean, spread, saturation, settling or range."""
+    if metric.startswith("max_abs_"):
+        return "peak"
+    if metric.startswith("saturation_time"):
+        return "saturation"
+    if metric.startswith("settling_"):
+        return "settling"
+    if metric.startswith("std_"):
+        return "spread (std)"
+    if metric.startswith("mean_"):
+        return "mean"
+    if metric.endswith("_min") or metric.endswith("_max"):
+        return "range"
+    return "other"
+
+
 @dataclass
 class SweepSpec:
     path: Path
@@ -124,14 +197,19 @@ class SweepSpec:
     sampling: str
     seed: int
     varied: list[Varied]
-    window: tuple[float, float] | None = None
+    windows: list[Window] = field(default_factory=list)
     stop_time: float | None = None
-    max: dict[str, float] = field(default_factory=dict)
-    min: dict[str, float] = field(default_factory=dict)
+    screen: Screen | None = None
     metrics: list[str] = field(default_factory=list)
     worst: str | None = None
     compare: str | None = None
+    protections: dict[str, str] = field(default_factory=dict)
     description: str = ""
+
+    @property
+    def window(self) -> tuple[float, float] | None:
+        """The span the run itself is checked against (the first window's)."""
+        return self.windows[0].span if self.windows else None
 
 
 def _err(path: Path, key: str, text: str) -> SystemFileError:
@@ -195,6 +273,90 @@ def _parse_varied(path: Path, name: str, spec) -> Varied:
     return Varied(name, dist, args, start=(comp, var), bounds=(lo, hi))
 
 
+def _parse_bounds(path: Path, key: str, table: dict) -> dict[str, dict[str, float]]:
+    bounds = {}
+    for kind in ("max", "min"):
+        sub = table.get(kind, {})
+        if not isinstance(sub, dict):
+            raise _err(path, f"{key}.{kind}", "must be a table metric = number")
+        bounds[kind] = {k: _num(path, f"{key}.{kind}.{k}", v) for k, v in sub.items()}
+    return bounds
+
+
+def _parse_span(path: Path, key: str, span) -> tuple[float, float]:
+    if not isinstance(span, list) or len(span) != 2:
+        raise _err(path, key, "must be [T0, T1] in seconds")
+    t0, t1 = (_num(path, key, x) for x in span)
+    if not t0 < t1:
+        raise _err(path, key, f"{span!r}: T0 must be below T1")
+    return (t0, t1)
+
+
+def _parse_windows(path: Path, doc: dict) -> list[Window]:
+    """[windows.NAME] tables, or the single ``window`` with ``[criteria]``."""
+    if "windows" in doc:
+        if "window" in doc or "criteria" in doc:
+            raise SystemFileError(f"{path}: give [windows.NAME] tables or window and [criteria], not both")
+        table = doc["windows"]
+        if not isinstance(table, dict) or not table:
+            raise SystemFileError(f"{path}: [windows] must hold at least one [windows.NAME] table")
+        out = []
+        for name, w in table.items():
+            key = f"windows.{name}"
+            if not isinstance(w, dict):
+                raise _err(path, key, "must be a table with span = [T0, T1] and max / min criteria")
+            if "/" in name or not name:
+                raise _err(path, key, "a window name must be non-empty and hold no '/'")
+            extra = sorted(set(w) - _WINDOW_KEYS)
+            if extra:
+                raise _err(path, key, f"unknown key(s) {', '.join(extra)} (known: span, max, min)")
+            if "span" not in w:
+                raise _err(path, key, "needs span = [T0, T1] in seconds")
+            b = _parse_bounds(path, key, w)
+            out.append(Window(name, _parse_span(path, f"{key}.span", w["span"]), b["max"], b["min"]))
+        return out
+    window = doc.get("window")
+    span = _parse_span(path, "window", window) if window is not None else None
+    criteria = doc.get("criteria", {})
+    if not isinstance(criteria, dict):
+        raise SystemFileError(f"{path}: [criteria] must be a table with max / min tables")
+    b = _parse_bounds(path, "criteria", criteria)
+    return [Window("window", span, b["max"], b["min"])]
+
+
+def _parse_screen(path: Path, table) -> Screen | None:
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise SystemFileError(f'{path}: [feasibility] must be a table with screen = "module:function"')
+    extra = sorted(set(table) - _FEASIBILITY_KEYS)
+    if extra:
+        raise _err(
+            path, "feasibility", f"unknown key(s) {', '.join(extra)} (known: options, run_infeasible, screen)"
+        )
+    target = table.get("screen")
+    if not isinstance(target, str) or target.count(":") != 1 or not all(target.split(":")):
+        raise _err(path, "feasibility.screen", f'{target!r} must be "module:function"')
+    options = table.get("options", {})
+    if not isinstance(options, dict):
+        raise _err(path, "feasibility.options", "must be a table of keyword arguments")
+    run_infeasible = table.get("run_infeasible", True)
+    if not isinstance(run_infeasible, bool):
+        raise _err(path, "feasibility.run_infeasible", f"{run_infeasible!r} must be true or false")
+    screen = Screen(target, dict(options), run_infeasible)
+    try:
+        fn = screen.function()
+    except ImportError as exc:
+        raise _err(path, "feasibility.screen", f"cannot import {target.split(':')[0]!r}: {exc}") from None
+    except AttributeError:
+        raise _err(
+            path, "feasibility.screen", f"no function {target.split(':')[1]!r} in that module"
+        ) from None
+    if not callable(fn):
+        raise _err(path, "feasibility.screen", f"{target} is not a function")
+    return screen
+
+
 def load_spec(path: str | Path) -> SweepSpec:
     """Parse a sweep specification; every error names the file and the key."""
     path = Path(path).resolve()
@@ -230,20 +392,27 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not isinstance(vary, dict) or not vary:
         raise SystemFileError(f"{path}: [vary] must name at least one varied quantity")
     varied = [_parse_varied(path, name, spec) for name, spec in vary.items()]
-    window = doc.get("window")
-    if window is not None:
-        if not isinstance(window, list) or len(window) != 2:
-            raise SystemFileError(f"{path}: window must be [T0, T1] in seconds")
-        window = tuple(_num(path, "window", x) for x in window)
-    criteria = doc.get("criteria", {})
-    bounds = {}
-    for kind in ("max", "min"):
-        table = criteria.get(kind, {})
-        if not isinstance(table, dict):
-            raise SystemFileError(f"{path}: criteria.{kind} must be a table metric = number")
-        bounds[kind] = {k: _num(path, f"criteria.{kind}.{k}", v) for k, v in table.items()}
+    windows = _parse_windows(path, doc)
+    screen = _parse_screen(path, doc.get("feasibility"))
     report = doc.get("report", {})
-    metrics = list(report.get("metrics", list(dict.fromkeys([*bounds["max"], *bounds["min"]]))))
+    if not isinstance(report, dict):
+        raise SystemFileError(f"{path}: [report] must be a table")
+    extra = sorted(set(report) - _REPORT_KEYS)
+    if extra:
+        raise SystemFileError(f"{path}: report: unknown key(s) {', '.join(extra)}")
+    criteria = [m for w in windows for m in (*w.max, *w.min)]
+    metrics = list(report.get("metrics", list(dict.fromkeys(criteria))))
+    protections = report.get("protections", {})
+    if not isinstance(protections, dict) or not all(isinstance(v, str) for v in protections.values()):
+        raise SystemFileError(f'{path}: report.protections must be a table controller = "text"')
+    unknown_ctrl = sorted(set(protections) - {str(c) for c in controllers})
+    if unknown_ctrl:
+        raise SystemFileError(
+            f"{path}: report.protections: {', '.join(unknown_ctrl)} is not one of the controllers"
+        )
+    stop_time = doc.get("stop_time")
+    if stop_time is not None:
+        stop_time = _num(path, "stop_time", stop_time)
     normalized = {k: doc[k] for k in sorted(doc) if k not in ("description", "report")}
     normalized["system"] = str(system)
     normalized["scenarios"] = scenarios
@@ -259,13 +428,13 @@ def load_spec(path: str | Path) -> SweepSpec:
         sampling=sampling,
         seed=seed,
         varied=varied,
-        window=window,
-        stop_time=doc.get("stop_time"),
-        max=bounds["max"],
-        min=bounds["min"],
+        windows=windows,
+        stop_time=stop_time,
+        screen=screen,
         metrics=metrics,
         worst=report.get("worst", metrics[0] if metrics else None),
         compare=report.get("compare"),
+        protections=dict(protections),
         description=doc.get("description", ""),
     )
 
@@ -301,13 +470,13 @@ def sample_values(spec: SweepSpec, base: dict, types: dict) -> list[dict[str, ob
 @dataclass
 class Bundle:
     """Everything a run needs, without the client's file system: the system (its FMU paths
-    replaced by their SHA-256), the FMUs' and scenarios' bytes by SHA-256, the window."""
+    replaced by their SHA-256), the FMUs' and scenarios' bytes by SHA-256, the windows."""
 
     system: System
     blobs: dict[str, bytes]  # sha256 -> bytes
     names: dict[str, str]  # sha256 -> file name
     scenarios: dict[str, str]  # scenario (as in the spec) -> sha256 of its CSV
-    window: tuple[float, float] | None
+    windows: tuple[tuple[str, tuple[float, float] | None], ...]  # (name, span)
     stop_time: float | None
 
 
@@ -331,7 +500,8 @@ def make_bundle(spec: SweepSpec) -> Bundle:
         h = _sha(data)
         blobs[h], names[h], scen[s] = data, Path(resolve_scenario(s)).name, h
     system.parameter_sets, system.default_parameter_set = {}, None  # start values come resolved
-    return Bundle(system, blobs, names, scen, spec.window, spec.stop_time)
+    windows = tuple((w.name, w.span) for w in spec.windows)
+    return Bundle(system, blobs, names, scen, windows, spec.stop_time)
 
 
 def materialize(bundle: Bundle, key: str) -> Path:
@@ -382,12 +552,13 @@ def run_job(job: Job, bundle: Bundle) -> dict:
             csv,
             system=system,
             set_values=dict(job.start),
-            window=bundle.window,
+            window=bundle.windows[0][1],
             stop_time=bundle.stop_time,
             raise_on_failure=False,
             scenario_scale=dict(job.scale),
         )
-        status, message, metrics = res.status, res.message, res.metrics
+        status, message = res.status, res.message
+        metrics = window_metrics(system, res.columns, res.data, bundle.windows) if len(res.data) else {}
     except HelicosimError as exc:
         status, message, metrics = "failed", str(exc), {}
     except Exception as exc:  # noqa: BLE001 - one broken sample must not stop the sweep
@@ -401,9 +572,92 @@ def run_job(job: Job, bundle: Bundle) -> dict:
     }
 
 
+def window_metrics(system: System, columns: list[str], data: np.ndarray, windows) -> dict[str, dict]:
+    """{window: metrics} of one recorded run: the system's metrics over each span (as a run
+    with that window gives them) plus ``settling_in_window_<error>_s`` (see the module)."""
+    from .contract import check
+    from .metrics import compute_metrics
+
+    plan = check(system).plan
+    spec = system.metrics
+    out = {}
+    t = data[:, 0]
+    for name, span in windows:
+        m = compute_metrics(columns, data, spec, plan.to_base, span, system.step, plan.error_factor)
+        w0, w1 = m["window"]
+        rows = (t >= w0 - 1e-9) & (t <= w1 + 1e-9)
+        if spec.settle_threshold is not None and rows.any():
+            inside = compute_metrics(
+                columns, data[rows], spec, plan.to_base, None, system.step, plan.error_factor
+            )
+            for e in spec.errors:
+                settled = inside.get(f"settling_time_{e.name}_s")
+                if f"settling_time_{e.name}_s" in inside:
+                    m[f"settling_in_window_{e.name}_s"] = None if settled is None else settled - w0
+        out[name] = m
+    return out
+
+
 # -- the sweep -----------------------------------------------------------------------
-def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
-    """Every run of the sweep (sample-major) and the sampled values of each sample."""
+def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict]) -> dict:
+    """{(sample, scenario): screen result} (empty without a screen). ``base``: every start
+    value of the base set by (component, variable)."""
+    if spec.screen is None:
+        return {}
+    from .api import resolve_scenario
+    from .scenario import read_scenario
+
+    fn = spec.screen.function()
+    out = {}
+    for scen in spec.scenarios:
+        sc = read_scenario(
+            resolve_scenario(scen), system.required_columns, system.optional_columns,
+            t_start=system.start_time, t_stop=spec.stop_time,
+        )  # fmt: skip
+        rows = sc.time <= spec.stop_time + 1e-9 if spec.stop_time is not None else slice(None)
+        for k, vals in enumerate(values):
+            start = {f"{c}.{v}": x for (c, v), x in base.items()}
+            columns = {"time": sc.time[rows].copy()}
+            for j, col in enumerate(sc.columns):
+                columns[col] = sc.values[rows, j].copy()
+            for v in spec.varied:
+                if v.start:
+                    start[v.name] = vals[v.name]
+                for col in v.scale:
+                    if col not in columns:
+                        raise SystemFileError(
+                            f"{spec.path}: vary.{v.name}: no scenario column {col!r} in {scen}"
+                        )
+                    columns[col] = columns[col] * float(vals[v.name])
+            try:
+                r = fn(start, columns, **spec.screen.options)
+            except TypeError as exc:
+                raise SystemFileError(f"{spec.path}: feasibility: {spec.screen.target}: {exc}") from None
+            except (ValueError, KeyError) as exc:
+                raise HelicosimError(
+                    f"{spec.path}: feasibility: {spec.screen.target}, sample {k}: {exc}"
+                ) from None
+            if not isinstance(r, dict) or not isinstance(r.get("feasible"), (bool, np.bool_)):
+                raise HelicosimError(
+                    f"{spec.screen.target}: must return a mapping with feasible = True/False (got {r!r:.200})"
+                )
+            out[(k, scen)] = {
+                "feasible": bool(r["feasible"]),
+                "reason": str(r.get("reason", "")),
+                **{
+                    f"screen.{name}": float(x)
+                    for name, x in r.items()
+                    if name not in ("feasible", "reason")
+                    and isinstance(x, (int, float))
+                    and not isinstance(x, bool)
+                },
+            }
+    return out
+
+
+def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
+    """Every run of the sweep (sample-major), the sampled values of each sample and the
+    feasibility screen's verdict on each (sample, scenario)."""
     from .api import start_values
     from .contract import check
 
@@ -429,6 +683,7 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
         if v.dist == "relative" and base.get(v.start) is None:
             raise SystemFileError(f"{spec.path}: vary.{v.name}: no base value for a relative variation")
     values = sample_values(spec, base, rep.plan.types)
+    screens = _screen_all(spec, system, base, values)
     jobs = []
     for k, vals in enumerate(values):
         overrides = {v.start: vals[v.name] for v in spec.varied if v.start}
@@ -437,21 +692,24 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
             for col in v.scale:
                 scale[col] = scale.get(col, 1.0) * float(vals[v.name])
         for scen in spec.scenarios:
+            if screens and not screens[(k, scen)]["feasible"] and not spec.screen.run_infeasible:
+                continue
             for ctrl in spec.controllers:
                 start = start_values(system, ctrl, spec.params, overrides)
                 jobs.append(Job(k, scen, ctrl, tuple(sorted(start.items())), tuple(sorted(scale.items()))))
-    return jobs, values
+    return jobs, values, screens
 
 
-def evaluate(spec: SweepSpec, metrics: dict) -> dict[str, bool]:
-    """pass/fail of each criterion (``max:<metric>`` / ``min:<metric>``)."""
+def evaluate(window: Window, metrics: dict) -> dict[str, bool]:
+    """pass/fail of each criterion of a window (``max:<metric>`` / ``min:<metric>``) on
+    that window's metrics; a metric that is absent or not a number fails."""
     out = {}
-    for name, bound in spec.max.items():
+    for name, bound in window.max.items():
         v = metrics.get(name)
-        out[f"max:{name}"] = isinstance(v, (int, float)) and v <= bound
-    for name, bound in spec.min.items():
+        out[f"max:{name}"] = isinstance(v, (int, float)) and not isinstance(v, bool) and v <= bound
+    for name, bound in window.min.items():
         v = metrics.get(name)
-        out[f"min:{name}"] = isinstance(v, (int, float)) and v >= bound
+        out[f"min:{name}"] = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= bound
     return out
 
 
@@ -587,7 +845,7 @@ def run_sweep(
             )
     elif out.exists() and any(out.iterdir()):
         raise HelicosimError(f"{out} exists and is not a sweep folder: give another --out")
-    all_jobs, values = jobs_of(spec)
+    all_jobs, values, screens = jobs_of(spec)
     if only:
         all_jobs = [j for j in all_jobs if j.sample in set(only)]
     (out / "runs").mkdir(parents=True, exist_ok=True)
@@ -636,7 +894,7 @@ def run_sweep(
         for j in all_jobs
         if _record_path(out, j.key).is_file()
     ]
-    table = build_table(spec, records, values)
+    table = build_table(spec, records, values, screens, only)
     write_table(table, out)
     from .sweep_report import write_summary
 
@@ -666,32 +924,76 @@ def _bar(n: int, enabled: bool):
     return tqdm(total=n, unit="run", desc="sweep", file=sys.stderr, disable=not sys.stderr.isatty())
 
 
-def build_table(spec: SweepSpec, records: list[dict], values: list[dict]):
-    """One row per run: sample, scenario, controller, the varied values, every metric,
-    each criterion's pass/fail, passed, status, message (sorted by sample, scenario,
-    controller as the specification lists them)."""
+def build_table(
+    spec: SweepSpec, records: list[dict], values: list[dict], screens: dict | None = None, only=None
+):
+    """One row per run: sample, scenario, controller, the varied values, the screen's
+    verdict (``feasible``, ``screen_reason``, ``screen.*``), every metric of every window
+    (``<window>/<metric>``), each criterion's pass/fail (``pass <window>/max:<metric>``),
+    ``passed <window>``, ``passed`` (every window), ``outcome`` (pass, fail, infeasible or the
+    run's status), status, message; sorted by sample, scenario, controller as the
+    specification lists them. An infeasible sample has empty ``passed*`` columns; one the
+    screen kept from running has a row per controller with status ``not run``."""
     import pandas as pd
 
+    screens = screens or {}
     order = {(s, c): i for i, (s, c) in enumerate((s, c) for s in spec.scenarios for c in spec.controllers)}
+    recorded = {(r["sample"], r["scenario"], r["controller"]) for r in records}
+    samples = sorted(set(only)) if only else range(len(values))
+    skipped = [
+        {"sample": k, "scenario": scen, "controller": ctrl, "status": "not run", "metrics": {},
+         "message": "infeasible: not run (feasibility.run_infeasible = false)"}
+        for k in samples
+        for scen in spec.scenarios
+        if screens and not screens[(k, scen)]["feasible"]
+        for ctrl in spec.controllers
+        if (k, scen, ctrl) not in recorded
+    ]  # fmt: skip
     rows = []
-    for r in sorted(records, key=lambda r: (r["sample"], order[(r["scenario"], r["controller"])])):
-        metrics = r["metrics"] or {}
-        criteria = evaluate(spec, metrics)
+    for r in sorted(
+        [*records, *skipped], key=lambda r: (r["sample"], order[(r["scenario"], r["controller"])])
+    ):
         row = {
             "sample": r["sample"],
             "scenario": Path(r["scenario"]).stem if r["scenario"].endswith(".csv") else r["scenario"],
             "controller": r["controller"] or "default",
             **{v.name: values[r["sample"]][v.name] for v in spec.varied},
         }
-        for k, v in metrics.items():
-            if isinstance(v, (int, float)) and not isinstance(v, bool) or v is None:
-                row[k] = np.nan if v is None else float(v)
-        row.update({f"pass {k}": ok for k, ok in criteria.items()})
-        row["passed"] = r["status"] == "complete" and all(criteria.values())
+        verdict = screens.get((r["sample"], r["scenario"]))
+        feasible = True if verdict is None else verdict["feasible"]
+        row["feasible"] = feasible
+        row["screen_reason"] = "" if verdict is None else verdict["reason"]
+        if verdict is not None:
+            row.update({k: v for k, v in verdict.items() if k.startswith("screen.")})
+        complete = r["status"] == "complete"
+        every = []
+        for w in spec.windows:
+            metrics = (r["metrics"] or {}).get(w.name, {})
+            for k, v in metrics.items():
+                if isinstance(v, (int, float)) and not isinstance(v, bool) or v is None:
+                    row[f"{w.name}/{k}"] = np.nan if v is None else float(v)
+            criteria = evaluate(w, metrics)
+            row.update({f"pass {w.name}/{k}": ok for k, ok in criteria.items()})
+            ok = complete and all(criteria.values())
+            every.append(ok)
+            row[f"passed {w.name}"] = ok if feasible else None
+        row["passed"] = all(every) if feasible else None
+        row["outcome"] = (
+            "infeasible"
+            if not feasible
+            else r["status"]
+            if not complete
+            else "pass"
+            if all(every)
+            else "fail"
+        )
         row["status"] = r["status"]
         row["message"] = r["message"]
         rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    for c in [c for c in table.columns if c == "passed" or c.startswith("passed ")]:
+        table[c] = table[c].astype("boolean")
+    return table
 
 
 def write_table(table, out: Path) -> None:
