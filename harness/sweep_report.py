@@ -273,6 +273,27 @@ def infeasible_samples(table: pd.DataFrame, varied: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def screen_quantities(table: pd.DataFrame) -> pd.DataFrame:
+    """Min, median and max over the samples of every number the screen returned."""
+    cols = [c for c in table.columns if c.startswith("screen.")]
+    if not cols:
+        return pd.DataFrame()
+    per_sample = table.drop_duplicates(["sample", "scenario"])
+    rows = []
+    for c in cols:
+        x = per_sample[c].dropna().to_numpy(float)
+        if len(x):
+            rows.append(
+                {
+                    "quantity": c.removeprefix("screen."),
+                    "min": x.min(),
+                    "median": float(np.median(x)),
+                    "max": x.max(),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def _criteria_met(row, window: str) -> bool:
     cols = [c for c in row.index if c.startswith(f"pass {window}/")]
     return row["status"] == "complete" and all(bool(row[c]) for c in cols)
@@ -482,6 +503,10 @@ def write_sections(
     rep.heading(h, "Pass rate per controller and window (feasible plants, 95 % Wilson interval)")
     rep.table(pass_rate_matrix(table))
     rep.table(pass_rates(table), ".3f")
+    quantities = screen_quantities(table)
+    if not quantities.empty:
+        rep.heading(h, "Quantities the screen computed, over the samples")
+        rep.table(quantities, ".4g")
     inf = infeasible_samples(table, varied)
     if not inf.empty:
         rep.heading(h, f"Infeasible samples ({len(inf)})")
@@ -524,7 +549,8 @@ def write_sections(
                 rep.para(
                     f"Rerun sample {k} alone: `helicosim sweep {spec.path} --only {k} --out out/sweep-sample-{k}`"
                 )
-    metrics = [f"{w}/{m}" for w in windows_of(table) for m in (spec.metrics or [])]
+    main = list(dict.fromkeys(m for m in (spec.compare, spec.worst) if m))
+    metrics = [f"{w}/{m}" for w in windows_of(table) for m in main]
     ranking = sensitivity_ranking(table, varied, metrics)
     if not ranking.empty:
         rep.heading(h, "Sensitivity ranking (Spearman rank correlation, feasible plants)")
