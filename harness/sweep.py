@@ -588,7 +588,7 @@ def window_metrics(system: System, columns: list[str], data: np.ndarray, windows
         rows = (t >= w0 - 1e-9) & (t <= w1 + 1e-9)
         if spec.settle_threshold is not None and rows.any():
             inside = compute_metrics(
-                columns, data[rows], spec, plan.to_base, None, system.step, plan.error_factor
+                columns, data[rows], spec, plan.to_base, (w0, w1), system.step, plan.error_factor
             )
             for e in spec.errors:
                 settled = inside.get(f"settling_time_{e.name}_s")
