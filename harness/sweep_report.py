@@ -440,8 +440,13 @@ def findings(spec, table: pd.DataFrame) -> list[str]:
     if "feasible" in table:
         bad = table[~table["feasible"].astype(bool)][["sample", "scenario"]].drop_duplicates()
         out.append(
-            f"{len(n_samples) - len(bad)} of {len(n_samples)} sampled plants are feasible; the {len(bad)} "
-            "infeasible ones are listed below with the reason and are left out of every pass rate."
+            f"{len(n_samples) - len(bad)} of {len(n_samples)} sampled plants pass the feasibility screen"
+            + (
+                f"; the {len(bad)} infeasible ones are listed below with the reason and are left out of every "
+                "pass rate."
+                if len(bad)
+                else "; no sample is left out of the pass rates."
+            )
         )
     for _, r in pass_rates(table).iterrows():
         if r["feasible runs"] == 0:
