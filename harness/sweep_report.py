@@ -210,9 +210,9 @@ def paired_outcomes(table: pd.DataFrame, controllers: list[str]) -> pd.DataFrame
                 pa, pb = both[a], both[b]
                 only_a, only_b = int((pa & ~pb).sum()), int((~pa & pb).sum())
                 rows.append(
-                    {"scenario": scen, "window": "all windows" if w is None else w, "pair": f"{a} vs {b}",
-                     "samples": len(both), "both pass": int((pa & pb).sum()), f"only {a}": only_a,
-                     f"only {b}": only_b, "neither": int((~pa & ~pb).sum()),
+                    {"scenario": scen, "window": "all windows" if w is None else w, "first": a, "second": b,
+                     "samples": len(both), "both pass": int((pa & pb).sum()), "only first": only_a,
+                     "only second": only_b, "neither": int((~pa & ~pb).sum()),
                      "sign test p": sign_test(only_a, only_b)}
                 )  # fmt: skip
     return pd.DataFrame(rows)
@@ -459,12 +459,28 @@ def findings(spec, table: pd.DataFrame) -> list[str]:
     ctrls = list(dict.fromkeys(table["controller"]))
     po = paired_outcomes(table, ctrls)
     for _, r in po[po["window"] == "all windows"].iterrows() if not po.empty else []:
-        a, b = r["pair"].split(" vs ")
         out.append(
-            f"Paired on {r['samples']} feasible plants ({r['window']}): only {a} passes on {r[f'only {a}']}, only "
-            f"{b} on {r[f'only {b}']} (exact sign test p = {r['sign test p']:.2g})."
+            f"Paired on {r['samples']} feasible plants ({r['window']}): only {r['first']} passes on "
+            f"{r['only first']}, only {r['second']} on {r['only second']} (exact sign test p = {r['sign test p']:.2g})."
         )
+    for a, b in _pairs(ctrls):
+        if identical(table, a, b):
+            out.append(
+                f"{a} and {b} give the same value of every metric in every window on every plant they both flew."
+            )
     return out
+
+
+def identical(table: pd.DataFrame, a: str, b: str) -> bool:
+    """Whether controllers ``a`` and ``b`` have the same value of every window metric on
+    every sample both ran (NaN equal to NaN)."""
+    cols = [c for c in table.columns if "/" in c and not c.startswith("pass")]
+    ga = table[table["controller"] == a].set_index(["sample", "scenario"])[cols]
+    gb = table[table["controller"] == b].set_index(["sample", "scenario"])[cols]
+    common = ga.index.intersection(gb.index)
+    if not len(common) or not cols:
+        return False
+    return bool(ga.loc[common].equals(gb.loc[common]))
 
 
 def write_sections(

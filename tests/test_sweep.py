@@ -387,6 +387,12 @@ def test_pass_rates_leave_infeasible_rows_out_whatever_their_runs_did():
     assert list(r["feasible runs"]) == [2, 2, 2, 2] and list(r["passed"]) == [1, 1, 1, 1]
     assert list(r["not complete"]) == [0] * 4 and list(r["infeasible (left out)"]) == [1] * 4
     assert sr.criterion_failures(t)["a"].tolist() == [1]
+    po = sr.paired_outcomes(t, ["a", "b"])
+    assert (
+        po[["samples", "both pass", "only first", "only second", "neither"]].values.tolist()
+        == [[2, 1, 0, 0, 1]] * 2
+    )
+    assert sr.identical(t, "a", "b")
 
 
 PLANT = {
