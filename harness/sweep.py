@@ -599,6 +599,26 @@ def window_metrics(system: System, columns: list[str], data: np.ndarray, windows
 
 
 # -- the sweep -----------------------------------------------------------------------
+def _check_windows(spec: SweepSpec, system: System) -> None:
+    """Every window inside every scenario's run span, found before anything runs."""
+    from .api import resolve_scenario
+    from .scenario import read_scenario
+
+    for scen in spec.scenarios:
+        sc = read_scenario(
+            resolve_scenario(scen), system.required_columns, system.optional_columns,
+            t_start=system.start_time, t_stop=spec.stop_time,
+        )  # fmt: skip
+        t0 = system.start_time
+        t1 = spec.stop_time if spec.stop_time is not None else float(sc.time[-1])
+        for w in spec.windows:
+            if w.span is not None and not (t0 - 1e-9 <= w.span[0] and w.span[1] <= t1 + 1e-9):
+                raise SystemFileError(
+                    f"{spec.path}: windows.{w.name}: span [{w.span[0]:g}, {w.span[1]:g}] s lies outside the "
+                    f"run [{t0:g}, {t1:g}] s of {scen}"
+                )
+
+
 def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict]) -> dict:
     """{(sample, scenario): screen result} (empty without a screen). ``base``: every start
     value of the base set by (component, variable)."""
@@ -682,6 +702,7 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
     for v in spec.varied:
         if v.dist == "relative" and base.get(v.start) is None:
             raise SystemFileError(f"{spec.path}: vary.{v.name}: no base value for a relative variation")
+    _check_windows(spec, system)
     values = sample_values(spec, base, rep.plan.types)
     screens = _screen_all(spec, system, base, values)
     jobs = []

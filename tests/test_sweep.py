@@ -484,6 +484,7 @@ def test_criteria_are_labelled_by_what_they_measure():
         (("seed = 11", "seed = 11\nwindow = [0.0, 1.0]"), "give [windows.NAME] tables or window"),
         (('span = [20.0, 30.0]', 'span = [30.0, 20.0]'), "windows.late.span: [30.0, 20.0]: T0 must be below T1"),
         (('span = [20.0, 30.0]', 'spam = [20.0, 30.0]'), "windows.late: unknown key(s) spam"),
+        (('span = [20.0, 30.0]', 'span = [20.0, 50.0]'), "windows.late: span [20, 50] s lies outside the run [0, 30] s"),
         (('feasibility:screen"', 'feasibility:screem"'), "feasibility.screen: no function 'screem'"),
         (('helicosim.scenarios.feasibility', 'helicosim.nowhere'), "feasibility.screen: cannot import"),
         (("run_infeasible = true", "run_infeasible = 1"), "feasibility.run_infeasible: 1 must be true or false"),
