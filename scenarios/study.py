@@ -306,66 +306,65 @@ def robustness_sweep(out: Path, jobs: int | None) -> Path:
     return out
 
 
+def robustness_verdicts(table: pd.DataFrame) -> list[str]:
+    """One statement per variant (its pass rate over feasible plants, all windows) and one per
+    pair with PID, stated as a difference only where the exact sign test supports it (p < 0.05)."""
+    from helicosim.harness import sweep_report as sr
+
+    rates = sr.pass_rates(table)
+    rates = rates[rates["window"] == "all windows"]
+    out = []
+    for _, r in rates.iterrows():
+        out.append(
+            f"`{r['controller']}` ({r['scenario']}): meets every criterion in every window on {r['passed']} of "
+            f"{r['feasible runs']} feasible plants ({100 * r['pass rate']:.0f} %, 95 % CI "
+            f"{100 * r['95% CI low']:.0f}-{100 * r['95% CI high']:.0f} %); "
+            f"{r['infeasible (left out)']} infeasible plants left out."
+        )
+    ctrls = list(dict.fromkeys(table["controller"]))
+    po = sr.paired_outcomes(table, ctrls)
+    if po.empty:
+        return out
+    for _, r in po[(po["window"] == "all windows") & (po["second"] == "pid")].iterrows():
+        a, na, nb, p = r["first"], r["only first"], r["only second"], r["sign test p"]
+        if p < 0.05:
+            verdict = f"`{a}` is more robust than PID" if na > nb else f"PID is more robust than `{a}`"
+        else:
+            verdict = f"no difference in robustness between `{a}` and PID can be claimed"
+        out.append(
+            f"`{a}` against PID, paired on {r['samples']} plants: only `{a}` passes on {na}, only PID on {nb} "
+            f"(exact sign test p = {p:.2g}): {verdict}."
+        )
+    for a, b in ((x, y) for i, x in enumerate(ctrls) for y in ctrls[i + 1 :]):
+        if sr.identical(table, a, b):
+            out.append(
+                f"`{a}` and `{b}` fly every plant identically: the setting that tells them apart never acts on "
+                "this distribution, so the sweep says nothing about it."
+            )
+    return out
+
+
 def robustness_section(rep: Report, folder: Path, out: Path) -> None:
-    """The findings of the robustness sweep: pass rates, the paired travel-error comparison,
-    where each controller fails, and the sweep's figures."""
+    """The robustness sweep: the verdict per controller variant, then the sweep's own sections
+    (bands, protections, windows and criteria, feasibility, pass rates, paired outcomes)."""
     from helicosim.harness import sweep_report as sr
     from helicosim.harness.sweep import load_spec
 
     spec = load_spec(package_dir("helicosim.scenarios") / ROBUSTNESS)
     table = pd.read_parquet(folder / "sweep.parquet")
-    rep.heading(2, "Robustness over a distribution of plants")
+    rep.heading(2, "Robustness over a distribution of flyable plants")
     rep.para(
-        f"{spec.description} {spec.samples} plants ({spec.sampling}, seed {spec.seed}), each flown by both "
-        f"controllers (the native FMUs); criteria: the suite's bounds for tracking on the `paper` set and "
-        f"no sustained saturation. Specification `helicosim/scenarios/{ROBUSTNESS}`; every run in "
+        f"{spec.description} {spec.samples} plants ({spec.sampling}, seed {spec.seed}), each flown by every "
+        f"controller variant (the native FMUs). `astw` is Table II literally; `astw-robust` adds the "
+        f"saturation-aware adaptation and the differential-priority allocation; `astw-retuned` uses "
+        f"c_alpha(psi, theta) = 1 and lambda_theta = 3, a departure from Table II; `pid` is Table III "
+        f"with its integral clamp. Specification `helicosim/scenarios/{ROBUSTNESS}`; every run in "
         f"`{folder.name}/sweep.parquet`, the full summary in `{folder.name}/summary.html`."
     )
-    for line in sr.findings(spec, table):
+    rep.heading(3, "Verdict per variant")
+    for line in robustness_verdicts(table):
         rep.para("- " + line)
-    rep.table(sr.pass_rates(table), ".3f")
-    ctrls = list(dict.fromkeys(table["controller"]))
-    rep.heading(3, f"Does ASTW's travel-error advantage hold? (paired, {spec.compare})")
-    pairs = sr.paired(table, spec.compare, ctrls)
-    rep.table(pairs, ".3g")
-    rates = sr.pass_rates(table).set_index("controller")
-    if {"astw", "pid"} <= set(ctrls) and not pairs.empty:
-        pa = pairs.iloc[0]
-        a, b = pa["comparison"].split(" < ")
-        share = pa["share"] if a == "astw" else 1 - pa["share"]
-        holds = share > 0.5 and (pa["95% CI low"] > 0.5 if a == "astw" else pa["95% CI high"] < 0.5)
-        ra, rp = rates.loc["astw", "pass rate"], rates.loc["pid", "pass rate"]
-        rep.para(
-            f"In the paired sense ASTW's lower travel error {'holds' if holds else 'does not hold'} across the "
-            f"distribution: it is lower on {100 * share:.0f} % of the plants. "
-            f"{'But' if ra < rp else 'And'} ASTW meets every criterion on {100 * ra:.0f} % of the plants, "
-            f"PID on {100 * rp:.0f} %: {'its typical error is smaller, its failures more frequent' if ra < rp and holds else 'see the tables'}."
-        )
-    sens = sr.sensitivity(table, [v.name for v in spec.varied], spec.compare)
-    lines = []
-    for ctrl, g in sens.groupby("controller", sort=False):
-        d = (g["fail rate, upper half"] - g["fail rate, lower half"]).abs()
-        top = g.loc[d.idxmax()]
-        lines.append(
-            f"{ctrl} fails most where `{top['varied']}` is "
-            f"{'large' if top['fail rate, upper half'] > top['fail rate, lower half'] else 'small'}: "
-            f"{100 * top['fail rate, upper half']:.0f} % of the samples in its upper half fail, "
-            f"{100 * top['fail rate, lower half']:.0f} % in its lower half."
-        )
-    rep.heading(3, "Where each controller fails")
-    for line in lines:
-        rep.para("- " + line)
-    rep.table(sr.criterion_failures(table), ".0f")
-    captions = {
-        "sweep_distribution.png": f"Robustness sweep: `{spec.compare}` of each controller over the "
-        f"{spec.samples} plants (box: quartiles; triangle: mean).",
-        "sweep_sensitivity.png": f"Robustness sweep: `{spec.compare}` against the varied quantity it follows "
-        "most; red rings: the plant fails a criterion.",
-    }
-    for name, caption in captions.items():
-        if (folder / name).is_file():
-            shutil.copyfile(folder / name, out / f"robustness_{name}")
-            rep.figure(out / f"robustness_{name}", caption)
+    sr.write_sections(rep, spec, table, out, level=3, prefix="robustness_")
 
 
 def run_study(
