@@ -6,11 +6,30 @@ Per sample T_e [s] (the communication step the controller is given):
 2. errors e = x - x_d and the per-axis laws (ASTW (20)-(22) or PID (32)) -> demands a;
 3. virtual controls (24): v1* = (J_psi/L_a)(a_psi + psi_d''), v2* = (J_eps/L_a)(a_eps + eps_d'');
 4. gravity compensation (16): nu1 = v1*, nu2 = v2* + (G/L_a) cos(eps), same sign as plant (2);
-5. u1 = S sqrt(nu1^2/cos^2(eps) + nu2^2), S = sgn(nu2) (12)-(13); theta_d* from (14)-(15);
-6. theta_d, theta_d', theta_d'' from the second-order filter of Fig. 4 on sat(theta_d*);
+5. pitch-reference limit (not in the paper): nu1 is first limited to
+   |nu1| <= |nu2| cos(eps) tan(theta_d_max), then u1 = S sqrt(nu1^2/cos^2(eps) + nu2^2),
+   S = sgn(nu2) (12)-(13), and theta_d* from (14)-(15) of the limited nu1, so that u1 and
+   theta_d* describe one thrust vector, (6): nu1 = u1 cos(eps) sin(theta_d*),
+   nu2 = u1 cos(theta_d*), and |theta_d*| <= theta_d_max;
+6. theta_d, theta_d', theta_d'' from the second-order filter of Fig. 4 on theta_d*;
 7. u2 = (J_theta/L_h)(a_theta + theta_d'') (24);
 8. voltages (31) V_f = (u1 + u2)/(2 K_F), V_b = (u1 - u2)/(2 K_F), saturated at +-V_max; the
    integrators that push further into a saturated motor hold for this sample.
+
+Two choices that the paper does not have, off by default (the defaults are the paper's):
+
+- ``allocation``: 1 = the paper's, each voltage (31) saturated at +-V_max on its own;
+  2 = differential priority: when a voltage (31) exceeds V_max, u2 (24) is kept (saturated
+  at +-2 K_F V_max only if it alone exceeds it) and u1 (12) is shrunk, sign kept, to the
+  margin left, |u1| <= 2 K_F V_max - |u2|, so that (31) of the pair lies within +-V_max:
+  the pitch loop keeps its authority and the collective thrust gives way. Below the
+  limits both allocations are the same, bit for bit.
+- ``adapt_hold_saturated``: while a voltage (31) before saturation exceeds V_max, no ASTW
+  gain alpha (21) increases (a decrease is still made): a saturated motor cannot act on a
+  larger gain, so the gain would only wind up.
+
+The rate source of step 1 is the third such choice: ``use_rate_inputs`` false = the
+filtered differentiator (the rig's), true = the rate inputs (the plant's rate outputs).
 
 (15) is evaluated as theta_d* = atan(nu1 / (cos(eps) nu2)), the principal value the paper
 writes: it equals atan2(nu1, cos(eps) nu2) for nu2 > 0 and keeps (6) consistent with
@@ -28,6 +47,7 @@ from .plant import saturate
 
 DEG = math.pi / 180.0
 ASTW_MODE, PID_MODE = 1, 2
+PAPER_ALLOCATION, PRIORITY_ALLOCATION = 1, 2
 
 
 @dataclass(frozen=True)
@@ -63,7 +83,7 @@ class ControllerParams:
     # pitch reference filter (Fig. 4)
     omega_f: float = 10.0  # [rad/s]
     zeta_f: float = 1.0  # [1]
-    theta_d_max: float = 30.0 * DEG  # [rad] saturation of theta_d*
+    theta_d_max: float = 45.0 * DEG  # [rad] pitch-reference limit of step 5 (the pitch stops)
     # rate estimation (step 9)
     use_rate_inputs: bool = False  # True: use the rate inputs instead of the estimator
     rate_cutoff: float = 10.0  # [Hz]
@@ -84,6 +104,9 @@ class ControllerParams:
     J_theta: float = 0.0451  # [kg.m2]
     J_psi: float = 1.0348  # [kg.m2]
     V_max: float = 24.0  # [V]
+    # saturation handling (not in the paper; the defaults are the paper's)
+    adapt_hold_saturated: bool = False  # True: no alpha (21) increase while a voltage (31) exceeds V_max
+    allocation: int = PAPER_ALLOCATION  # 1 = paper (31) saturated per motor, 2 = differential priority
 
     @property
     def G(self) -> float:
@@ -124,15 +147,20 @@ class Outputs:
     Vf: float = 0.0
     Vb: float = 0.0
     theta_d: float = 0.0  # [rad]
-    u1: float = 0.0  # [N] collective thrust demand (12)
-    u2: float = 0.0  # [N] differential thrust demand (24)
+    u1: float = 0.0  # [N] collective thrust demand (12), before the allocation
+    u2: float = 0.0  # [N] differential thrust demand (24), before the allocation
     sigma_eps: float = 0.0  # [rad/s] (22)
     sigma_theta: float = 0.0
     sigma_psi: float = 0.0
     alpha_eps: float = 0.0  # [1] ASTW gain (21); 0 for PID
     alpha_theta: float = 0.0
     alpha_psi: float = 0.0
-    saturated: bool = False  # a motor voltage is at its limit
+    saturated: bool = False  # a motor voltage (31) before saturation and allocation exceeds V_max
+    # diagnostics of the math only (no FMU port): the virtual controls (16) after the
+    # pitch-reference limit [N] and the computed pitch reference theta_d* (15) [rad]
+    nu1: float = 0.0
+    nu2: float = 0.0
+    theta_star: float = 0.0
 
 
 def make_laws(p: ControllerParams) -> tuple[AxisLaw, AxisLaw, AxisLaw]:
@@ -164,9 +192,31 @@ def decouple(nu1: float, nu2: float, eps: float) -> tuple[float, float]:
     return u1, theta_star
 
 
+def limit_nu1(nu1: float, nu2: float, eps: float, tan_max: float) -> float:
+    """nu1 limited to |nu1| <= |nu2| cos(eps) tan(theta_d_max) (SPEC §2 step 5).
+
+    (15) of the limited nu1 then lies within +-theta_d_max, and u1 (12) of the same nu1
+    keeps (6): the thrust vector and the pitch reference agree. tan_max = tan(theta_d_max).
+    """
+    return saturate(nu1, abs(nu2) * abs(math.cos(eps)) * tan_max)
+
+
 def voltages(u1: float, u2: float, K_F: float) -> tuple[float, float]:
     """Motor voltages (31) [V] before saturation."""
     return (u1 + u2) / (2.0 * K_F), (u1 - u2) / (2.0 * K_F)
+
+
+def allocate_priority(u1: float, u2: float, K_F: float, V_max: float) -> tuple[float, float]:
+    """Differential-priority allocation [N]: (u1', u2') with |u1'| + |u2'| <= 2 K_F V_max.
+
+    u2 (24) is kept unless it alone exceeds 2 K_F V_max; u1 (12) keeps its sign and is
+    shrunk to the margin that u2 leaves. (31) of the pair then lies within +-V_max (up to
+    rounding, which the final saturation takes).
+    """
+    U = 2.0 * K_F * V_max
+    u2a = saturate(u2, U)
+    u1a = saturate(u1, U - abs(u2a))
+    return u1a, u2a
 
 
 class Autopilot:
@@ -181,10 +231,17 @@ class Autopilot:
             v = getattr(p, name)
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"controller parameter {name} = {v!r} must be finite and > 0")
+        if p.allocation not in (PAPER_ALLOCATION, PRIORITY_ALLOCATION):
+            raise ValueError(
+                f"allocation = {p.allocation!r}: expected 1 (paper) or 2 (differential priority)"
+            )
         self.law_psi, self.law_eps, self.law_theta = laws or make_laws(p)
         # the design-model quotients of (24) and (16), computed once: J_psi/L_a, J_eps/L_a,
         # G/L_a, J_theta/L_h
         self._gains = (p.J_psi / p.L_a, p.J_eps / p.L_a, p.G / p.L_a, p.J_theta / p.L_h)
+        if not p.theta_d_max <= 0.5 * math.pi:
+            raise ValueError(f"controller parameter theta_d_max = {p.theta_d_max!r} must be <= pi/2")
+        self._tan_theta_d_max = math.tan(p.theta_d_max)  # step 5
         self.theta_filter = SecondOrderFilter(p.omega_f, p.zeta_f)
         wc = 2.0 * math.pi * p.rate_cutoff
         self.rate_est = [SecondOrderFilter(wc, p.rate_zeta) for _ in range(3)]
@@ -232,17 +289,23 @@ class Autopilot:
         k_psi, k_eps, g_comp, k_th = self._gains
         v1s = k_psi * (a_psi + ddpsi_d)  # (24)
         v2s = k_eps * (a_eps + ddeps_d)  # (24)
-        nu1 = v1s  # (16)
         nu2 = v2s + g_comp * math.cos(eps)  # (16)
+        nu1 = limit_nu1(v1s, nu2, eps, self._tan_theta_d_max)  # (16), step 5
         u1, theta_star = decouple(nu1, nu2, eps)  # (12)-(15)
-        tf = self.theta_filter
+        # (15) of the limited nu1 is within +-theta_d_max; its rounding may pass it by an ulp
         theta_cmd = saturate(theta_star, p.theta_d_max)
+        tf = self.theta_filter
         th_d, dth_d, ddth_d = tf.y, tf.y_dot, tf.acceleration(theta_cmd)  # Fig. 4
         a_th = self.law_theta.output(th - th_d, dth - dth_d)
         u2 = k_th * (a_th + ddth_d)  # (24)
         Vf_raw, Vb_raw = voltages(u1, u2, p.K_F)  # (31)
-        Vf, Vb = saturate(Vf_raw, p.V_max), saturate(Vb_raw, p.V_max)
-        self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1)
+        saturated = saturate(Vf_raw, p.V_max) != Vf_raw or saturate(Vb_raw, p.V_max) != Vb_raw
+        if saturated and p.allocation == PRIORITY_ALLOCATION:
+            Vf_a, Vb_a = voltages(*allocate_priority(u1, u2, p.K_F, p.V_max), p.K_F)  # (31)
+        else:
+            Vf_a, Vb_a = Vf_raw, Vb_raw
+        Vf, Vb = saturate(Vf_a, p.V_max), saturate(Vb_a, p.V_max)
+        self._pending = (theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1, saturated)
         return Outputs(
             Vf=Vf,
             Vb=Vb,
@@ -255,7 +318,10 @@ class Autopilot:
             alpha_eps=self.law_eps.alpha,
             alpha_theta=self.law_theta.alpha,
             alpha_psi=self.law_psi.alpha,
-            saturated=(Vf != Vf_raw) or (Vb != Vb_raw),
+            saturated=saturated,
+            nu1=nu1,
+            nu2=nu2,
+            theta_star=theta_cmd,
         )
 
     def _holds(self, Vf_raw: float, Vb_raw: float, nu1: float, nu2: float, u1: float):
@@ -283,11 +349,12 @@ class Autopilot:
 
     def commit(self, T_e: float) -> None:
         """Advance every state by one sample T_e [s] after :meth:`compute`."""
-        theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1 = self._pending
+        theta_cmd, Vf_raw, Vb_raw, nu1, nu2, u1, saturated = self._pending
         h_psi, h_eps, h_th = self._holds(Vf_raw, Vb_raw, nu1, nu2, u1)
-        self.law_psi.commit(T_e, h_psi)
-        self.law_eps.commit(T_e, h_eps)
-        self.law_theta.commit(T_e, h_th)
+        hold_gain = self.p.adapt_hold_saturated and saturated
+        self.law_psi.commit(T_e, h_psi, hold_gain)
+        self.law_eps.commit(T_e, h_eps, hold_gain)
+        self.law_theta.commit(T_e, h_th, hold_gain)
         self.theta_filter.advance(theta_cmd, T_e)
         self._pending = None
 
