@@ -90,6 +90,7 @@ from helicosim.paths import default_system
 from .errors import HelicosimError, SystemFileError
 from .system import load_parameter_set, load_system, read_toml
 
+WINDOW = "calibration"  # the one metric window of a calibration's sweep jobs
 PENALTY = 10.0  # residual of a cell whose run failed or whose metric cannot be compared
 SIGNIFICANT = 6  # significant digits of a fitted value in the parameter file
 _TOP_KEYS = {
@@ -531,6 +532,11 @@ def _trace_cells(spec: CalibrationSpec, run: RunSpec, window) -> list[Cell]:
     return out
 
 
+def _metrics(record: dict) -> dict:
+    """A run record's metrics over the calibration window."""
+    return (record.get("metrics") or {}).get(WINDOW) or {}
+
+
 def cell_residuals(cells: list[Cell], records: dict[str, dict], residual: str) -> np.ndarray:
     """The residual vector of ``cells`` from each run's record (see the module text)."""
     out = []
@@ -546,7 +552,7 @@ def cell_residuals(cells: list[Cell], records: dict[str, dict], residual: str) -
             res = (sim - np.asarray(c.values)) / c.target / math.sqrt(n)
             out.extend(np.where(np.isfinite(res), res, PENALTY / math.sqrt(n)).tolist())
             continue
-        v = (r.get("metrics") or {}).get(c.metric) if r["status"] == "complete" else None
+        v = _metrics(r).get(c.metric) if r["status"] == "complete" else None
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
             out.append(PENALTY)
         elif residual == "log_ratio":
@@ -565,7 +571,7 @@ def cell_value(c: Cell, record: dict) -> float:
         if c.signal not in trace:
             return math.nan
         return float(np.sqrt(np.mean((np.asarray(trace[c.signal]) - np.asarray(c.values)) ** 2)))
-    v = (record.get("metrics") or {}).get(c.metric)
+    v = _metrics(record).get(c.metric)
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
@@ -628,14 +634,17 @@ class Evaluator:
         scenarios = list(dict.fromkeys(r.scenario for r in spec.runs))
         self.bundle = sweep.make_bundle(
             SimpleNamespace(
-                system=spec.system, scenarios=scenarios, window=spec.window, stop_time=spec.stop_time
+                system=spec.system,
+                scenarios=scenarios,
+                windows=[SimpleNamespace(name=WINDOW, span=spec.window)],
+                stop_time=spec.stop_time,
             )
         )
         sysdoc = _plain(dataclasses.asdict(self.bundle.system))
         sysdoc["path"] = ""
         self.inputs = hashlib.sha256(
             json.dumps(
-                {"system": sysdoc, "window": spec.window, "stop_time": spec.stop_time},
+                {"record": 2, "system": sysdoc, "window": spec.window, "stop_time": spec.stop_time},
                 sort_keys=True,
                 default=str,
             ).encode()
