@@ -207,7 +207,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--out", default="out/study", help="output folder")
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
-    st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
+    st.add_argument("--params", nargs="+", default=["paper", "rig", "calibrated"], help="parameter sets")
     _fmus_option(st, "run the study on the shipped system with these FMUs", default="python")
     st.add_argument(
         "--no-robustness",

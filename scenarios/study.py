@@ -283,6 +283,29 @@ def hover_voltages(params: str) -> tuple[float, float]:
     return force / p.K_F, force / (p.K_F * p.thrust_ratio_b)
 
 
+def calibrated_values() -> pd.DataFrame:
+    """Every value the `calibrated` set changes from `rig`: kind (physical / controller
+    tuning / tied), the `rig` value and the fitted one."""
+    folder = package_dir("helicosim.systems") / "params"
+    rig = tomllib.loads((folder / "rig.toml").read_text())
+    cal = tomllib.loads((folder / "calibrated.toml").read_text())
+    from helicosim.core.autopilot import ControllerParams
+    from helicosim.core.plant import PlantParams
+
+    spec = tomllib.loads((package_dir("helicosim.scenarios") / "calibration.toml").read_text())
+    tied = {k: f"tied: {t.get('factor', 1.0):g} x {t['to']}" for k, t in spec.get("tied", {}).items()}
+    defaults = {"plant": PlantParams(), "controller": ControllerParams()}
+    rows = []
+    for comp, values in cal.items():
+        for name, v in values.items():
+            before = rig.get(comp, {}).get(name, getattr(defaults[comp], name, None))
+            if before == v:
+                continue
+            kind = tied.get(f"{comp}.{name}", "physical" if comp == "plant" else "controller tuning")
+            rows.append({"parameter": f"{comp}.{name}", "kind": kind, "rig": before, "calibrated": v})
+    return pd.DataFrame(rows)
+
+
 ROBUSTNESS = "robustness.toml"  # the shipped sweep of the study's robustness section
 
 
@@ -344,6 +367,27 @@ def robustness_verdicts(table: pd.DataFrame) -> list[str]:
     return out
 
 
+def retuning_finding(table: pd.DataFrame) -> str | None:
+    """What the retuned gains change against Table II's, stated only where the paired sign
+    test between the two supports a difference (p < 0.05)."""
+    from helicosim.harness import sweep_report as sr
+
+    po = sr.paired_outcomes(table, ["astw", "astw-retuned"])
+    if po.empty:
+        return None
+    r = po[po["window"] == "all windows"].iloc[0]
+    if not (r["sign test p"] < 0.05 and r["only second"] > r["only first"]):
+        return None
+    return (
+        f"The retuned gains pass on {r['only second']} plants where Table II's fail, and fail on "
+        f"{r['only first']} where Table II's pass (sign test p = {r['sign test p']:.2g}). This is a finding "
+        "about Table II's gains read in SI units, not a defect of the implementation: with c_alpha = 0.1 on "
+        "travel and pitch and lambda_theta = 1, the band |sigma| < mu = 0.1 rad/s lets up to mu / lambda_theta "
+        "= 5.7 deg of pitch error pass without adapting, so the gust transient builds up before the gains "
+        "react. c_alpha = 1 and lambda_theta = 3 (1.9 deg) is a departure from the paper, named as such."
+    )
+
+
 def robustness_section(rep: Report, folder: Path, out: Path) -> None:
     """The robustness sweep: the verdict per controller variant, then the sweep's own sections
     (bands, protections, windows and criteria, feasibility, pass rates, paired outcomes)."""
@@ -364,13 +408,16 @@ def robustness_section(rep: Report, folder: Path, out: Path) -> None:
     rep.heading(3, "Verdict per variant")
     for line in robustness_verdicts(table):
         rep.para("- " + line)
+    finding = retuning_finding(table)
+    if finding:
+        rep.para(finding)
     sr.write_sections(rep, spec, table, out, level=3, prefix="robustness_")
 
 
 def run_study(
     out: Path = Path("out/study"),
     jobs: int | None = None,
-    param_sets=("rig", "paper"),
+    param_sets=("paper", "rig", "calibrated"),
     fmus: str = "python",
     robustness: bool = True,
 ) -> int:
@@ -429,7 +476,22 @@ def run_study(
         "t in [80, 200] s. Paper values are the experimental Tables IV-VI "
         "(`helicosim/scenarios/data/paper_tables.csv`)."
     )
-    rep.heading(2, "Why the two parameter sets need different voltages")
+    rep.heading(2, "The parameter sets")
+    rep.para(
+        "`paper` is Table I literally (linear thrust, no friction, ideal sensors, no motor lag): the "
+        "model the controller is designed on. `rig` adds the rig's non-idealities from the literature "
+        "(encoders, viscous friction, pendulum offset, quadratic thrust, motor mismatch and lag). "
+        "`calibrated` is `rig` with the values `helicosim calibrate` fitted to the paper's tracking "
+        "experiments (`helicosim/scenarios/calibration.toml`; the stabilization rows are held out as "
+        "validation, so their agreement below is a test of the fit, not part of it). Its fitted "
+        "values are of two kinds, kept apart: physical plant parameters, and controller tuning that "
+        "the paper leaves open (the Fig. 4 filter has no value in the paper; the units of Table II's "
+        "gains are ambiguous). The controller tuning applies to the `calibrated` runs only; the "
+        "`paper` and `rig` runs use Table II and Table III as printed."
+    )
+    if "calibrated" in param_sets:
+        rep.table(calibrated_values(), ".4g")
+    rep.heading(2, "Why the parameter sets need different voltages")
     hover = {p: hover_voltages(p) for p in param_sets}
     measured = {
         p: (sim[sim.params == p].mean_Vf.mean(), sim[sim.params == p].mean_Vb.mean()) for p in param_sets

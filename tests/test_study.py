@@ -85,3 +85,14 @@ def test_identical_variants_are_named():
     assert any("`a` and `b` fly every plant identically" in x for x in study.robustness_verdicts(table))
     table.loc[table.controller == "b", "w/m"] += np.array([0.0, 1e-12])
     assert not any("identically" in x for x in study.robustness_verdicts(table))
+
+
+def test_the_retuning_finding_is_stated_only_where_the_sign_test_supports_it():
+    n = 10
+    strong = _sweep_table({"astw": [False] * 8 + [True] * 2, "astw-retuned": [True] * n}, [True] * n)
+    text = study.retuning_finding(strong)
+    assert text is not None and "pass on 8 plants where Table II's fail" in text
+    weak = _sweep_table({"astw": [False] * 2 + [True] * 8, "astw-retuned": [True] * n}, [True] * n)
+    assert study.retuning_finding(weak) is None
+    worse = _sweep_table({"astw": [True] * n, "astw-retuned": [False] * 8 + [True] * 2}, [True] * n)
+    assert study.retuning_finding(worse) is None
