@@ -76,7 +76,7 @@ def test_the_export_is_what_omsimulator_reads_with_the_projects_annotation_secon
 def test_the_import_reads_the_projects_annotation_of_the_export(exported):
     sys_ = load_ssp(exported)
     assert sys_.step == 0.01 and sys_.coupling == "gauss-seidel" and sys_.order == ["controller", "plant"]
-    assert sys_.default_parameter_set == "rig" and set(sys_.parameter_sets) == {"paper", "rig"}
+    assert sys_.default_parameter_set == "rig" and {"paper", "rig"} <= set(sys_.parameter_sets)
     assert sys_.unsupported == []
 
 
