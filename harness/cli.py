@@ -186,8 +186,11 @@ def _parser() -> argparse.ArgumentParser:
 
     s = command(
         "suite",
-        "run a scenario suite manifest against its criteria",
-        "Run every entry of a suite manifest, print one table, exit 1 if any criterion fails.",
+        "run a scenario suite manifest against its criteria and baselines",
+        "Run every entry of a suite manifest, check its metric bounds and its trajectory\n"
+        "criteria against the entry's accepted baseline, print one table, exit 1 if any\n"
+        "criterion fails. --accept stores the runs as the baselines (Parquet with a manifest,\n"
+        "in the folder the manifest's `baselines` names); put MANIFEST before --accept.",
     )
     s.add_argument(
         "manifest",
@@ -198,6 +201,30 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
     _fmus_option(s, "run the entries on the shipped system with these FMUs")
+    s.add_argument(
+        "--accept",
+        nargs="*",
+        default=None,
+        metavar="ENTRY",
+        help="store the runs of these entries (none named: of every entry run) as their baselines",
+    )
+    s.add_argument("--diff", action="store_true", help="list what each run changes against its baseline")
+    s.add_argument("--only", nargs="+", default=None, metavar="ENTRY", help="run only these entries")
+    s.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML (default: none)")
+    s.add_argument(
+        "--html", default=None, metavar="DIR", help="write the HTML dashboard into DIR (default: none)"
+    )
+    s.add_argument(
+        "--baselines", default=None, metavar="DIR", help="baseline folder (default: the manifest's)"
+    )
+    s.add_argument(
+        "--set",
+        dest="set_values",
+        action="append",
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="start value override for every entry (repeatable)",
+    )
 
     st = command(
         "study",
@@ -421,7 +448,19 @@ def _dispatch(args) -> int:
     if args.command == "suite":
         from .suite import run_suite
 
-        return run_suite(args.manifest, jobs=args.jobs, out=Path(args.out), fmus=args.fmus)
+        return run_suite(
+            args.manifest,
+            jobs=args.jobs,
+            out=Path(args.out),
+            fmus=args.fmus,
+            accept=args.accept,
+            diff=args.diff,
+            junit=Path(args.junit) if args.junit else None,
+            html=Path(args.html) if args.html else None,
+            baselines=Path(args.baselines) if args.baselines else None,
+            set_values=args.set_values,
+            only=args.only,
+        )
     if args.command == "study":
         from helicosim.scenarios.study import run_study
 

@@ -5,13 +5,23 @@ scenario (``scenario`` = a shipped scenario's name, or ``csv`` = a path relative
 manifest), a system, a controller choice, a parameter set, a metric window, start-value
 overrides and bounds (``max`` / ``min``) on metrics; ``[defaults]`` apply to every entry,
 ``[table]`` names the metrics the summary table shows (default: those the criteria bound).
+
+Trajectory criteria (an entry's ``check`` list, see :mod:`helicosim.harness.criteria`)
+compare a run with the entry's accepted baseline (:mod:`helicosim.harness.baseline`) in
+the folder ``baselines`` names (relative to the manifest); an entry's baseline holds the
+signals its criteria compare and those of its ``record`` list. ``[defaults]`` criteria
+come before each entry's own.
+
 :func:`run_suite` runs the entries in parallel processes, prints one table, writes every
 run's results under ``out/<id>/`` and returns 1 if any criterion fails, naming which and by
-how much.
+how much; it accepts baselines (``accept``), lists what changed against them (``diff``),
+and writes JUnit XML (:mod:`helicosim.harness.junit`) and an HTML dashboard
+(:mod:`helicosim.harness.dashboard`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -24,6 +34,8 @@ from pathlib import Path
 
 from helicosim.paths import default_system, package_dir
 
+from . import baseline as baselines_
+from . import criteria
 from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
 from .system import read_toml
@@ -40,6 +52,8 @@ _ENTRY_KEYS = {
     "max",
     "min",
     "stop_time",
+    "check",
+    "record",
 }
 
 
@@ -63,6 +77,15 @@ class Entry:
     max: dict = field(default_factory=dict)
     min: dict = field(default_factory=dict)
     stop_time: float | None = None
+    checks: list = field(default_factory=list)  # trajectory criteria (criteria.Criterion / Group)
+    record: list = field(default_factory=list)  # further signals the baseline stores
+    baselines: Path | None = None  # the suite's baseline folder
+    accept: bool = False  # store this run as the entry's baseline
+    diff: bool = False  # list what the run changes against the baseline
+
+    @property
+    def baseline_signals(self) -> list[str]:
+        return list(dict.fromkeys([*criteria.signals_of(self.checks), *self.record]))
 
     @property
     def source(self) -> str | Path:
@@ -75,6 +98,7 @@ class Manifest:
     path: Path
     entries: list[Entry]
     table: dict[str, str]  # column heading -> metric name
+    baselines: Path | None = None
 
 
 def _bounds(path: Path, i: int, key: str, value) -> dict[str, float]:
@@ -88,17 +112,23 @@ def _bounds(path: Path, i: int, key: str, value) -> dict[str, float]:
 def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Manifest:
     path = Path(path or default_manifest())
     doc = read_toml(path, "suite manifest")
-    unknown_top = sorted(set(doc) - {"defaults", "entry", "table"})
+    unknown_top = sorted(set(doc) - {"defaults", "entry", "table", "baselines"})
     if unknown_top:
         raise SystemFileError(
-            f"{path}: unknown key(s) {', '.join(unknown_top)} (known: defaults, entry, table)"
+            f"{path}: unknown key(s) {', '.join(unknown_top)} (known: baselines, defaults, entry, table)"
         )
+    folder = doc.get("baselines")
+    if folder is not None and not isinstance(folder, str):
+        raise SystemFileError(f'{path}: baselines must be a folder name (baselines = "DIR")')
+    folder = (path.parent / folder).resolve() if folder is not None else None
     defaults = doc.get("defaults", {})
+    default_checks = criteria.parse_checks(defaults.get("check", []), f"{path}: defaults.check")
     entries, seen = [], set()
     for i, raw in enumerate(doc.get("entry", [])):
         merged = {**defaults, **raw}
         merged["max"] = {**defaults.get("max", {}), **raw.get("max", {})}
         merged["min"] = {**defaults.get("min", {}), **raw.get("min", {})}
+        merged["record"] = list(dict.fromkeys([*defaults.get("record", []), *raw.get("record", [])]))
         unknown = sorted(set(merged) - _ENTRY_KEYS)
         if unknown:
             raise SystemFileError(f"{path}: entry[{i}]: unknown key(s) {', '.join(unknown)}")
@@ -118,6 +148,11 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
         window = merged.get("window")
         if window is not None and (not isinstance(window, list) or len(window) != 2):
             raise SystemFileError(f"{path}: entry[{i}].window must be [T0, T1] in seconds")
+        if not all(isinstance(x, str) for x in merged["record"]):
+            raise SystemFileError(f"{path}: entry[{i}].record must be a list of component.variable names")
+        checks = default_checks + criteria.parse_checks(
+            raw.get("check", []), f"{path}: entry[{i}] ({merged['id']}).check"
+        )
         entries.append(
             Entry(
                 id=merged["id"],
@@ -131,6 +166,9 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
                 max=_bounds(path, i, "max", merged["max"]),
                 min=_bounds(path, i, "min", merged["min"]),
                 stop_time=merged.get("stop_time"),
+                checks=checks,
+                record=merged["record"],
+                baselines=folder,
             )
         )
     if not entries:
@@ -141,27 +179,92 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
         table = {m: m for m in names}
     elif not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
         raise SystemFileError(f'{path}: table.columns must be a table heading = "metric name"')
-    return Manifest(path=path, entries=entries, table=dict(table))
+    return Manifest(path=path, entries=entries, table=dict(table), baselines=folder)
 
 
-def evaluate(entry: Entry, metrics: dict) -> list[str]:
-    """Failed criteria of an entry, each naming the metric, bound and excess."""
-    failures = []
+def bound_outcomes(entry: Entry, metrics: dict) -> list[dict]:
+    """One verdict per metric bound: its name (``max NAME`` / ``min NAME``), ok, and a
+    message naming the metric, bound and excess."""
+    out = []
     for name, bound in entry.max.items():
         value = metrics.get(name, "missing")
         if value is None:
             value = math.inf
         if not isinstance(value, (int, float)):
-            failures.append(f"{name}: metric missing")
+            ok, msg = False, f"{name}: metric missing"
         elif not value <= bound:
-            failures.append(f"{name} = {value:.4g} > {bound:g} (by {value - bound:.3g})")
+            ok, msg = False, f"{name} = {value:.4g} > {bound:g} (by {value - bound:.3g})"
+        else:
+            ok, msg = True, f"{name} = {value:.4g} <= {bound:g}"
+        out.append({"name": f"max {name}", "kind": "bound", "severity": "fail", "ok": ok, "message": msg})
     for name, bound in entry.min.items():
         value = metrics.get(name)
         if not isinstance(value, (int, float)):
-            failures.append(f"{name}: metric missing")
+            ok, msg = False, f"{name}: metric missing"
         elif not value >= bound:
-            failures.append(f"{name} = {value:.4g} < {bound:g} (by {bound - value:.3g})")
-    return failures
+            ok, msg = False, f"{name} = {value:.4g} < {bound:g} (by {bound - value:.3g})"
+        else:
+            ok, msg = True, f"{name} = {value:.4g} >= {bound:g}"
+        out.append({"name": f"min {name}", "kind": "bound", "severity": "fail", "ok": ok, "message": msg})
+    return out
+
+
+def evaluate(entry: Entry, metrics: dict) -> list[str]:
+    """Failed criteria of an entry, each naming the metric, bound and excess."""
+    return [b["message"] for b in bound_outcomes(entry, metrics) if not b["ok"]]
+
+
+def _trajectory(entry: Entry, res) -> dict:
+    """Accept the run as the baseline (``entry.accept``), list what it changes
+    (``entry.diff``), evaluate the trajectory criteria against the baseline."""
+    out = {"checks": [], "failures": [], "warnings": [], "diff": None, "accepted": False}
+    signals = entry.baseline_signals
+    if not (entry.checks or (entry.accept and signals) or (entry.diff and signals)):
+        return out
+    if entry.baselines is None:
+        out["failures"].append(
+            'no baseline folder: the suite file needs baselines = "DIR" (or pass --baselines DIR)'
+        )
+        return out
+    try:
+        old = baselines_.read_baseline(entry.baselines, entry.id)
+    except baselines_.BaselineError as exc:
+        old = None
+        if not entry.accept:
+            out["failures"].append(str(exc))
+            return out
+    missing = [s for s in signals if s not in res.columns]
+    if missing and (entry.accept or entry.diff):
+        out["failures"].append(f"the run records no {', '.join(missing)}: no baseline of it can be stored")
+        return out
+    cols = ["time", *signals]
+    data = res.data[:, [res.columns.index(c) for c in cols]] if len(res.data) else res.data
+    if entry.diff:
+        out["diff"] = baselines_.diff(old, cols, data, res.manifest)
+    if entry.accept:
+        if res.status != "complete":
+            out["failures"].append(f"not accepted as the baseline: the run is {res.status}")
+        elif signals:
+            baselines_.write_baseline(
+                entry.baselines, entry.id, cols, data, res.manifest, {"metrics": res.metrics}
+            )
+            old = baselines_.read_baseline(entry.baselines, entry.id)
+            out["accepted"] = True
+    if not entry.checks:
+        return out
+    if old is None:
+        out["failures"].append(
+            f"no baseline for {entry.id} in {entry.baselines}: accept one (helicosim suite MANIFEST --accept {entry.id})"
+        )
+        return out
+    units = None
+    if any(c.unit for c in criteria.leaves(entry.checks)):
+        units = criteria.UnitTable(entry.system)
+    for o in criteria.evaluate(entry.checks, res.columns, res.data, old, res.metrics, units):
+        out["checks"].append(o.as_dict())
+        if not o.ok:
+            out["failures" if o.severity == "fail" else "warnings"].append(f"{o.name}: {o.message}")
+    return out
 
 
 class Interrupted(HelicosimError):
@@ -204,17 +307,34 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
             "message": str(exc),
             "metrics": {},
             "failures": [f"run not started: {exc}"],
+            "bounds": [],
+            "checks": [],
+            "warnings": [],
+            "diff": None,
+            "accepted": False,
+            "wall_time_s": 0.0,
             "out": None,
         }
-    failures = evaluate(entry, res.metrics)
+    bounds = bound_outcomes(entry, res.metrics)
+    failures = [b["message"] for b in bounds if not b["ok"]]
     if res.status != "complete":
         failures.insert(0, f"run {res.status}: {res.message}")
+    try:
+        traj = _trajectory(entry, res)
+    except HelicosimError as exc:
+        traj = {"checks": [], "failures": [str(exc)], "warnings": [], "diff": None, "accepted": False}
     return {
         **base,
         "status": res.status,
         "message": res.message,
         "metrics": res.metrics,
-        "failures": failures,
+        "failures": failures + traj["failures"],
+        "bounds": bounds,
+        "checks": traj["checks"],
+        "warnings": traj["warnings"],
+        "diff": traj["diff"],
+        "accepted": traj["accepted"],
+        "wall_time_s": res.manifest.get("wall_time_s") or 0.0,
         "out": str(res.out) if res.out else None,
     }
 
@@ -330,7 +450,57 @@ def format_table(results: list[dict], table: dict[str, str]) -> str:
     for r in results:
         for f in r["failures"]:
             lines.append(f"FAIL {r['id']}: {f}")
+    for r in results:
+        for w in r.get("warnings", []):
+            lines.append(f"WARN {r['id']}: {w}")
     return "\n".join(lines)
+
+
+def select(
+    man: Manifest, only: list[str] | None, accept: list[str] | None, option: str = "--accept"
+) -> list[Entry]:
+    """The entries to run (``only``: these ids; default all), those named in ``accept``
+    (an empty list: every entry run) marked to be stored as baselines."""
+    known = [e.id for e in man.entries]
+    for ids, opt in ((only, "--only"), (accept, option)):
+        bad = [i for i in ids or [] if i not in known]
+        if bad:
+            raise HelicosimError(
+                f"{opt} {' '.join(bad)}: no such entr{'y' if len(bad) == 1 else 'ies'} in {man.path} "
+                f"(entries: {', '.join(known)})"
+            )
+    entries = [e for e in man.entries if not only or e.id in only]
+    if accept is not None:
+        entries = [dataclasses.replace(e, accept=not accept or e.id in accept) for e in entries]
+    return entries
+
+
+def override(entries: list[Entry], set_values: list[str] | None) -> list[Entry]:
+    """``component.variable=value`` start values for every entry (over the entry's own ``set``)."""
+    if not set_values:
+        return entries
+    extra = {}
+    for text in set_values:
+        parse_assignment(text)  # a clear error for a malformed one
+        k, v = text.split("=", 1)
+        extra[k.strip()] = v.strip()
+    return [dataclasses.replace(e, set={**e.set, **extra}) for e in entries]
+
+
+def check_units(entries: list[Entry]) -> None:
+    """Every criterion's ``unit`` is a unit of its signal (from the FMUs' model descriptions),
+    found before anything runs; systems whose FMUs are missing are left to the run's check."""
+    from .system import load_system
+
+    tables: dict[Path, criteria.UnitTable] = {}
+    for e in entries:
+        if not any(c.unit for c in criteria.leaves(e.checks)):
+            continue
+        if e.system not in tables:
+            if not all(c.fmu.is_file() for c in load_system(e.system).components.values()):
+                continue
+            tables[e.system] = criteria.UnitTable(e.system)
+        criteria.check_units(e.checks, tables[e.system], f"entry {e.id}")
 
 
 def run_suite(
@@ -338,13 +508,32 @@ def run_suite(
     jobs: int | None = None,
     out: Path | None = Path("out/suite"),
     fmus: str | None = None,
+    accept: list[str] | None = None,
+    diff: bool = False,
+    junit: Path | None = None,
+    html: Path | None = None,
+    baselines: Path | None = None,
+    set_values: list[str] | None = None,
+    only: list[str] | None = None,
 ) -> int:
     """Run a suite manifest; ``fmus`` (python | native | fmi3) runs the entries on the
-    shipped system with that FMU variant instead."""
+    shipped system with that FMU variant instead. ``accept``: store the runs of these
+    entries (an empty list: of all) as their baselines; ``diff``: list what each run changes
+    against its baseline; ``junit``: write JUnit XML there; ``html``: the dashboard into
+    that folder (needs ``out``); ``baselines``: another baseline folder than the
+    manifest's; ``set_values``: start values for every entry; ``only``: run these entries."""
     if jobs is not None and jobs < 1:
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    if html is not None and out is None:
+        raise HelicosimError("--html needs the runs' records: give --out")
     man = load_manifest(manifest, fmus)
-    entries = man.entries
+    if baselines is not None:
+        man.baselines = Path(baselines).resolve()
+        man.entries = [dataclasses.replace(e, baselines=man.baselines) for e in man.entries]
+    entries = override(select(man, only, accept), set_values)
+    if diff:
+        entries = [dataclasses.replace(e, diff=True) for e in entries]
+    check_units(entries)
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False
     try:
@@ -358,12 +547,27 @@ def run_suite(
         )
     except Interrupted as exc:
         results, interrupted = exc.results, True
+    for r in results:
+        if r.get("diff") is not None:
+            print(f"changes of {r['id']} against its baseline:")
+            print("\n".join(f"  {line}" for line in r["diff"]))
     if results:
         print(format_table(results, man.table))
+    for r in results:
+        if r.get("accepted"):
+            print(f"accepted {r['id']} as its baseline in {man.baselines / r['id']}")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))
         print(f"results in {out}")
+    if junit is not None:
+        from .junit import write_junit
+
+        print(f"JUnit XML in {write_junit(results, Path(junit), man.path.stem)}")
+    if html is not None and results:
+        from .dashboard import write_dashboard
+
+        print(f"dashboard in {write_dashboard(results, entries, man, Path(html))}")
     if interrupted:
         print(
             f"helicosim: suite interrupted: {len(results)} of {len(entries)} entries recorded"
