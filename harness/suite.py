@@ -54,6 +54,7 @@ _ENTRY_KEYS = {
     "stop_time",
     "check",
     "record",
+    "baseline_interval",
 }
 
 
@@ -79,6 +80,7 @@ class Entry:
     stop_time: float | None = None
     checks: list = field(default_factory=list)  # trajectory criteria (criteria.Criterion / Group)
     record: list = field(default_factory=list)  # further signals the baseline stores
+    baseline_interval: float | None = None  # [s] the baseline keeps the samples at this interval
     baselines: Path | None = None  # the suite's baseline folder
     accept: bool = False  # store this run as the entry's baseline
     diff: bool = False  # list what the run changes against the baseline
@@ -168,6 +170,7 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
                 stop_time=merged.get("stop_time"),
                 checks=checks,
                 record=merged["record"],
+                baseline_interval=_interval(path, i, merged.get("baseline_interval")),
                 baselines=folder,
             )
         )
@@ -180,6 +183,31 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
     elif not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
         raise SystemFileError(f'{path}: table.columns must be a table heading = "metric name"')
     return Manifest(path=path, entries=entries, table=dict(table), baselines=folder)
+
+
+def _interval(path: Path, i: int, value) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise SystemFileError(f"{path}: entry[{i}].baseline_interval must be a positive number of seconds")
+    return float(value)
+
+
+def _thin(entry: Entry, data, step: float):
+    """The rows a baseline keeps: every one, or those at multiples of ``baseline_interval``
+    (a multiple of the system step), and the last."""
+    if entry.baseline_interval is None or len(data) == 0:
+        return data
+    k = round(entry.baseline_interval / step)
+    if k < 1 or abs(k * step - entry.baseline_interval) > 1e-9 * entry.baseline_interval:
+        raise HelicosimError(
+            f"entry {entry.id}: baseline_interval {entry.baseline_interval:g} s is not a multiple of "
+            f"the system's step {step:g} s"
+        )
+    rows = list(range(0, len(data), k))
+    if rows[-1] != len(data) - 1:
+        rows.append(len(data) - 1)
+    return data[rows]
 
 
 def bound_outcomes(entry: Entry, metrics: dict) -> list[dict]:
@@ -239,6 +267,7 @@ def _trajectory(entry: Entry, res) -> dict:
         return out
     cols = ["time", *signals]
     data = res.data[:, [res.columns.index(c) for c in cols]] if len(res.data) else res.data
+    data = _thin(entry, data, float(res.manifest["step"]))
     if entry.diff:
         out["diff"] = baselines_.diff(old, cols, data, res.manifest)
     if entry.accept:
