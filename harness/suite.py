@@ -582,9 +582,12 @@ def run_suite(
             print("\n".join(f"  {line}" for line in r["diff"]))
     if results:
         print(format_table(results, man.table))
+    signals = {e.id: e.baseline_signals for e in entries}
     for r in results:
         if r.get("accepted"):
             print(f"accepted {r['id']} as its baseline in {man.baselines / r['id']}")
+        elif accept is not None and (not accept or r["id"] in accept) and not signals.get(r["id"]):
+            print(f"nothing to accept for {r['id']}: it has no check and no record signals")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))

@@ -11,7 +11,8 @@ reference's grid, its bounds are
 
 (the window is cut at the ends of the record). The tested signal, interpolated linearly onto
 the reference's times, fails at every sample where it lies outside ``[lower_i, upper_i]``;
-its distance there is how far outside it lies.
+its distance there is how far outside it lies (infinite where it is not finite or does not
+reach that time).
 """
 
 from __future__ import annotations
@@ -129,12 +130,18 @@ def tube_check(
 
 
 def on_grid(t_ref: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``y(t)`` on the times ``t_ref`` (linear interpolation; the same array when the grids agree)."""
+    """``y(t)`` on the times ``t_ref`` (linear interpolation; the same array when the grids
+    agree); NaN where ``t_ref`` lies outside the span of ``t`` (never extrapolated)."""
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if len(t) == len(t_ref) and np.array_equal(t, t_ref):
         return y
-    return np.interp(t_ref, t, y)
+    if len(t) == 0:
+        return np.full(len(t_ref), np.nan)
+    out = np.interp(t_ref, t, y)
+    eps = _time_eps(np.concatenate([t_ref, t]))
+    out[(t_ref < t[0] - eps) | (t_ref > t[-1] + eps)] = np.nan
+    return out
 
 
 def nrmse(ref: np.ndarray, y: np.ndarray) -> float:

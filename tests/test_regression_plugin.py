@@ -45,7 +45,7 @@ def test_the_readme_example_with_a_third_party_fmu(counter_fmu, tmp_path, capsys
     assert "PASSED suite.toml::counter-ramp" in first.stdout
     assert "accepted as the baseline in" in first.stdout
     assert (tmp_path / "baselines" / "counter-ramp" / "record.parquet").is_file()
-    again = _pytest(tmp_path)
+    again = _pytest(tmp_path, "-n", "2")  # pytest-xdist
     assert again.returncode == 0 and "1 passed" in again.stdout, again.stdout[-3000:]
 
     # the scenario moves: offset ends at 1.5 instead of 1 (level follows it)
