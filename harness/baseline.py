@@ -130,7 +130,7 @@ def read_baseline(folder: Path, entry_id: str) -> Baseline | None:
     except (OSError, ValueError) as exc:
         raise BaselineError(f"{path / MANIFEST}: not a baseline manifest ({exc})") from None
     try:
-        table = pq.read_table(path / RECORD)
+        table = pq.ParquetFile(path / RECORD).read()  # not read_table: its dataset layer costs 1 s to import
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several kinds for a damaged file
         raise BaselineError(f"{path / RECORD}: not a readable Parquet file ({exc})") from None
     columns = list(table.column_names)

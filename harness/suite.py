@@ -377,14 +377,20 @@ def _run_entry_job(args):
     return run_entry(*args)
 
 
-def _worker_init(stop):
+def _worker_init(stop, preload: tuple[str, ...] = ()):
     # workers leave Ctrl-C to the parent between runs (a run catches it itself, see
     # master._catch_signals); the parent forwards it to the runs in flight
     global _STOP
+    import importlib
+
     from . import master
 
     _STOP = master.EXTERNAL_STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # what an entry needs after its run (Parquet for baselines) is imported now, so that an
+    # entry whose results are written returns them at once
+    for name in preload:
+        importlib.import_module(name)
 
 
 def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None, progress=None) -> list[dict]:
@@ -405,8 +411,12 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
     by_id: dict[str, dict] = {}
     ctx = get_context("spawn")
     stop = ctx.Event()
+    preload = ("pyarrow.parquet",) if any(e.checks or e.accept or e.diff for e in entries) else ()
     pool = ProcessPoolExecutor(
-        max_workers=min(jobs, len(entries)), mp_context=ctx, initializer=_worker_init, initargs=(stop,)
+        max_workers=min(jobs, len(entries)),
+        mp_context=ctx,
+        initializer=_worker_init,
+        initargs=(stop, preload),
     )
     restore = _sigterm_as_interrupt()
     try:
