@@ -509,6 +509,9 @@ def select(
                 f"(entries: {', '.join(known)})"
             )
     entries = [e for e in man.entries if not only or e.id in only]
+    left_out = [i for i in accept or [] if only and i not in only]
+    if left_out:
+        raise HelicosimError(f"{option} {' '.join(left_out)}: not among the entries --only runs")
     if accept is not None:
         entries = [dataclasses.replace(e, accept=not accept or e.id in accept) for e in entries]
     return entries

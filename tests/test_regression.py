@@ -243,3 +243,6 @@ def test_bad_criteria_exit_2_naming_file_entry_and_key(variant_fmus, tmp_path, c
 def test_accepting_an_unknown_entry_is_an_input_error(variant_fmus, tmp_path, capsys):
     assert main(["suite", str(default_manifest()), "--accept", "no-such-entry", "--out", str(tmp_path)]) == 2
     assert "--accept no-such-entry: no such entry in" in capsys.readouterr().err
+    argv = ["suite", str(default_manifest()), "--only", ENTRY, "--out", str(tmp_path), "--accept"]
+    assert main([*argv, "pid-rig-tracking"]) == 2
+    assert "--accept pid-rig-tracking: not among the entries --only runs" in capsys.readouterr().err
