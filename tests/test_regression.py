@@ -246,3 +246,18 @@ def test_accepting_an_unknown_entry_is_an_input_error(variant_fmus, tmp_path, ca
     argv = ["suite", str(default_manifest()), "--only", ENTRY, "--out", str(tmp_path), "--accept"]
     assert main([*argv, "pid-rig-tracking"]) == 2
     assert "--accept pid-rig-tracking: not among the entries --only runs" in capsys.readouterr().err
+
+
+def test_a_damaged_baseline_fails_the_entry_naming_the_file(shipped, capsys):
+    argv, base = shipped
+    assert main([*argv, "--accept"]) == 0
+    (base / ENTRY / "record.parquet").write_bytes(b"not parquet")
+    capsys.readouterr()
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert f"FAIL {ENTRY}: {base / ENTRY / 'record.parquet'}: not a readable Parquet file" in out
+    (base / ENTRY / "manifest.json").unlink()
+    assert main(argv) == 1
+    assert f"{base / ENTRY}: baseline incomplete, manifest.json is missing" in capsys.readouterr().out
+    assert main([*argv, "--accept"]) == 0  # accepting again repairs it
+    assert main(argv) == 0
