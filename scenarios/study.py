@@ -37,18 +37,25 @@ LABEL = {v: k for k, v in SCENARIOS.items()}
 CONTROLLERS = ("pid", "astw")
 T_GUST = 100.0
 T_FIG5 = 30.0  # [s] figure 5 shows the figure-8 from here on (after the fade-in)
-METRIC_COLS = [
-    "mean_abs_e_eps_deg",
-    "mean_abs_e_theta_deg",
-    "mean_abs_e_psi_deg",
+#: the metric that reads each cell of the paper's Tables IV-VI (``paper_tables.csv`` says why):
+#: Table IV is the mean of |e|, Table V the std of the signed error e, pitch is read against 0
+TABLE_IV = ["mean_abs_e_eps_deg", "mean_abs_e_theta_zero_deg", "mean_abs_e_psi_deg"]
+TABLE_V = ["std_e_eps_deg", "std_e_theta_zero_deg", "std_e_psi_deg"]
+TABLE_VI = ["mean_Vf", "std_Vf", "mean_Vb", "std_Vb"]
+AXES = ("eps", "theta", "psi")
+#: the other readings of the same quantities, reported beside the compared ones
+OTHER_READINGS = [
+    "mean_abs_e_theta_track_deg",
+    "std_e_theta_track_deg",
     "std_abs_e_eps_deg",
-    "std_abs_e_theta_deg",
+    "std_abs_e_theta_zero_deg",
     "std_abs_e_psi_deg",
-    "mean_Vf",
-    "std_Vf",
-    "mean_Vb",
-    "std_Vb",
+    "tv_Vf_per_s",
+    "tv_Vb_per_s",
 ]
+METRIC_COLS = TABLE_IV + TABLE_V + TABLE_VI + OTHER_READINGS
+#: a simulated cell "agrees" with the experiment when their ratio lies within [1/2, 2]
+AGREE = 2.0
 
 
 def _entries(param_sets, fmus: str = "python") -> list[Entry]:
@@ -85,7 +92,7 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
     findings = [
         ("ASTW lower elevation error (mean abs e_eps)", "mean_abs_e_eps_deg", "astw"),
         ("ASTW lower travel error (mean abs e_psi)", "mean_abs_e_psi_deg", "astw"),
-        ("PID lower pitch error (mean abs e_theta)", "mean_abs_e_theta_deg", "pid"),
+        ("PID lower pitch angle (mean abs theta, against 0)", "mean_abs_e_theta_zero_deg", "pid"),
         ("ASTW lower voltage spread (std V_f)", "std_Vf", "astw"),
         ("ASTW lower voltage spread (std V_b)", "std_Vb", "astw"),
     ]
@@ -109,18 +116,55 @@ def verdicts(sim: pd.DataFrame, paper: pd.DataFrame, params: str) -> pd.DataFram
     return pd.DataFrame(out)
 
 
-def _side_by_side(sim: pd.DataFrame, paper: pd.DataFrame, params: str, cols, names) -> pd.DataFrame:
+def within(ratio: float) -> bool:
+    """Does a sim/paper ratio lie within a factor AGREE of 1?"""
+    return math.isfinite(ratio) and 1.0 / AGREE <= ratio <= AGREE
+
+
+def agreement(sim: pd.DataFrame, paper: pd.DataFrame, param_sets, cols, names) -> pd.DataFrame:
+    """Every cell of one paper table: the experiment (the paper's rig), then per parameter set
+    the simulated value and its ratio to the experiment, marked when within a factor AGREE."""
     rows = []
     for scen in SCENARIOS:
         for ctrl in ("pid", "astw"):
-            s = sim[(sim.params == params) & (sim.scenario == scen) & (sim.controller == ctrl)].iloc[0]
             pp = paper[(paper.scenario == scen) & (paper.controller == ctrl)].iloc[0]
-            row = {"case": f"{ctrl.upper()} + {scen}"}
             for c, n in zip(cols, names):
-                row[f"{n} sim"] = float(s[c])
-                row[f"{n} paper"] = float(pp[c])
-            rows.append(row)
+                row = {"case": f"{ctrl.upper()} + {scen}", "cell": n, "experiment": f"{float(pp[c]):.4g}"}
+                for p in param_sets:
+                    s = sim[(sim.params == p) & (sim.scenario == scen) & (sim.controller == ctrl)]
+                    v = float(s.iloc[0][c]) if len(s) else math.nan
+                    r = v / float(pp[c])
+                    row[f"`{p}` sim"] = f"{v:.4g}"
+                    row[f"`{p}` / exp."] = f"{r:.3g} {'✓' if within(r) else '✗'}"
+                rows.append(row)
     return pd.DataFrame(rows)
+
+
+def agreement_counts(sim: pd.DataFrame, paper: pd.DataFrame, param_sets) -> pd.DataFrame:
+    """Per parameter set: how many cells of Tables IV-V (24) and VI (16) lie within AGREE."""
+    rows = []
+    for p in param_sets:
+        row = {"set": p}
+        for label, cols in (("Tables IV-V (errors)", TABLE_IV + TABLE_V), ("Table VI (voltages)", TABLE_VI)):
+            n = ok = 0
+            for scen in SCENARIOS:
+                for ctrl in ("pid", "astw"):
+                    s = sim[(sim.params == p) & (sim.scenario == scen) & (sim.controller == ctrl)]
+                    pp = paper[(paper.scenario == scen) & (paper.controller == ctrl)].iloc[0]
+                    for c in cols:
+                        n += 1
+                        ok += bool(len(s)) and within(float(s.iloc[0][c]) / float(pp[c]))
+            row[label] = f"{ok} of {n}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def other_readings(sim: pd.DataFrame, param_sets) -> pd.DataFrame:
+    """The readings the comparison does not use, per run, beside the compared pitch reading."""
+    cols = ["mean_abs_e_theta_zero_deg"] + OTHER_READINGS
+    return sim[sim.params.isin(list(param_sets))][["params", "controller", "scenario", *cols]].reset_index(
+        drop=True
+    )
 
 
 def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]]:
@@ -262,66 +306,65 @@ def robustness_sweep(out: Path, jobs: int | None) -> Path:
     return out
 
 
+def robustness_verdicts(table: pd.DataFrame) -> list[str]:
+    """One statement per variant (its pass rate over feasible plants, all windows) and one per
+    pair with PID, stated as a difference only where the exact sign test supports it (p < 0.05)."""
+    from helicosim.harness import sweep_report as sr
+
+    rates = sr.pass_rates(table)
+    rates = rates[rates["window"] == "all windows"]
+    out = []
+    for _, r in rates.iterrows():
+        out.append(
+            f"`{r['controller']}` ({r['scenario']}): meets every criterion in every window on {r['passed']} of "
+            f"{r['feasible runs']} feasible plants ({100 * r['pass rate']:.0f} %, 95 % CI "
+            f"{100 * r['95% CI low']:.0f}-{100 * r['95% CI high']:.0f} %); "
+            f"{r['infeasible (left out)']} infeasible plants left out."
+        )
+    ctrls = list(dict.fromkeys(table["controller"]))
+    po = sr.paired_outcomes(table, ctrls)
+    if po.empty:
+        return out
+    for _, r in po[(po["window"] == "all windows") & (po["second"] == "pid")].iterrows():
+        a, na, nb, p = r["first"], r["only first"], r["only second"], r["sign test p"]
+        if p < 0.05:
+            verdict = f"`{a}` is more robust than PID" if na > nb else f"PID is more robust than `{a}`"
+        else:
+            verdict = f"no difference in robustness between `{a}` and PID can be claimed"
+        out.append(
+            f"`{a}` against PID, paired on {r['samples']} plants: only `{a}` passes on {na}, only PID on {nb} "
+            f"(exact sign test p = {p:.2g}): {verdict}."
+        )
+    for a, b in ((x, y) for i, x in enumerate(ctrls) for y in ctrls[i + 1 :]):
+        if sr.identical(table, a, b):
+            out.append(
+                f"`{a}` and `{b}` fly every plant identically: the setting that tells them apart never acts on "
+                "this distribution, so the sweep says nothing about it."
+            )
+    return out
+
+
 def robustness_section(rep: Report, folder: Path, out: Path) -> None:
-    """The findings of the robustness sweep: pass rates, the paired travel-error comparison,
-    where each controller fails, and the sweep's figures."""
+    """The robustness sweep: the verdict per controller variant, then the sweep's own sections
+    (bands, protections, windows and criteria, feasibility, pass rates, paired outcomes)."""
     from helicosim.harness import sweep_report as sr
     from helicosim.harness.sweep import load_spec
 
     spec = load_spec(package_dir("helicosim.scenarios") / ROBUSTNESS)
     table = pd.read_parquet(folder / "sweep.parquet")
-    rep.heading(2, "Robustness over a distribution of plants")
+    rep.heading(2, "Robustness over a distribution of flyable plants")
     rep.para(
-        f"{spec.description} {spec.samples} plants ({spec.sampling}, seed {spec.seed}), each flown by both "
-        f"controllers (the native FMUs); criteria: the suite's bounds for tracking on the `paper` set and "
-        f"no sustained saturation. Specification `helicosim/scenarios/{ROBUSTNESS}`; every run in "
+        f"{spec.description} {spec.samples} plants ({spec.sampling}, seed {spec.seed}), each flown by every "
+        f"controller variant (the native FMUs). `astw` is Table II literally; `astw-robust` adds the "
+        f"saturation-aware adaptation and the differential-priority allocation; `astw-retuned` uses "
+        f"c_alpha(psi, theta) = 1 and lambda_theta = 3, a departure from Table II; `pid` is Table III "
+        f"with its integral clamp. Specification `helicosim/scenarios/{ROBUSTNESS}`; every run in "
         f"`{folder.name}/sweep.parquet`, the full summary in `{folder.name}/summary.html`."
     )
-    for line in sr.findings(spec, table):
+    rep.heading(3, "Verdict per variant")
+    for line in robustness_verdicts(table):
         rep.para("- " + line)
-    rep.table(sr.pass_rates(table), ".3f")
-    ctrls = list(dict.fromkeys(table["controller"]))
-    rep.heading(3, f"Does ASTW's travel-error advantage hold? (paired, {spec.compare})")
-    pairs = sr.paired(table, spec.compare, ctrls)
-    rep.table(pairs, ".3g")
-    rates = sr.pass_rates(table).set_index("controller")
-    if {"astw", "pid"} <= set(ctrls) and not pairs.empty:
-        pa = pairs.iloc[0]
-        a, b = pa["comparison"].split(" < ")
-        share = pa["share"] if a == "astw" else 1 - pa["share"]
-        holds = share > 0.5 and (pa["95% CI low"] > 0.5 if a == "astw" else pa["95% CI high"] < 0.5)
-        ra, rp = rates.loc["astw", "pass rate"], rates.loc["pid", "pass rate"]
-        rep.para(
-            f"In the paired sense ASTW's lower travel error {'holds' if holds else 'does not hold'} across the "
-            f"distribution: it is lower on {100 * share:.0f} % of the plants. "
-            f"{'But' if ra < rp else 'And'} ASTW meets every criterion on {100 * ra:.0f} % of the plants, "
-            f"PID on {100 * rp:.0f} %: {'its typical error is smaller, its failures more frequent' if ra < rp and holds else 'see the tables'}."
-        )
-    sens = sr.sensitivity(table, [v.name for v in spec.varied], spec.compare)
-    lines = []
-    for ctrl, g in sens.groupby("controller", sort=False):
-        d = (g["fail rate, upper half"] - g["fail rate, lower half"]).abs()
-        top = g.loc[d.idxmax()]
-        lines.append(
-            f"{ctrl} fails most where `{top['varied']}` is "
-            f"{'large' if top['fail rate, upper half'] > top['fail rate, lower half'] else 'small'}: "
-            f"{100 * top['fail rate, upper half']:.0f} % of the samples in its upper half fail, "
-            f"{100 * top['fail rate, lower half']:.0f} % in its lower half."
-        )
-    rep.heading(3, "Where each controller fails")
-    for line in lines:
-        rep.para("- " + line)
-    rep.table(sr.criterion_failures(table), ".0f")
-    captions = {
-        "sweep_distribution.png": f"Robustness sweep: `{spec.compare}` of each controller over the "
-        f"{spec.samples} plants (box: quartiles; triangle: mean).",
-        "sweep_sensitivity.png": f"Robustness sweep: `{spec.compare}` against the varied quantity it follows "
-        "most; red rings: the plant fails a criterion.",
-    }
-    for name, caption in captions.items():
-        if (folder / name).is_file():
-            shutil.copyfile(folder / name, out / f"robustness_{name}")
-            rep.figure(out / f"robustness_{name}", caption)
+    sr.write_sections(rep, spec, table, out, level=3, prefix="robustness_")
 
 
 def run_study(
@@ -418,16 +461,34 @@ def run_study(
         ),
         ".2f",
     )
+    rep.heading(2, "Agreement with the experiment, cell by cell")
+    rep.para(
+        "Which reading each paper cell is compared with: Table IV is the mean of |e|, as its caption "
+        "says; Table V is the standard deviation of the signed error e (its caption: 'standard "
+        "deviation of ... error', not of its absolute value); the pitch cells are the pitch angle "
+        "against 0 (`theta_zero`), because the paper defines no pitch reference and finds that 'PID "
+        "induces lower pitch angle'. The pitch loop's tracking error theta - theta_d (`theta_track`) "
+        f"and the std of |e| are shown below beside it. A cell agrees when sim / paper lies within "
+        f"[1/{AGREE:g}, {AGREE:g}] (marked ✓)."
+    )
+    rep.table(agreement_counts(sim, paper, param_sets))
+    names_err = [f"{a}" for a in AXES]
+    rep.heading(3, "Table IV - mean of |e| [deg] (pitch: |theta| against 0)")
+    rep.table(agreement(sim, paper, param_sets, TABLE_IV, names_err))
+    rep.heading(3, "Table V - std of e [deg] (pitch: theta against 0)")
+    rep.table(agreement(sim, paper, param_sets, TABLE_V, names_err))
+    rep.heading(3, "Table VI - voltages [V]")
+    rep.table(agreement(sim, paper, param_sets, TABLE_VI, ("mean Vf", "std Vf", "mean Vb", "std Vb")))
+    rep.heading(3, "The other readings")
+    rep.para(
+        "`theta_track` is theta - theta_d, the pitch loop's own tracking error; `std_abs_e` is the std "
+        "of |e|, which differs from Table V's reading wherever e changes sign; `tv_V*_per_s` is the "
+        "total variation of a voltage per second [V/s], a chattering index: Table VI's std does not "
+        "tell a slow swing from a fast ripple of the same size."
+    )
+    rep.table(other_readings(sim, param_sets), ".3g")
     for p in param_sets:
         rep.heading(2, f"Parameter set `{p}`")
-        rep.heading(3, "Table IV - mean of abs(e) [deg]")
-        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[0:3], ("eps", "theta", "psi")))
-        rep.heading(3, "Table V - std of abs(e) [deg]")
-        rep.table(_side_by_side(sim, paper, p, METRIC_COLS[3:6], ("eps", "theta", "psi")))
-        rep.heading(3, "Table VI - voltages [V]")
-        rep.table(
-            _side_by_side(sim, paper, p, METRIC_COLS[6:10], ("mean Vf", "std Vf", "mean Vb", "std Vb")), ".2f"
-        )
         rep.heading(3, "Does the paper's finding hold in simulation?")
         rep.table(verdicts(sim, paper, p))
         for name, caption in figures(results, out, p):

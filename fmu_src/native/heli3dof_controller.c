@@ -4,9 +4,12 @@
  *
  * Per sample T_e (the communication step, SPEC §2 steps 1-9): rates from the encoder
  * angles (filtered differentiator) or the rate inputs; errors and the per-axis laws, ASTW
- * (20)-(22) or PID (32); virtual controls (24); gravity compensation (16); u1 and theta_d*
- * (12)-(15); the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
- * with the integrators that push a saturated motor further held for the sample.
+ * (20)-(22) or PID (32); virtual controls (24); gravity compensation (16); the pitch-reference
+ * limit |nu1| <= |nu2| cos(eps) tan(theta_d_max) (SPEC §2 step 5); u1 and theta_d* (12)-(15)
+ * of the limited nu1; the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
+ * with the integrators that push a saturated motor further held for the sample. Not in the
+ * paper, off by default: the differential-priority allocation (allocation = 2) and the
+ * saturation-aware adaptation (adapt_hold_saturated), as in autopilot.py.
  *
  * Every expression is written in the operation order of the Python code (pow() where it
  * writes **, the same summation order in the matrix exponential), so that, compiled
@@ -21,6 +24,8 @@
 #define PI 3.141592653589793
 #define ASTW_MODE 1
 #define PID_MODE 2
+#define PAPER_ALLOCATION 1
+#define PRIORITY_ALLOCATION 2
 /* laws.ALPHA_ROUNDOFF and filters.T_REL_TOL */
 #define ALPHA_ROUNDOFF 1e-9
 #define T_REL_TOL 1e-9
@@ -146,14 +151,17 @@ static double law_integrator_direction(const Law *l) {
     return l->mode == ASTW_MODE ? -sgn(l->sigma) : -sgn(l->e);
 }
 
-static void law_commit(Law *l, double T_e, int hold) {
+/* hold: the integrator holds; hold_gain_increase: alpha (21) may not grow in this sample */
+static void law_commit(Law *l, double T_e, int hold, int hold_gain_increase) {
     if (l->mode == ASTW_MODE) {
         double s = l->sigma;
         if (!hold) l->z -= T_e * 0.5 * (l->c_beta * l->alpha) * sgn(s); /* (20), beta = c_beta alpha (21) */
-        if (l->alpha > l->alpha_m * (1.0 + ALPHA_ROUNDOFF))              /* (21) */
-            l->alpha += T_e * l->c_alpha * sgn(fabs(s) - l->mu);
+        double d_alpha;
+        if (l->alpha > l->alpha_m * (1.0 + ALPHA_ROUNDOFF)) /* (21) */
+            d_alpha = T_e * l->c_alpha * sgn(fabs(s) - l->mu);
         else
-            l->alpha += T_e * l->alpha_m;
+            d_alpha = T_e * l->alpha_m;
+        if (!(hold_gain_increase && d_alpha > 0.0)) l->alpha += d_alpha;
         return;
     }
     if (hold) return;
@@ -165,14 +173,15 @@ static void law_commit(Law *l, double T_e, int hold) {
 
 /* -- the autopilot (autopilot.py) ----------------------------------------------------------- */
 typedef struct {
-    int mode, use_rate_inputs, prefilter;
-    double theta_d_max, K_F, V_max;
+    int mode, use_rate_inputs, prefilter, adapt_hold_saturated, allocation;
+    double theta_d_max, tan_theta_d_max, K_F, V_max;
     double k_psi, k_eps, g_comp, k_th; /* J_psi/L_a, J_eps/L_a, G/L_a, J_theta/L_h */
     Law law[3];                        /* psi, eps, theta */
     Filter theta_filter, rate_est[3], ref_filters[2];
     int initialized, has_T_e;
     double T_e;
     double theta_cmd, Vf_raw, Vb_raw, nu1, nu2; /* computed, committed at the end of the sample */
+    int saturated;                              /* a voltage (31) exceeds V_max, idem */
 } ModelState;
 
 enum { PSI, EPS, THETA };
@@ -200,7 +209,14 @@ int model_setup(void *state, const double *v, char *msg) {
     m->mode = (int)v[VR_mode];
     m->use_rate_inputs = v[VR_use_rate_inputs] != 0.0;
     m->prefilter = v[VR_prefilter] != 0.0;
+    m->adapt_hold_saturated = v[VR_adapt_hold_saturated] != 0.0;
+    m->allocation = (int)v[VR_allocation];
+    if (m->allocation != PAPER_ALLOCATION && m->allocation != PRIORITY_ALLOCATION)
+        FAIL("allocation = %d: expected 1 (paper) or 2 (differential priority)", m->allocation);
     m->theta_d_max = v[VR_theta_d_max], m->K_F = v[VR_K_F], m->V_max = v[VR_V_max];
+    if (!(m->theta_d_max <= 0.5 * PI))
+        FAIL("controller parameter theta_d_max = %s must be <= pi/2", NUM(m->theta_d_max));
+    m->tan_theta_d_max = tan(m->theta_d_max); /* step 5 */
     /* make_laws: (psi, eps, theta) */
     static const char *axis[3] = {"psi", "eps", "theta"};
     if (m->mode == ASTW_MODE) {
@@ -294,23 +310,35 @@ static void compute(ModelState *m, double *v) {
     double a_eps = law_output(&m->law[EPS], eps - eps_d, deps - deps_d);
     double v1s = m->k_psi * (a_psi + ddpsi_d);        /* (24) */
     double v2s = m->k_eps * (a_eps + ddeps_d);        /* (24) */
-    double nu1 = v1s;                                 /* (16) */
     double nu2 = v2s + m->g_comp * cos(eps);          /* (16) */
+    /* (16), step 5: limit_nu1, |nu1| <= |nu2| cos(eps) tan(theta_d_max) */
+    double nu1 = saturate(v1s, fabs(nu2) * fabs(cos(eps)) * m->tan_theta_d_max);
     /* decouple (12)-(15) */
     double ce = cos(eps);
     double S = sgn(nu2);                                        /* (13) */
     double u1 = S * sqrt(nu1 * nu1 / (ce * ce) + nu2 * nu2);    /* (12) */
     double theta_star = nu2 != 0.0 ? atan(nu1 / (ce * nu2))     /* (15) */
                                    : sgn(nu1) * 0.5 * PI;
-    const Filter *tf = &m->theta_filter;
+    /* (15) of the limited nu1 is within +-theta_d_max; its rounding may pass it by an ulp */
     double theta_cmd = saturate(theta_star, m->theta_d_max);
+    const Filter *tf = &m->theta_filter;
     double th_d = tf->y, dth_d = tf->y_dot, ddth_d = filter_acceleration(tf, theta_cmd); /* Fig. 4 */
     double a_th = law_output(&m->law[THETA], th - th_d, dth - dth_d);
     double u2 = m->k_th * (a_th + ddth_d); /* (24) */
     double Vf_raw = (u1 + u2) / (2.0 * m->K_F), Vb_raw = (u1 - u2) / (2.0 * m->K_F); /* (31) */
+    int saturated = saturate(Vf_raw, m->V_max) != Vf_raw || saturate(Vb_raw, m->V_max) != Vb_raw;
+    double Vf_a = Vf_raw, Vb_a = Vb_raw;
+    if (saturated && m->allocation == PRIORITY_ALLOCATION) {
+        /* allocate_priority: u2 kept within 2 K_F V_max, u1 shrunk to the margin left */
+        double U = 2.0 * m->K_F * m->V_max;
+        double u2a = saturate(u2, U);
+        double u1a = saturate(u1, U - fabs(u2a));
+        Vf_a = (u1a + u2a) / (2.0 * m->K_F), Vb_a = (u1a - u2a) / (2.0 * m->K_F); /* (31) */
+    }
     m->theta_cmd = theta_cmd, m->Vf_raw = Vf_raw, m->Vb_raw = Vb_raw, m->nu1 = nu1, m->nu2 = nu2;
-    v[VR_Vf] = saturate(Vf_raw, m->V_max);
-    v[VR_Vb] = saturate(Vb_raw, m->V_max);
+    m->saturated = saturated;
+    v[VR_Vf] = saturate(Vf_a, m->V_max);
+    v[VR_Vb] = saturate(Vb_a, m->V_max);
     v[VR_theta_d] = th_d;
     v[VR_u1] = u1;
     v[VR_u2] = u2;
@@ -339,7 +367,8 @@ static void commit(ModelState *m, double T_e) {
             hold[a] = d * effect[a][0] * sat[0] > 0.0 || d * effect[a][1] * sat[1] > 0.0;
         }
     }
-    for (int a = 0; a < 3; a++) law_commit(&m->law[a], T_e, hold[a]);
+    int hold_gain = m->adapt_hold_saturated && m->saturated;
+    for (int a = 0; a < 3; a++) law_commit(&m->law[a], T_e, hold[a], hold_gain);
     filter_advance(&m->theta_filter, m->theta_cmd, T_e);
 }
 
