@@ -136,8 +136,22 @@ def read_baseline(folder: Path, entry_id: str) -> Baseline | None:
     columns = list(table.column_names)
     if not columns or columns[0] != "time":
         raise BaselineError(f"{path / RECORD}: the first column must be 'time' (found {columns[:1]})")
-    data = np.column_stack([table.column(c).to_numpy().astype(float) for c in columns])
+    data = np.column_stack([_doubles(path / RECORD, c, table.column(c)) for c in columns])
     return Baseline(columns=columns, data=data, manifest=manifest, folder=path)
+
+
+def _doubles(path: Path, name: str, column) -> np.ndarray:
+    """A float64 column as a NumPy array, from its Arrow buffers (``to_numpy`` would import
+    pandas, a second's work in a fresh process)."""
+    import pyarrow as pa
+
+    if column.type != pa.float64() or column.null_count:
+        raise BaselineError(f"{path}: column {name!r} must be float64 without missing values")
+    parts = [
+        np.frombuffer(ch.buffers()[1], dtype=np.float64, count=len(ch), offset=ch.offset * 8)
+        for ch in column.chunks
+    ]
+    return np.concatenate(parts) if parts else np.empty(0)
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -179,9 +193,11 @@ def diff(old: Baseline | None, columns: list[str], data: np.ndarray, run_manifes
         changed = np.nonzero(~(err == 0))[0]
         if len(changed):
             k = int(np.nanargmax(np.where(np.isfinite(err), err, np.inf)))
+            unit = (old.manifest.get("units") or {}).get(name) or ""
             lines.append(
                 f"{name}: changed from t = {old.time[changed[0]]:g} s, largest difference "
-                f"{err[k]:.6g} at t = {old.time[k]:g} s ({len(changed)} of {len(err)} samples)"
+                f"{err[k]:.6g}{' ' + unit if unit else ''} at t = {old.time[k]:g} s "
+                f"({len(changed)} of {len(err)} samples)"
             )
     for name in columns[1:]:
         if name not in old.columns:

@@ -122,7 +122,7 @@ def test_diff_lists_what_changed_and_the_dashboard_shows_where(shipped, tmp_path
     assert f"changes of {ENTRY} against its baseline:" in text
     assert "  start_values.controller.lambda_theta: (absent) -> 10.1" in text
     assert re.search(
-        r"^  plant\.theta: changed from t = \S+ s, largest difference \S+ at t = \S+ s", text, re.M
+        r"^  plant\.theta: changed from t = \S+ s, largest difference \S+ rad at t = \S+ s", text, re.M
     )
     index = (html / "index.html").read_text()
     assert f'<a href="{ENTRY}.html">{ENTRY}</a>' in index and 'class="FAIL"' in index
