@@ -18,6 +18,7 @@ import copy
 import json
 import math
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -159,6 +160,8 @@ class TableSlave(Fmi2Slave):
         self._real_names = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
+        self._output_vrs = {vr for vr, var in self.vars.items() if var.name in self._outputs}
+        self._initializing = False  # in initialization mode, before the model is built
         self.model = None
         self.failed = False
         self._start_time = 0.0
@@ -168,10 +171,53 @@ class TableSlave(Fmi2Slave):
     # these read and write the attributes through one table built at instantiation.
     def get_real(self, vrs):
         names = self._real_names
+        with self._initial_outputs(vrs):
+            try:
+                return [float(getattr(self, names[vr])) for vr in vrs]
+            except KeyError as exc:
+                raise TypeError(f"Variable with valueReference={exc.args[0]} is not of type Real!") from None
+
+    def get_integer(self, vrs):
+        with self._initial_outputs(vrs):
+            return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        with self._initial_outputs(vrs):
+            return super().get_boolean(vrs)
+
+    @contextmanager
+    def _initial_outputs(self, vrs):
+        """In initialization mode, a get of an output reads what exit_initialization_mode
+        would publish for the current parameter and input values (FMI 2.0 section 3.2.3: a
+        calculated output may be read there), so that a master that propagates outputs to
+        inputs before exiting initialization mode sees the initial outputs, e.g. the
+        encoder's quantized reading, not the outputs' start values. The model is built from
+        the current values in a scratch model; the instance keeps its own values. Where exit
+        would publish nothing (parameters refused, an input not finite) the outputs read are
+        their start values, with a warning."""
+        if not self._initializing or self._output_vrs.isdisjoint(vrs):
+            yield
+            return
+        model, saved = self.model, {name: getattr(self, name) for name in self._outputs}
         try:
-            return [float(getattr(self, names[vr])) for vr in vrs]
-        except KeyError as exc:
-            raise TypeError(f"Variable with valueReference={exc.args[0]} is not of type Real!") from None
+            try:
+                self._check_parameters()
+                self.model = self.make_model()
+                self._check_inputs()
+                self._publish(initial=True)
+            except ValueError as exc:
+                for name, value in saved.items():
+                    setattr(self, name, value)
+                self.log(
+                    f"{self.instance_name}: outputs read in initialization mode: {exc}; "
+                    "the outputs read are their start values",
+                    Fmi2Status.warning,
+                )
+            yield
+        finally:
+            self.model = model
+            for name, value in saved.items():
+                setattr(self, name, value)
 
     def set_real(self, vrs, values):
         names = self._real_names
@@ -257,6 +303,9 @@ class TableSlave(Fmi2Slave):
                         f"[{v.min}, {v.max}] {v.unit or ''}".rstrip()
                     )
 
+    def enter_initialization_mode(self):
+        self._initializing = True
+
     def exit_initialization_mode(self):
         # Parameters the model refuses (ValueError) are a refused call: logged as
         # "helicosim.illegal", which the FMU's C front answers with fmi2Error while the
@@ -273,6 +322,7 @@ class TableSlave(Fmi2Slave):
         except Exception as exc:  # noqa: BLE001 - reported to the importer through the log
             self._fail("initialization failed", exc)
             raise
+        self._initializing = False
         try:
             self._check_inputs()
         except ValueError as exc:

@@ -74,19 +74,21 @@ fmi2Status fmi2Reset(fmi2Component c) { return (fmi2Status)glue_reset(INST, "fmi
 /* Real, Integer and Boolean values are the doubles of the value array (model.h) */
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     if (!glue_check_get(INST, "fmi2GetReal", 'R', vr, nvr, 0)) return fmi2Error;
-    glue_get(INST, vr, nvr, value);
+    glue_get(INST, "fmi2GetReal", vr, nvr, value);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     if (!glue_check_get(INST, "fmi2GetInteger", 'I', vr, nvr, 0)) return fmi2Error;
-    for (size_t k = 0; k < nvr; k++) value[k] = (fmi2Integer)INST->core->v[vr[k]];
+    const double *v = glue_values(INST, "fmi2GetInteger", vr, nvr);
+    for (size_t k = 0; k < nvr; k++) value[k] = (fmi2Integer)v[vr[k]];
     return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
     if (!glue_check_get(INST, "fmi2GetBoolean", 'B', vr, nvr, 0)) return fmi2Error;
-    for (size_t k = 0; k < nvr; k++) value[k] = INST->core->v[vr[k]] != 0.0;
+    const double *v = glue_values(INST, "fmi2GetBoolean", vr, nvr);
+    for (size_t k = 0; k < nvr; k++) value[k] = v[vr[k]] != 0.0;
     return fmi2OK;
 }
 

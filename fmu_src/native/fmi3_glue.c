@@ -103,7 +103,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
                           size_t nValues) {
     (void)nValues;
     if (!glue_check_get(INST, "fmi3GetFloat64", 'R', vr, nvr, 1)) return fmi3Error;
-    glue_get(INST, vr, nvr, values);
+    glue_get(INST, "fmi3GetFloat64", vr, nvr, values);
     return fmi3OK;
 }
 
@@ -119,7 +119,8 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
                         size_t nValues) {
     (void)nValues;
     if (!glue_check_get(INST, "fmi3GetInt32", 'I', vr, nvr, 0)) return fmi3Error;
-    for (size_t k = 0; k < nvr; k++) values[k] = (fmi3Int32)INST->core->v[vr[k]];
+    const double *v = glue_values(INST, "fmi3GetInt32", vr, nvr);
+    for (size_t k = 0; k < nvr; k++) values[k] = (fmi3Int32)v[vr[k]];
     return fmi3OK;
 }
 
@@ -135,7 +136,8 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
                           size_t nValues) {
     (void)nValues;
     if (!glue_check_get(INST, "fmi3GetBoolean", 'B', vr, nvr, 0)) return fmi3Error;
-    for (size_t k = 0; k < nvr; k++) values[k] = INST->core->v[vr[k]] != 0.0;
+    const double *v = glue_values(INST, "fmi3GetBoolean", vr, nvr);
+    for (size_t k = 0; k < nvr; k++) values[k] = v[vr[k]] != 0.0;
     return fmi3OK;
 }
 

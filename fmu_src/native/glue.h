@@ -13,7 +13,12 @@
  *   step ended, to 1e-9 relative), non-finite inputs (named; the step is discarded and
  *   the instance refuses further steps until a state is restored or it is reset);
  * - FMU state: get, set, free, serialize and deserialize (a versioned byte format; bytes
- *   of another FMU or format are refused).
+ *   of another FMU or format are refused);
+ * - outputs read in initialization mode: what exit of initialization mode would publish for
+ *   the current parameter and input values (FMI 2.0 section 3.2.3 and FMI 3.0 allow a get of
+ *   a calculated output there), so a master that propagates outputs to inputs before
+ *   exiting initialization mode sees the initial outputs, e.g. the encoder's quantized
+ *   reading, not the outputs' start values.
  *
  * Instances share nothing: every value lives in the instance (independent instances in
  * one process).
@@ -48,6 +53,7 @@ typedef void (*EmitFn)(struct Instance *inst, int status, const char *category, 
 
 typedef struct Instance {
     Core *core;           /* followed in the same block by the model's state */
+    Core *preview;        /* scratch copy of core for outputs read in initialization mode */
     State state;
     char *name;
     int logging_on;
@@ -82,9 +88,10 @@ static Instance *glue_new(const char *name, EmitFn emit, void *env, void *logger
     Instance *inst = calloc(1, sizeof *inst);
     if (!inst) return NULL;
     inst->core = calloc(1, CORE_SIZE);
+    inst->preview = calloc(1, CORE_SIZE);
     inst->name = malloc(strlen(name ? name : "") + 1);
-    if (!inst->core || !inst->name) {
-        free(inst->core), free(inst->name), free(inst);
+    if (!inst->core || !inst->preview || !inst->name) {
+        free(inst->core), free(inst->preview), free(inst->name), free(inst);
         return NULL;
     }
     strcpy(inst->name, name ? name : "");
@@ -96,7 +103,7 @@ static Instance *glue_new(const char *name, EmitFn emit, void *env, void *logger
 
 static void glue_free(Instance *inst) {
     if (!inst) return;
-    free(inst->core), free(inst->name), free(inst);
+    free(inst->core), free(inst->preview), free(inst->name), free(inst);
 }
 
 static int glue_in_state(Instance *inst, const char *fn, int mask) {
@@ -155,8 +162,12 @@ static int glue_check_set(Instance *inst, const char *fn, char type, const unsig
     return 1;
 }
 
-static void glue_get(Instance *inst, const unsigned vr[], size_t nvr, double out[]) {
-    for (size_t k = 0; k < nvr; k++) out[k] = vr[k] == VR_TIME ? inst->core->time : inst->core->v[vr[k]];
+/* glue_values (below): the value array a get reads */
+static const double *glue_values(Instance *inst, const char *fn, const unsigned vr[], size_t nvr);
+
+static void glue_get(Instance *inst, const char *fn, const unsigned vr[], size_t nvr, double out[]) {
+    const double *v = glue_values(inst, fn, vr, nvr);
+    for (size_t k = 0; k < nvr; k++) out[k] = vr[k] == VR_TIME ? inst->core->time : v[vr[k]];
 }
 
 static void glue_set(Instance *inst, const unsigned vr[], size_t nvr, const double in[]) {
@@ -164,21 +175,29 @@ static void glue_set(Instance *inst, const unsigned vr[], size_t nvr, const doub
 }
 
 /* -- initialization -------------------------------------------------------------------- */
-static int glue_parameters_in_range(Instance *inst, const char *fn) {
+/* 1 if every parameter in c lies in its declared range; else 0 with the first one named in msg. */
+static int glue_parameter_ranges(const Core *c, char *msg) {
     for (size_t i = 0; i < N_VARS; i++) {
         const VarInfo *v = &VARS[i];
         if (v->causality != 'p' || v->type == 'B') continue;
-        double x = inst->core->v[i];
+        double x = c->v[i];
         int bad = isnan(x) || (v->type == 'R' && !isfinite(x)) ||
                   (v->has_min && (v->min_exclusive ? x <= v->min : x < v->min)) || (v->has_max && x > v->max);
         if (bad) {
-            glue_log(inst, S_ERROR, "%s: parameter '%s' = %s is outside %s%s, %s]", fn, v->name, NUM(x),
+            snprintf(msg, MODEL_MSG_SIZE, "parameter '%s' = %s is outside %s%s, %s]", v->name, NUM(x),
                      v->min_exclusive ? "(" : "[", NUM(v->has_min ? v->min : -INFINITY),
                      NUM(v->has_max ? v->max : INFINITY));
             return 0;
         }
     }
     return 1;
+}
+
+static int glue_parameters_in_range(Instance *inst, const char *fn) {
+    char msg[MODEL_MSG_SIZE] = "";
+    if (glue_parameter_ranges(inst->core, msg)) return 1;
+    glue_log(inst, S_ERROR, "%s: %s", fn, msg);
+    return 0;
 }
 
 /* The first non-finite input, or NULL. */
@@ -213,6 +232,32 @@ static int glue_exit_initialization(Instance *inst, const char *fn) {
     }
     model_publish_initial(MODEL_OF(c), c->v);
     return S_OK;
+}
+
+/* The values a get reads: the instance's own, except in initialization mode, where the
+ * outputs are those glue_exit_initialization would publish now. The model is built from
+ * the current parameters and inputs in a scratch copy of the instance (the same
+ * model_setup and model_publish_initial), which nothing else reads; the instance itself
+ * is not changed. Where exit would publish nothing (parameters refused, an input not
+ * finite) the outputs are the instance's own (their start values), with a warning. */
+static const double *glue_values(Instance *inst, const char *fn, const unsigned vr[], size_t nvr) {
+    if (inst->state != ST_INITIALIZATION) return inst->core->v;
+    int wants_output = 0;
+    for (size_t k = 0; k < nvr; k++) wants_output |= vr[k] < N_VARS && VARS[vr[k]].causality == 'o';
+    if (!wants_output) return inst->core->v;
+    Core *p = inst->preview;
+    memcpy(p, inst->core, CORE_SIZE);
+    char msg[MODEL_MSG_SIZE] = "";
+    int refused = !glue_parameter_ranges(p, msg) || model_setup(MODEL_OF(p), p->v, msg);
+    const VarInfo *bad = refused ? NULL : glue_bad_input(p);
+    if (bad) snprintf(msg, sizeof msg, "input %s = %s is not finite", bad->name, NUM(p->v[bad->vr]));
+    if (refused || bad) {
+        glue_log(inst, S_WARNING, "%s in initialization mode: %s; the outputs read are their start values", fn,
+                 msg);
+        return inst->core->v;
+    }
+    model_publish_initial(MODEL_OF(p), p->v);
+    return p->v;
 }
 
 /* -- stepping ---------------------------------------------------------------------------- */
