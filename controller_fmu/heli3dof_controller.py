@@ -92,6 +92,14 @@ def _doc(name: str):
             1,
             2,
         ),
+        "measure_at_first_step": (
+            None,
+            "Initial state (not in the paper): false = the rate estimators and the reference prefilter "
+            "start at the inputs of initialization; true = at the inputs of the first doStep, for a "
+            "master that leaves the inputs at 0 during initialization",
+            None,
+            None,
+        ),
     }
     return table[name]
 
@@ -191,11 +199,11 @@ class Heli3DofController(TableSlave):
         return Inputs(*[getattr(self, name) for name in _INPUT_NAMES])
 
     def model_outputs(self, initial: bool) -> dict:
-        out = self.model.compute(self._inputs_now()) if initial else self._last
+        out = self.model.initial_outputs(self._inputs_now()) if initial else self._last
         return {name: getattr(out, name) for name in _OUTPUT_NAMES}
 
     def model_publish(self, initial: bool) -> None:
-        out = self.model.compute(self._inputs_now()) if initial else self._last
+        out = self.model.initial_outputs(self._inputs_now()) if initial else self._last
         for name in _OUTPUT_NAMES:
             setattr(self, name, getattr(out, name))
 

@@ -30,6 +30,9 @@ Two choices that the paper does not have, off by default (the defaults are the p
 
 The rate source of step 1 is the third such choice: ``use_rate_inputs`` false = the
 filtered differentiator (the rig's), true = the rate inputs (the plant's rate outputs).
+The fourth, ``measure_at_first_step`` (off by default), says where the rate estimators and
+the reference prefilter start: false = at the inputs of initialization, true = at those of
+the first sample (for a master that leaves the inputs at 0 during initialization).
 
 (15) is evaluated as theta_d* = atan(nu1 / (cos(eps) nu2)), the principal value the paper
 writes: it equals atan2(nu1, cos(eps) nu2) for nu2 > 0 and keeps (6) consistent with
@@ -107,6 +110,9 @@ class ControllerParams:
     # saturation handling (not in the paper; the defaults are the paper's)
     adapt_hold_saturated: bool = False  # True: no alpha (21) increase while a voltage (31) exceeds V_max
     allocation: int = PAPER_ALLOCATION  # 1 = paper (31) saturated per motor, 2 = differential priority
+    # initial state (not in the paper): True = the rate estimators and the prefilter start at
+    # the inputs of the first step, not at those of initialization (see initial_outputs)
+    measure_at_first_step: bool = False
 
     @property
     def G(self) -> float:
@@ -263,6 +269,20 @@ class Autopilot:
         self.ref_filters[0].reset(u.eps_ref, 0.0)
         self.ref_filters[1].reset(u.psi_ref, 0.0)
         self.initialized = True
+
+    def initial_outputs(self, u: Inputs) -> Outputs:
+        """The outputs at initialization, for the inputs u there.
+
+        The estimators and the prefilter start at u (:meth:`initialize`), unless
+        ``measure_at_first_step``: then they start at the inputs of the first :meth:`step`,
+        for a master that leaves the inputs at 0 (or their start values) during
+        initialization and sets the measurement only before the first step. The outputs are
+        those of :meth:`compute` either way.
+        """
+        out = self.compute(u)
+        if self.p.measure_at_first_step:
+            self.initialized = False
+        return out
 
     # ------------------------------------------------------------------------------
     def _references(self, u: Inputs):

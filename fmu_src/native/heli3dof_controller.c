@@ -9,7 +9,8 @@
  * of the limited nu1; the pitch reference filter (Fig. 4); u2 (24); the voltages (31), saturated,
  * with the integrators that push a saturated motor further held for the sample. Not in the
  * paper, off by default: the differential-priority allocation (allocation = 2) and the
- * saturation-aware adaptation (adapt_hold_saturated), as in autopilot.py.
+ * saturation-aware adaptation (adapt_hold_saturated), as in autopilot.py; nor the start of
+ * the estimators at the first step (measure_at_first_step).
  *
  * Every expression is written in the operation order of the Python code (pow() where it
  * writes **, the same summation order in the matrix exponential), so that, compiled
@@ -173,7 +174,7 @@ static void law_commit(Law *l, double T_e, int hold, int hold_gain_increase) {
 
 /* -- the autopilot (autopilot.py) ----------------------------------------------------------- */
 typedef struct {
-    int mode, use_rate_inputs, prefilter, adapt_hold_saturated, allocation;
+    int mode, use_rate_inputs, prefilter, adapt_hold_saturated, allocation, measure_at_first_step;
     double theta_d_max, tan_theta_d_max, K_F, V_max;
     double k_psi, k_eps, g_comp, k_th; /* J_psi/L_a, J_eps/L_a, G/L_a, J_theta/L_h */
     Law law[3];                        /* psi, eps, theta */
@@ -211,6 +212,7 @@ int model_setup(void *state, const double *v, char *msg) {
     m->prefilter = v[VR_prefilter] != 0.0;
     m->adapt_hold_saturated = v[VR_adapt_hold_saturated] != 0.0;
     m->allocation = (int)v[VR_allocation];
+    m->measure_at_first_step = v[VR_measure_at_first_step] != 0.0;
     if (m->allocation != PAPER_ALLOCATION && m->allocation != PRIORITY_ALLOCATION)
         FAIL("allocation = %d: expected 1 (paper) or 2 (differential priority)", m->allocation);
     m->theta_d_max = v[VR_theta_d_max], m->K_F = v[VR_K_F], m->V_max = v[VR_V_max];
@@ -372,7 +374,13 @@ static void commit(ModelState *m, double T_e) {
     filter_advance(&m->theta_filter, m->theta_cmd, T_e);
 }
 
-void model_publish_initial(void *state, double *v) { compute((ModelState *)state, v); }
+/* Autopilot.initial_outputs: the estimators and the prefilter start at the inputs of
+ * initialization, or, with measure_at_first_step, at those of the first step. */
+void model_publish_initial(void *state, double *v) {
+    ModelState *m = (ModelState *)state;
+    compute(m, v);
+    if (m->measure_at_first_step) m->initialized = 0;
+}
 
 int model_step(void *state, double *v, double t, double T_e, char *msg) {
     ModelState *m = (ModelState *)state;
