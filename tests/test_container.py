@@ -1,6 +1,15 @@
 """Interoperability tier, the closed loop as one container FMU (fmpy's container): it
 validates, runs with fmpy's simulate_fmu from a shipped scenario, needs no Python inside,
-and matches the harness's Jacobi coupling (its semantics), not Gauss-Seidel."""
+and matches the harness's Jacobi coupling (its semantics), not Gauss-Seidel.
+
+fmpy's container copies every connection once in Initialization Mode, before
+exitInitializationMode, and then after each step. The FMUs' outputs read there are the
+initial ones (the plant's quantized encoder reading on `rig`, the controller's first
+command), so the controller starts from the measurement the harness gives it. What still
+differs on a set with a motor lag (tau_m > 0, `rig` and `calibrated`): the plant's motor
+voltages start at its inputs at initialization, which the container gives the controller's
+first command and the harness its start value 0 (the harness leaves the plant's
+initialization first, then the controller's)."""
 
 from __future__ import annotations
 
@@ -22,20 +31,47 @@ ANGLES = ["plant.eps", "plant.theta", "plant.psi"]
 VOLTS = ["controller.Vf", "controller.Vb"]
 
 
-@pytest.fixture(scope="module")
-def container(variant_fmus, tmp_path_factory) -> Path:
+def _export(tmp_path_factory, params: str) -> Path:
     return export_fmu(
         ROOT / "systems" / "closed_loop.toml",
         tmp_path_factory.mktemp("c") / "HeliClosedLoop.fmu",
-        params="paper",
+        params=params,
     )
 
 
-def _harness(tmp: Path, coupling: str, controller: str, stop: float):
+@pytest.fixture(scope="module")
+def container(variant_fmus, tmp_path_factory) -> Path:
+    return _export(tmp_path_factory, "paper")
+
+
+@pytest.fixture(scope="module")
+def rig_container(variant_fmus, tmp_path_factory) -> Path:
+    return _export(tmp_path_factory, "rig")
+
+
+def _harness(tmp: Path, coupling: str, controller: str, stop: float, params="paper", set_values=None):
     s = tmp / f"{coupling}.toml"
     s.write_text(f'extends = "{ROOT / "systems" / "closed_loop_fmi3.toml"}"\ncoupling = "{coupling}"\n')
     return harness.run(
-        "tracking_gust", system=s, controller=controller, params="paper", stop_time=stop, window=(0, stop)
+        "tracking_gust",
+        system=s,
+        controller=controller,
+        params=params,
+        stop_time=stop,
+        window=(0, stop),
+        set_values=set_values,
+    )
+
+
+def _container_run(fmu: Path, stop: float, start_values: dict):
+    scen = read_csv(str(library.path("tracking_gust")))
+    return simulate_fmu(
+        str(fmu),
+        stop_time=stop,
+        output_interval=0.01,
+        input=scen,
+        output=ANGLES + VOLTS,
+        start_values=start_values,
     )
 
 
@@ -58,15 +94,7 @@ def test_fmpy_runs_it_from_a_shipped_scenario_as_the_harness_runs_jacobi(
     container, tmp_path, controller, mode
 ):
     stop = 60.0
-    scen = read_csv(str(library.path("tracking_gust")))
-    res = simulate_fmu(
-        str(container),
-        stop_time=stop,
-        output_interval=0.01,
-        input=scen,
-        output=ANGLES + VOLTS,
-        start_values={"controller.mode": mode},
-    )
+    res = _container_run(container, stop, {"controller.mode": mode})
     jacobi = _harness(tmp_path, "jacobi", controller, stop).df
     gauss = _harness(tmp_path, "gauss-seidel", controller, stop).df
     assert len(res) == len(jacobi) == 6001
@@ -78,3 +106,34 @@ def test_fmpy_runs_it_from_a_shipped_scenario_as_the_harness_runs_jacobi(
     off_j = max(np.max(np.abs(res[c] - jacobi[c].to_numpy())) for c in ANGLES)
     off_gs = max(np.max(np.abs(res[c] - gauss[c].to_numpy())) for c in ANGLES)
     assert off_gs > 1e-6 and off_gs > 1000 * off_j
+
+
+@pytest.mark.parametrize("controller, mode", [("astw", 1), ("pid", 2)])
+def test_on_rig_the_container_matches_jacobi_where_the_motors_have_no_lag(
+    rig_container, tmp_path, controller, mode
+):
+    """On `rig` (encoder quantization, friction, thrust ratio, pendulum offset) the container's
+    controller starts from the plant's quantized reading (-0.480136 rad) as the harness's
+    does: with the motor lag off the two agree to the last bit of the angles' tolerance."""
+    stop = 60.0
+    res = _container_run(rig_container, stop, {"controller.mode": mode, "plant.tau_m": 0.0})
+    jacobi = _harness(tmp_path, "jacobi", controller, stop, "rig", ["plant.tau_m=0"]).df
+    assert len(res) == len(jacobi) == 6001
+    for c in ANGLES:
+        assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-9, c
+    for c in VOLTS:
+        assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-8, c
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the plant's motor lag starts at its inputs at initialization: the container gives it the "
+    "controller's first command, the harness 0 V (plant initialized before the controller); "
+    "matching needs the plant's initial motor state defined apart from its inputs",
+)
+def test_on_rig_with_its_motor_lag_the_container_matches_jacobi(rig_container, tmp_path):
+    stop = 10.0
+    res = _container_run(rig_container, stop, {})
+    jacobi = _harness(tmp_path, "jacobi", "astw", stop, "rig").df
+    for c in ANGLES:
+        assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-9, c
