@@ -4,7 +4,10 @@ Export (``helicosim export-ssp``): ``SystemStructure.ssd`` with the components (
 in ``resources/``), their connectors (kind and type, Real ones with their unit), the
 system-level input connectors of the scenario columns, the connections (a
 ``ssc:LinearTransformation`` where units convert), the units, every parameter set as an
-``.ssv`` in ``resources/`` (the chosen one bound to the system), and on the system two
+``.ssv`` in ``resources/`` (the chosen one bound to the system), on each component its start
+values with, for its inputs connected from a component the harness initializes before it,
+the source's initial output on the chosen set (the controller's measurement inputs: the
+plant's initial encoder readings), and on the system two
 annotations: OMSimulator's (``org.openmodelica``: a fixed-step master at the communication
 step, the one form of master OMSimulator takes) and one of type ``org.helicosim.system``
 with what SSP has no element for: the communication step, the coupling and its order, the
@@ -127,6 +130,35 @@ def _units(plan, used: set[str]) -> ET.Element | None:
     return units
 
 
+def _initial_inputs(system: System, plan, params: str | None) -> dict[str, dict[str, float]]:
+    """{component: {input: value}}: the inputs the harness gives a component when it
+    leaves Initialization Mode, from the components that leave it before (the harness
+    initializes in reverse order: the plant before the controller), for the parameter set
+    ``params``: the sources' initial outputs, converted as the connection converts them.
+
+    Written as start values of those inputs, they give a master that does not propagate
+    outputs in Initialization Mode the harness's initial state, e.g. the controller's
+    measurement inputs the plant's quantized encoder reading on `rig`."""
+    from .simulation import Simulation
+
+    rank = {name: i for i, name in enumerate(reversed(system.order))}
+    links = [ln for ln in plan.links if rank[ln.src] < rank[ln.dst]]
+    if not links:
+        return {}
+    out: dict[str, dict[str, float]] = {}
+    try:
+        with Simulation(system, params=params, stop_time=system.start_time + system.step) as sim:
+            sim.initialize()
+            for ln in links:
+                value = sim.get(f"{ln.src}.{ln.src_var}") * ln.gain + ln.offset
+                out.setdefault(ln.dst, {})[ln.dst_var] = value
+    except HelicosimError as exc:
+        raise HelicosimError(
+            f"{system.path}: the initial outputs for the inputs' start values could not be computed: {exc}"
+        ) from None
+    return out
+
+
 def export_ssp(system_path: str | Path, out: str | Path, params: str | None = None) -> Path:
     """Write the system as an SSP archive ``out`` and validate it against the SSP schemas."""
     from .contract import check
@@ -160,6 +192,7 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
     if bound is not None:
         binds = ET.SubElement(sys_el, _q("ssd:ParameterBindings"))
         ET.SubElement(binds, _q("ssd:ParameterBinding"), source=pset_files[bound])
+    initial = _initial_inputs(system, plan, bound)
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
     sources = {}
     for comp_name, comp in system.components.items():
@@ -182,13 +215,14 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
             if v.type == "Real" and v.unit:
                 used_units.add(v.unit)
             cs.append(c)
-        if comp.start:
+        start = {**comp.start, **initial.get(comp_name, {})}
+        if start:
             binds = ET.SubElement(el, _q("ssd:ParameterBindings"))
             b = ET.SubElement(binds, _q("ssd:ParameterBinding"))
             values = ET.SubElement(b, _q("ssd:ParameterValues"))
             entries = [  # names unqualified: the binding is the component's
                 (k, v, plan.types.get(f"{comp_name}.{k}", "Real"), plan.units.get(f"{comp_name}.{k}"))
-                for k, v in sorted(comp.start.items())
+                for k, v in sorted(start.items())
             ]
             values.append(_parameter_set(f"{comp_name} start values", entries))
     links = ET.SubElement(sys_el, _q("ssd:Connections"))

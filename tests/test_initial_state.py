@@ -233,3 +233,22 @@ def test_the_three_builds_start_alike_bit_for_bit(variant_fmus, tmp_path, first_
     first = ap.initial_outputs(Inputs(eps_ref=-27.5 * np.pi / 180, eps_meas=0.0))
     assert first.Vf == runs[0][0, 3]
     assert ap.initialized is not first_step
+
+
+# -- start values in the SSP export ----------------------------------------------------------
+@pytest.mark.parametrize("params, eps0", [("paper", -0.4799655442984406), ("rig", -0.48013598660820567)])
+def test_the_ssp_starts_the_controller_inputs_at_the_plants_initial_outputs(fmus, tmp_path, params, eps0):
+    """For a master that applies the components' bindings and does not propagate outputs in
+    Initialization Mode: the controller's measurement inputs start at what the harness gives
+    them (the plant's initial encoder readings on the chosen set)."""
+    from helicosim.harness.simulation import Simulation
+    from helicosim.harness.ssp import export_ssp, load_ssp
+
+    ssp = export_ssp(SYSTEM, tmp_path / "loop.ssp", params=params)
+    start = load_ssp(ssp).components["controller"].start
+    with Simulation(SYSTEM, params=params, stop_time=0.01) as sim:
+        sim.initialize()
+        want = {d: sim.get(f"plant.{s}") for s, d in LINKS}
+    assert {d: start[d] for _, d in LINKS} == want
+    assert start["eps_meas"] == eps0
+    assert "Vf" not in load_ssp(ssp).components["plant"].start  # the harness starts the plant at 0 V
