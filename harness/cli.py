@@ -251,6 +251,7 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
     ex.add_argument("--params", default=None, help="the parameter set to bind")
     ex.add_argument("--out", required=True, help="the .ssp file to write")
+    ex.add_argument("--force", action="store_true", help="replace an existing --out file")
     _fmus_option(ex)
 
     ef = command(
@@ -266,6 +267,7 @@ def _parser() -> argparse.ArgumentParser:
     ef.add_argument("--params", default=None, help="parameter set for the parameters' start values")
     ef.add_argument("--controller", default=None, help="controller choice for the start values")
     ef.add_argument("--out", required=True, help="the .fmu file to write")
+    ef.add_argument("--force", action="store_true", help="replace an existing --out file")
     ef.add_argument(
         "--keep-fmus", action="store_true", help="put the system's own FMUs inside, not FMI 3.0 twins"
     )
@@ -435,7 +437,7 @@ def _dispatch(args) -> int:
     if args.command == "export-ssp":
         from .ssp import export_ssp
 
-        print(export_ssp(_system_of(args), Path(args.out), params=args.params))
+        print(export_ssp(_system_of(args), Path(args.out), params=args.params, force=args.force))
         return EXIT_OK
     if args.command == "export-fmu":
         from .container import export_fmu
@@ -447,6 +449,7 @@ def _dispatch(args) -> int:
                 params=args.params,
                 controller=args.controller,
                 prefer_native=not args.keep_fmus,
+                force=args.force,
             )
         )
         return EXIT_OK

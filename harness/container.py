@@ -28,7 +28,6 @@ be given as FMI 3.0 type names, and the archive it writes contains a stray
 
 from __future__ import annotations
 
-import shutil
 import tempfile
 import zipfile
 from pathlib import Path
@@ -47,9 +46,18 @@ def _fmi3_twin(fmu: Path) -> Path:
 
 
 def export_fmu(
-    system_path, out, params: str | None = None, controller: str | None = None, prefer_native: bool = True
+    system_path,
+    out,
+    params: str | None = None,
+    controller: str | None = None,
+    prefer_native: bool = True,
+    force: bool = False,
 ) -> Path:
-    """Write the system as one container FMU ``out`` and validate it with fmpy."""
+    """Write the system as one container FMU ``out`` and validate it with fmpy (an
+    existing ``out`` is replaced only with ``force``)."""
+    from .pathrule import check_name, export, export_target
+
+    out = export_target(out, force)
     from fmpy import read_model_description
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component, Configuration, Connection
@@ -88,6 +96,11 @@ def export_fmu(
             raise HelicosimError(f"{name}: {path.name} has no co-simulation interface")
         mds[name] = md
         comps[name] = Component(name=name, filename=path, modelDescription=md)
+    stems = [Path(c.filename).stem for c in comps.values()]  # fmpy's folders in resources/
+    for stem in stems:
+        check_name(stem, "container part (an FMU's file name)")
+    if len(set(stems)) != len(stems):
+        raise HelicosimError(f"{system.path}: two components' FMUs have one file name: {', '.join(stems)}")
     by_name = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
 
     def as_fmi3(v: ModelVariable) -> ModelVariable:
@@ -191,23 +204,21 @@ def export_fmu(
         connections=connections,
         variableMappings=mappings,
     )
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="helicosim_container_") as tmp:
         build = Path(tmp) / "build"
         build.mkdir()
         raw = Path(tmp) / "raw.fmu"
         create_container_fmu(config, build, raw)
-        part = out.with_name(out.name + ".part")
-        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                if item.filename != "Container.zip":  # fmpy zips its own output folder into itself
-                    zout.writestr(item, zin.read(item.filename))
-        problems = validate_fmu(str(part))
-        if problems:
-            part.unlink(missing_ok=True)
-            raise HelicosimError(
-                f"{out}: the container FMU does not validate: " + "; ".join(map(str, problems[:3]))
-            )
-        shutil.move(part, out)
-    return out
+
+        def write(part: Path) -> None:
+            with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zout:
+                for item in zin.infolist():
+                    if item.filename != "Container.zip":  # fmpy zips its own output folder into itself
+                        zout.writestr(item, zin.read(item.filename))
+            problems = validate_fmu(str(part))
+            if problems:
+                raise HelicosimError(
+                    f"{out}: the container FMU does not validate: " + "; ".join(map(str, problems[:3]))
+                )
+
+        return export(out, write)

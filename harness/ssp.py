@@ -119,10 +119,16 @@ def _units(plan, used: set[str]) -> ET.Element | None:
     return units
 
 
-def export_ssp(system_path: str | Path, out: str | Path, params: str | None = None) -> Path:
-    """Write the system as an SSP archive ``out`` and validate it against the SSP schemas."""
+def export_ssp(
+    system_path: str | Path, out: str | Path, params: str | None = None, force: bool = False
+) -> Path:
+    """Write the system as an SSP archive ``out`` and validate it against the SSP schemas
+    (an existing ``out`` is replaced only with ``force``)."""
     from .contract import check
+    from .pathrule import export, export_target
     from .system import _read_with_base, load_system, placeholders
+
+    out = export_target(out, force)
 
     system = load_system(system_path)
     rep = check(system)
@@ -225,25 +231,23 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
     ann = ET.SubElement(notes, _q("ssc:Annotation"), type=ANNOTATION)
     ET.SubElement(ann, "{https://helicosim.org/ssp}System").text = json.dumps(info, sort_keys=True)
     ET.indent(root)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    part = out.with_name(out.name + ".part")
-    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
-        for comp_name, comp in system.components.items():
-            z.write(comp.fmu, f"resources/{sources[comp_name]}")
-        for pname, member in pset_files.items():
-            values = load_parameter_set(system, pname)
-            z.writestr(member, _ssv(pname, values, plan.types, plan.units))
-    try:
-        from fmpy.ssp.ssd import read_ssd
 
-        read_ssd(str(part), validate=True)
-    except Exception as exc:  # noqa: BLE001 - fmpy raises a plain Exception listing the schema errors
-        part.unlink(missing_ok=True)
-        raise HelicosimError(f"{out}: the SSP written does not validate: {exc}") from None
-    part.replace(out)
-    return out
+    def write(part: Path) -> None:
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
+            for comp_name, comp in system.components.items():
+                z.write(comp.fmu, f"resources/{sources[comp_name]}")
+            for pname, member in pset_files.items():
+                values = load_parameter_set(system, pname)
+                z.writestr(member, _ssv(pname, values, plan.types, plan.units))
+        try:
+            from fmpy.ssp.ssd import read_ssd
+
+            read_ssd(str(part), validate=True)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises a plain Exception listing the schema errors
+            raise HelicosimError(f"{out}: the SSP written does not validate: {exc}") from None
+
+    return export(out, write)
 
 
 # -- import --------------------------------------------------------------------------------
@@ -277,6 +281,18 @@ def _parameters(root, where, prefix: str = "") -> dict[str, object]:
             except (TypeError, ValueError):
                 raise SystemFileError(f"{where}: parameter {name}: {value!r} is not a valid {kind}") from None
     return out
+
+
+def _inside(path: Path, ssd: Path, source: str, what: str) -> Path:
+    """A file an SSP names, inside the archive (or the .ssd's folder); nothing outside."""
+    from .pathrule import inside
+
+    try:
+        return inside(ssd.parent, source, "")
+    except HelicosimError:
+        raise SystemFileError(
+            f"{path}: {what} {source!r} leaves the SSP (only files inside it are read)"
+        ) from None
 
 
 def _unpacked(path: Path) -> Path:
@@ -367,7 +383,7 @@ def load_ssp(path: str | Path) -> System:
             unsupported.append(f"component {name!r}: type {kind} is not supported (FMUs are)")
             continue
         src = el.get("source", "")
-        fmu = (ssd.parent / src).resolve()
+        fmu = _inside(path, ssd, src, f"component {name!r}: source")
         start: dict[str, object] = {}
         for b in el.iter(_q("ssd:ParameterBinding")):
             start.update(_binding(path, ssd, b, f"component {name!r}", unsupported))
@@ -405,10 +421,10 @@ def load_ssp(path: str | Path) -> System:
         # a connection to a system output: the source is recorded anyway
     psets, default = {}, None
     for name, member in (info.get("parameter_sets") or {}).items():
-        psets[name] = (ssd.parent / member).resolve()
+        psets[name] = _inside(path, ssd, member, f"parameter set {name!r}")
     for b in sys_el.findall(f"{_q('ssd:ParameterBindings')}/{_q('ssd:ParameterBinding')}"):
         if b.get("source"):
-            p = (ssd.parent / b.get("source")).resolve()
+            p = _inside(path, ssd, b.get("source"), "system parameter binding: source")
             pname = next((n for n, q in psets.items() if q == p), None) or p.stem
             psets[pname] = p
             default = default or pname
@@ -469,7 +485,7 @@ def _binding(path, ssd: Path, b, what: str, unsupported: list[str]) -> dict[str,
     prefix = b.get("prefix", "")
     values = {}
     if b.get("source"):
-        values.update(read_ssv((ssd.parent / b.get("source")).resolve(), prefix))
+        values.update(read_ssv(_inside(path, ssd, b.get("source"), "parameter binding: source"), prefix))
     inline = b.find(_q("ssd:ParameterValues"))
     if inline is not None:
         values.update(_parameters(inline, f"{path}: {what}", prefix))

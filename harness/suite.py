@@ -26,6 +26,7 @@ from helicosim.paths import default_system, package_dir
 
 from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
+from .pathrule import check_name, inside
 from .system import read_toml
 
 _ENTRY_KEYS = {
@@ -108,6 +109,7 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
             raise SystemFileError(
                 f"{path}: entry[{i}]: give either 'scenario' (a shipped scenario's name) or 'csv' (a path)"
             )
+        check_name(merged["id"], f"{path}: entry[{i}].id")  # it names the entry's folder
         if merged["id"] in seen:
             raise SystemFileError(f"{path}: entry[{i}]: id {merged['id']!r} appears twice")
         seen.add(merged["id"])
@@ -191,7 +193,7 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
             controller=entry.controller,
             params=entry.params,
             set_values=overrides,
-            out=(out / entry.id) if out else None,
+            out=inside(out, entry.id, "suite entry id") if out else None,
             stop_time=entry.stop_time,
             window=entry.window,
             raise_on_failure=False,

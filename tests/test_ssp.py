@@ -239,8 +239,9 @@ def test_export_ssp_command_line(fmus, tmp_path):
     ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()
     assert 'source="resources/rig.ssv"' in ssd
     bad = subprocess.run(
-        [sys.executable, "-m", "helicosim", "export-ssp", "--params", "nope", "--out", str(out)],
+        [sys.executable, "-m", "helicosim", "export-ssp", "--params", "nope", "--out", str(out), "--force"],
         capture_output=True,
         text=True,
     )
     assert bad.returncode == 2 and "not a parameter set" in bad.stderr
+    assert zipfile.ZipFile(out).read("SystemStructure.ssd").decode() == ssd, "the archive is untouched"

@@ -1,0 +1,164 @@
+"""The one rule for the paths the program writes or opens on a user's behalf.
+
+- A derived name (a suite entry's id, a sweep record, an SSP component's source, a
+  container part) is resolved inside the folder the user named; a name that leaves it is
+  an input error (:func:`inside`). Ids that become folder names are validated as names
+  (:func:`check_name`).
+- An export (an ``.ssp``, an ``.fmu``) is written to a temporary file beside its target
+  and renamed onto it (:func:`export`); an existing target is replaced only with
+  ``--force``; a folder, a device or any other non-regular file as target is an input error.
+- A run folder is written under a lock (:class:`FolderLock`): a second writer into the
+  same folder is refused, naming the process that holds it.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import stat
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from .errors import HelicosimError
+
+#: a name that becomes one path component: starts with a letter or digit, then letters,
+#: digits, ``.``, ``_``, ``+``, ``-``; at most 128 characters
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,127}")
+
+
+def check_name(name, what: str) -> str:
+    """``name`` if it is a valid name for a file or folder of its own; raises HelicosimError."""
+    if not isinstance(name, str) or not NAME.fullmatch(name):
+        raise HelicosimError(
+            f"{what} = {name!r}: not a valid name (a letter or digit, then letters, digits, "
+            "'.', '_', '+' or '-'; at most 128 characters; no path separators)"
+        )
+    return name
+
+
+def inside(root: str | Path, name: str | Path, what: str) -> Path:
+    """``root / name`` resolved, if it stays inside ``root`` (resolved too); raises
+    HelicosimError naming ``what`` when it leaves it (``..``, an absolute path, a symlink)."""
+    base = Path(root).resolve()
+    if str(name) == "" or "\0" in str(name):
+        raise HelicosimError(f"{what} {str(name)!r}: not a path inside {base}")
+    path = (base / name).resolve()
+    if path == base or not path.is_relative_to(base):
+        raise HelicosimError(f"{what} {str(name)!r} leaves {base}: refused (it resolves to {path})")
+    return path
+
+
+def export_target(out: str | Path, force: bool, what: str = "--out") -> Path:
+    """Check an export target before anything is built; returns it as an absolute path."""
+    out = Path(out).absolute()
+    try:
+        st = os.stat(out)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise HelicosimError(f"{what} {out}: cannot use it: {exc.strerror or exc}") from None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise HelicosimError(f"{what} {out}: is a folder; give the file to write (e.g. {out}/system.ssp)")
+        if not stat.S_ISREG(st.st_mode):
+            raise HelicosimError(f"{what} {out}: is not a regular file (a device, pipe or socket): refused")
+        if not force:
+            raise HelicosimError(f"{what} {out}: exists; pass --force to replace it")
+    parent = out.parent
+    if parent.exists() and not parent.is_dir():
+        raise HelicosimError(f"{what} {out}: {parent} is not a folder")
+    return out
+
+
+def export(out: Path, write: Callable[[Path], None], what: str = "--out") -> Path:
+    """Write ``out`` through ``write(temporary)`` (a file beside it) and rename it into place;
+    the temporary file is removed on any failure; an OSError becomes an input error."""
+    tmp = None
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
+        os.close(fd)
+        tmp = Path(name)
+        write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, out)
+        tmp = None
+    except OSError as exc:
+        raise HelicosimError(f"{what} {out}: cannot write it: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+    return out
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+class FolderLock:
+    """An exclusive lock on a folder being written: the file ``.<name>.lock`` beside it,
+    locked with ``flock`` and holding the writer's process id. A second writer gets an
+    input error naming the holder; the lock ends with the process that holds it (a killed
+    writer leaves no stale lock)."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder).absolute()
+        self.path = self.folder.parent / f".{self.folder.name}.lock"
+        self._fd: int | None = None
+
+    def acquire(self) -> FolderLock:
+        try:
+            import fcntl
+        except ImportError:  # no flock on this platform: the folder is written unlocked
+            return self
+        self.folder.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise
+                raise HelicosimError(
+                    f"--out {self.folder}: another process ({self._holder()}) is writing there; "
+                    "wait for it or choose another folder"
+                ) from None
+            # the file may have been removed by the holder that released it: lock the one in place
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def _holder(self) -> str:
+        try:
+            pid = self.path.read_text().strip()
+        except OSError:
+            pid = ""
+        return f"pid {pid}, lock {self.path}" if pid else f"lock {self.path}"
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)
+        finally:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

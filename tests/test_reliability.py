@@ -1,0 +1,210 @@
+"""CLI and harness tier, reliability: nothing outside --out is touched, exports replace
+only on request, run folders are locked, values are what the FMU gets, absurd inputs are
+refused, processes end with their parent. Each test is named after its case.
+
+The signal tests wait for evidence of progress (a lock file, the child's CPU time, a
+record) instead of a fixed sleep, and none asserts a wall-clock bound."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+from helicosim import harness
+from helicosim.harness.cli import main
+from helicosim.harness.errors import HelicosimError
+
+SYSTEM = ROOT / "systems" / "closed_loop.toml"
+#: how long a test waits for evidence that a child got somewhere (not a bound on its speed)
+PATIENCE = 600.0
+
+
+def _short(tmp_path, t_end=2.0, name="s.csv"):
+    p = tmp_path / name
+    p.write_text(f"time,eps_ref,psi_ref\n0,0,0\n{t_end},0,0\n")
+    return p
+
+
+def _cli(*args, **kwargs):
+    return subprocess.Popen(
+        [sys.executable, "-m", "helicosim", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
+
+
+def _wait_for(what: str, condition, proc=None, patience: float = PATIENCE):
+    """Wait until ``condition()`` holds (a child that exits meanwhile fails the test)."""
+    deadline = time.monotonic() + patience
+    while not condition():
+        if proc is not None and proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the child exited ({proc.returncode}) before {what}: {err[-2000:]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"no sign of {what} after {patience:g} s")
+        time.sleep(0.05)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process [s] (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _suite(tmp_path, *entries: str) -> Path:
+    p = tmp_path / "suite.toml"
+    p.write_text("".join(f"[[entry]]\n{e}\nstop_time = 1.0\nwindow = [0.0, 1.0]\n\n" for e in entries))
+    return p
+
+
+# -- 1. paths: nothing outside --out -----------------------------------------------------------
+@pytest.mark.parametrize("bad_id", ["../victim/precious", "..", ".", "", "a/b", "/abs", ".hidden"])
+def test_suite_id_that_is_not_a_name_is_refused_and_nothing_outside_out_is_touched(
+    fmus, tmp_path, capsys, bad_id
+):
+    victim = tmp_path / "victim" / "precious"
+    victim.mkdir(parents=True)
+    (victim / "keep.txt").write_text("mine")
+    out = tmp_path / "work" / "out"
+    manifest = _suite(tmp_path, f'id = {json.dumps(bad_id)}\nscenario = "stabilization"')
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    assert main(["suite", str(manifest), "--jobs", "1", "--out", str(out)]) == 2
+    assert "not a valid name" in capsys.readouterr().err
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before, "nothing was created or removed"
+    assert (victim / "keep.txt").read_text() == "mine"
+
+
+def test_path_rule_refuses_every_escape(tmp_path):
+    from helicosim.harness.pathrule import inside
+
+    (tmp_path / "root").mkdir()
+    (tmp_path / "root" / "link").symlink_to(tmp_path)
+    for name in ["../x", "/etc/passwd", "link/x", "a/../../x", ".", ""]:
+        with pytest.raises(HelicosimError):
+            inside(tmp_path / "root", name, "name")
+    assert inside(tmp_path / "root", "a/b.json", "name") == (tmp_path / "root" / "a" / "b.json").resolve()
+
+
+@pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
+def test_export_target_dev_null_is_refused(fmus, command, capsys):
+    before = os.stat("/dev/null")
+    assert main([command, "--out", "/dev/null", "--force"]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    after = os.stat("/dev/null")
+    assert stat.S_ISCHR(after.st_mode) and after.st_ino == before.st_ino
+
+
+@pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
+def test_export_target_directory_is_refused(fmus, tmp_path, command, capsys):
+    target = tmp_path / "dir"
+    target.mkdir()
+    assert main([command, "--out", str(target)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert list(target.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["dir"]
+
+
+def test_export_target_existing_file_needs_force(fmus, tmp_path, capsys):
+    target = tmp_path / "loop.ssp"
+    target.write_text("a user's file")
+    assert main(["export-ssp", "--out", str(target)]) == 2
+    assert "exists; pass --force to replace it" in capsys.readouterr().err
+    assert target.read_text() == "a user's file"
+    assert main(["export-ssp", "--out", str(target), "--force"]) == 0
+    assert "SystemStructure.ssd" in zipfile.ZipFile(target).namelist()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["loop.ssp"], "no temporary file is left"
+
+
+def test_export_target_in_proc_is_an_input_error(fmus, capsys):
+    assert main(["export-ssp", "--out", "/proc/helicosim-nope/x.ssp"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write it" in err and "Traceback" not in err
+
+
+def test_two_concurrent_runs_into_one_out_one_refused_other_complete(fmus, tmp_path):
+    out = tmp_path / "same"
+    first = _cli("run", str(_short(tmp_path, 20.0)), "--window", "0", "10", "--out", str(out))
+    lock = tmp_path / ".same.lock"
+    _wait_for("the first run's lock", lambda: lock.is_file() and lock.read_text().strip(), first)
+    os.kill(first.pid, signal.SIGSTOP)  # the first writer holds the folder for as long as needed
+    try:
+        second = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "helicosim",
+                "run",
+                str(_short(tmp_path, 1.0, "t.csv")),
+                "--window",
+                "0",
+                "1",
+            ]
+            + ["--out", str(out)],
+            capture_output=True,
+            text=True,
+        )
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
+    assert second.returncode == 2, second.stderr
+    assert f"another process (pid {first.pid}" in second.stderr and "Traceback" not in second.stderr
+    _, err = first.communicate(timeout=PATIENCE)
+    assert first.returncode == 0, err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["stop_time"] == 20.0
+    assert not lock.exists() and not list(tmp_path.glob(".same.*"))
+
+
+def test_failed_run_folder_with_a_users_file_is_not_replaced(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"status": "failed"}))
+    (out / "results.csv").write_text("time\n0\n")
+    (out / "notes.txt").write_text("my notes")
+    csv = _short(tmp_path)
+    for extra in ([], ["--force"]):
+        assert main(["run", str(csv), "--window", "0", "2", "--out", str(out), *extra]) == 2
+        assert "notes.txt" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "my notes"
+    assert (out / "results.csv").read_text() == "time\n0\n"
+    (out / "notes.txt").unlink()
+    assert main(["run", str(csv), "--window", "0", "2", "--out", str(out)]) == 0  # a failed run alone
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "metrics.json", "results.csv"]
+
+
+def test_result_folder_mode_follows_the_umask_not_0700(fmus, tmp_path):
+    old = os.umask(0o022)
+    try:
+        harness.run(_short(tmp_path), out=tmp_path / "o", window=(0, 2))
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "o").stat().st_mode) == 0o755
+
+
+def test_ssp_component_source_outside_the_archive_is_refused(fmus, tmp_path):
+    from helicosim.harness.ssp import export_ssp
+    from helicosim.harness.system import load_system
+
+    good = export_ssp(SYSTEM, tmp_path / "good.ssp")
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                first = text.index('source="resources/', text.index("<ssd:Component"))
+                end = text.index('"', first + len('source="'))
+                data = (text[:first] + 'source="../../../../../etc/passwd' + text[end:]).encode()
+            zout.writestr(item, data)
+    with pytest.raises(HelicosimError, match="leaves the SSP"):
+        load_system(bad)
