@@ -28,8 +28,10 @@ from helicosim.paths import default_system
 from . import outputs
 from .contract import Report, check, declared_range, start_value_problems
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
+from .fmitypes import value_range
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
+from .numbers import is_decimal, parse_decimal
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
 
@@ -108,11 +110,23 @@ def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
     v = value.strip()
     if v.lower() in ("true", "false"):
         return (comp, var), v.lower() == "true"
-    try:
-        num = float(v)
-        return (comp, var), int(num) if num.is_integer() and "." not in v and "e" not in v.lower() else num
-    except ValueError:
+    if not is_decimal(v):
+        if any(c.isdigit() for c in v) and _looks_numeric(v):
+            raise HelicosimError(f"--set {text!r}: {v!r} is not a decimal number (write 1000, not 1_000)")
         return (comp, var), v
+    if "." not in v and "e" not in v.lower() and v.lstrip("+-").isdigit():
+        return (comp, var), int(v)  # exactly: 4294968296 stays 4294968296 to be range-checked
+    num = parse_decimal(v)
+    return (comp, var), int(num) if num.is_integer() and "." not in v and "e" not in v.lower() else num
+
+
+def _looks_numeric(text: str) -> bool:
+    """A value Python would read as a number though it is not written as one (1_000)."""
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
 
 
 def start_values(
@@ -135,6 +149,12 @@ def start_values(
                 f"[choices.controller] option (known: {known})"
             )
         values.update(group[controller])
+        for key, value in (overrides or {}).items():
+            if key in group[controller] and value != group[controller][key]:
+                raise HelicosimError(
+                    f"--set {key[0]}.{key[1]}={value!r} contradicts --controller {controller} "
+                    f"(which sets {key[0]}.{key[1]} = {group[controller][key]!r}): give one of them"
+                )
     values.update(overrides or {})
     return values
 
@@ -202,10 +222,10 @@ def _scenario_range_problems(plan, scen) -> list[str]:
         for ln in plan.scenario_links.get(col, []):
             md = plan.descriptions[ln.dst]
             v = next(x for x in md.modelVariables if x.name == ln.dst_var)
-            if v.min is None and v.max is None:
+            lo, hi = value_range(v.type, declared_range(v))  # an Integer: 32 bits
+            if not (math.isfinite(lo) or math.isfinite(hi)):
                 continue
             values = scen.values[:, j] * ln.gain + ln.offset
-            lo, hi = declared_range(v)
             bad = np.nonzero((values < lo) | (values > hi))[0]
             if len(bad):
                 i = int(bad[0])
@@ -313,6 +333,11 @@ def run(
         outputs.discard(target)
         raise
     warnings += rec.warnings
+    warnings += [
+        f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
+        for (c, v), got in sorted(rec.reported.items())
+        if got != values[(c, v)]
+    ]
     metrics = (
         compute_metrics(
             rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
@@ -333,7 +358,8 @@ def run(
         "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
         "controller": controller,
         "parameter_set": params or sys_.default_parameter_set,
-        "start_values": {f"{c}.{v}": val for (c, v), val in sorted(values.items())},
+        # as the FMUs report them after they were set (what was asked where one cannot say)
+        "start_values": {f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())},
         "scenario": (
             {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
         ),

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from fmpy import read_model_description
 
 from .errors import ContractError, SystemFileError
+from .fmitypes import integer_problem
 from .system import System
 
 
@@ -414,7 +415,10 @@ def _range_problem(v, value) -> str | None:
     """Why a number does not fit a variable's declared range (None if it does)."""
     if v.type not in ("Real", "Integer", "Enumeration") or isinstance(value, bool):
         return None
-    x = float(value)
+    problem = integer_problem(v.type, value)
+    if problem:
+        return problem
+    x = value if isinstance(value, int) else float(value)  # an int compares exactly
     if not math.isfinite(x):
         return "is not finite"
     lo, hi = declared_range(v)

@@ -55,6 +55,7 @@ from fmpy.logging import addLoggerProxy
 from . import fastloop, pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
+from .readback import read_back
 from .scenario import Scenario
 from .system import System
 
@@ -77,6 +78,7 @@ class RunRecord:
     units: dict[str, str] = field(default_factory=dict)
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
     loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
+    reported: dict = field(default_factory=dict)  # {(component, variable): start value read back}
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -554,6 +556,7 @@ class _Run:
     message: str = ""
     loop_seconds: float = 0.0
     loop_cpu_seconds: float = 0.0
+    reported: dict = field(default_factory=dict)
 
 
 def _instantiate(system: System, plan: Plan, run: _Run) -> None:
@@ -571,6 +574,8 @@ def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_value
                 inst.set_value(var, value)
         inst.enter_initialization(t0, t_stop)
         inst.initialized = True
+        mine = [var for (comp, var) in start_values if comp == name]
+        run.reported.update({(name, v): x for v, x in read_back(inst, mine).items()})
     for name in reversed(system.order):
         inst = run.instances[name]
         inst.push_inputs(0, t0)
@@ -771,6 +776,7 @@ def simulate(
         loop_seconds=run.loop_seconds,
         loop_cpu_seconds=run.loop_cpu_seconds,
         units={c: plan.units.get(c, "") for c in columns[1:]},
+        reported=run.reported,
     )
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
+from .numbers import is_decimal, parse_decimal
 
 
 @dataclass
@@ -162,7 +163,7 @@ def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -
                 data[i, j] = 1.0 if cell.lower() == "true" else 0.0
                 continue
             try:
-                value = float(cell)
+                value = parse_decimal(cell)  # not 1_000
             except ValueError:
                 if i == 0 and not _is_number(row[0]):
                     _fail(
@@ -210,11 +211,7 @@ def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -
 
 
 def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-        return True
-    except ValueError:
-        return False
+    return is_decimal(cell)
 
 
 def write_scenario(path: str | Path, columns: dict[str, np.ndarray]) -> None:

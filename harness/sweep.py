@@ -106,10 +106,33 @@ class Varied:
         if self.dist == "choice":
             return self.args[min(int(u * len(self.args)), len(self.args) - 1)]
         mean, sd = self.args
+        a, b = ((x - mean) / sd for x in self.bounds)  # the truncation in standard units
+        if a > 0.0 or b <= 0.0:  # one tail: there, sample the lower tail's mirror image precisely
+            sign = -1.0 if a > 0.0 else 1.0
+            a, b = sorted((sign * a, sign * b))
+            lo, hi = _lower_tail_cdf(a), _lower_tail_cdf(b)
+            q = lo + u * (hi - lo) if sign > 0 else hi - u * (hi - lo)  # quantile u, mirrored
+            z = statistics.NormalDist().inv_cdf(min(max(q, 5e-324), 0.5))
+            return mean + sd * sign * min(max(z, a), b)
         nd = statistics.NormalDist(mean, sd)
         lo, hi = (nd.cdf(b) if math.isfinite(b) else float(b > 0) for b in self.bounds)
         q = lo + u * (hi - lo)
         return nd.inv_cdf(min(max(q, 1e-15), 1.0 - 1e-15))
+
+
+def _truncated_mass(a: float, b: float) -> float:
+    """The standard normal's probability in [a, b] (computed in the tail it lies in)."""
+    if a > 0.0:
+        a, b = -b, -a
+    if b <= 0.0:
+        return _lower_tail_cdf(b) - _lower_tail_cdf(a)
+    return 1.0 - _lower_tail_cdf(a) - _lower_tail_cdf(-b)
+
+
+def _lower_tail_cdf(z: float) -> float:
+    """The standard normal's cdf at z <= 0, without the cancellation of 1 + erf (exact to
+    the last digits far into the tail, down to about -38)."""
+    return 0.5 * math.erfc(-z / math.sqrt(2.0)) if math.isfinite(z) else 0.0
 
 
 @dataclass
@@ -178,6 +201,17 @@ def _parse_varied(path: Path, name: str, spec) -> Varied:
     hi = _num(path, f"{key}.max", spec["max"]) if "max" in spec else math.inf
     if ("min" in spec or "max" in spec) and dist != "normal":
         raise _err(path, key, "min and max truncate a normal distribution only")
+    if dist == "normal":
+        if not lo < hi:
+            raise _err(path, key, f"the truncation [min, max] = [{lo:g}, {hi:g}] is empty or inverted")
+        mass = _truncated_mass((lo - args[0]) / args[1], (hi - args[0]) / args[1])
+        if not mass > 0.0:
+            raise _err(
+                path,
+                key,
+                f"normal = {raw!r} puts no representable probability in [{lo:g}, {hi:g}] "
+                "(the bounds lie too many standard deviations from the mean)",
+            )
     if "scale" in spec:
         cols = spec["scale"]
         if isinstance(cols, str):
@@ -418,6 +452,14 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
             if md is None or var not in {x.name for x in md.modelVariables}:
                 raise SystemFileError(
                     f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}"
+                )
+    for v in spec.varied:
+        for ctrl in spec.controllers:
+            chosen = system.choices.get("controller", {}).get(ctrl, {}) if ctrl is not None else {}
+            if v.start in chosen:
+                raise SystemFileError(
+                    f"{spec.path}: vary.{v.name} contradicts controllers = {spec.controllers!r}: the "
+                    f"choice {ctrl!r} sets {v.name} = {chosen[v.start]!r}; vary it or choose it, not both"
                 )
     base = {}
     for md_name, md in rep.plan.descriptions.items():

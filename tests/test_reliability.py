@@ -208,3 +208,131 @@ def test_ssp_component_source_outside_the_archive_is_refused(fmus, tmp_path):
             zout.writestr(item, data)
     with pytest.raises(HelicosimError, match="leaves the SSP"):
         load_system(bad)
+
+
+# -- 2. values are what the FMU gets -------------------------------------------------------------
+@pytest.mark.parametrize(
+    "value", ["4294968296", "2147483648", "-2147483649"], ids=["2^32+1000", "2^31", "-2^31-1"]
+)
+def test_integer_2_32_and_beyond_int32_is_refused_before_running(fmus, tmp_path, capsys, value):
+    out = tmp_path / "o"
+    args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]
+    assert main([*args, "--set", f"plant.encoder_counts_eps={value}"]) == 2
+    err = capsys.readouterr().err
+    assert f"plant.encoder_counts_eps = {value} does not fit an FMI Integer (32-bit" in err
+    assert not out.exists() and not list(tmp_path.glob(".o*"))
+
+
+def test_integer_in_int32_but_outside_declared_range_is_refused(fmus, tmp_path, capsys):
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(tmp_path / "o"),
+                 "--set", "plant.encoder_counts_eps=-5"]) == 2  # fmt: skip
+    assert "outside its declared range" in capsys.readouterr().err
+
+
+def test_controller_pid_with_set_controller_mode_1_is_refused_naming_both(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out), "--controller", "pid"]
+    assert main([*args, "--set", "controller.mode=1"]) == 2
+    err = capsys.readouterr().err
+    assert "--set controller.mode=1 contradicts --controller pid" in err and "controller.mode = 2" in err
+    assert not out.exists()
+    assert main([*args, "--set", "controller.mode=2"]) == 0, "agreeing with the choice is fine"
+
+
+def test_manifest_records_the_start_values_the_fmu_reports(fmus, tmp_path, monkeypatch):
+    from helicosim.harness import master
+
+    res = harness.run(_short(tmp_path), controller="pid", out=tmp_path / "o", window=(0, 2))
+    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert man["start_values"]["controller.mode"] == 2 and res.warnings == []
+    real = master.read_back
+
+    def fmu_that_clamps(inst, names):
+        got = real(inst, names)
+        return {**got, "encoder_counts_eps": 1000} if "encoder_counts_eps" in got else got
+
+    monkeypatch.setattr(master, "read_back", fmu_that_clamps)
+    res = harness.run(
+        _short(tmp_path), out=tmp_path / "p", window=(0, 2), set_values=["plant.encoder_counts_eps=4096"]
+    )
+    man = json.loads((tmp_path / "p" / "manifest.json").read_text())
+    assert man["start_values"]["plant.encoder_counts_eps"] == 1000
+    assert any("plant.encoder_counts_eps = 4096: the FMU reports 1000" in w for w in res.warnings)
+
+
+# -- 5. finite but absurd inputs ----------------------------------------------------------------
+@pytest.mark.parametrize("where", ["set", "csv"])
+def test_number_with_underscore_1_000_is_refused(fmus, tmp_path, capsys, where):
+    if where == "set":
+        args = [str(_short(tmp_path)), "--set", "plant.J_eps=1_000"]
+        expected = "'1_000' is not a decimal number"
+    else:
+        csv = tmp_path / "u.csv"
+        csv.write_text("time,eps_ref,psi_ref\n0,0,0\n2,1_000,0\n")
+        args, expected = [str(csv)], "row 3, column 'eps_ref'"
+    assert main(["run", *args, "--window", "0", "2", "--out", str(tmp_path / "o")]) == 2
+    assert expected in capsys.readouterr().err
+
+
+# -- 3. sweeps refuse what cannot work ----------------------------------------------------------
+SWEEP = """
+fmus = "native"
+scenarios = ["tracking_gust"]
+controllers = {controllers}
+params = "paper"
+samples = {samples}
+stop_time = 2.0
+window = [0.0, 2.0]
+
+[vary]
+{vary}
+"""
+
+
+def _sweep_spec(tmp_path, vary: str, controllers='["astw", "pid"]', samples=4, name="spec.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(SWEEP.format(vary=vary, controllers=controllers, samples=samples))
+    return p
+
+
+@pytest.mark.parametrize(
+    "mean,sd,lo,hi", [(0.0, 1.0, 5.0, 6.0), (0.0, 0.01, 0.05, 0.06), (0.0, 1.0, -31.0, -30.0), (2.0, 0.5, -1e9, 0.0),
+                      (0.01, 0.02, 0.0, 1e9), (0.0, 1.0, -1.0, 2.0)],
+)  # fmt: skip
+def test_truncated_normal_samples_inside_its_bounds_as_scipy_truncnorm(tmp_path, mean, sd, lo, hi):
+    from scipy.stats import truncnorm
+
+    from helicosim.harness.sweep import load_spec
+
+    spec = load_spec(
+        _sweep_spec(tmp_path, f'"plant.r_psi" = {{ normal = [{mean}, {sd}], min = {lo}, max = {hi} }}')
+    )
+    (v,) = spec.varied
+    a, b = (lo - mean) / sd, (hi - mean) / sd
+    for u in [1e-6, 0.01, 0.25, 0.5, 0.75, 0.99, 0.999999]:
+        x = v.value(u, None)
+        assert lo <= x <= hi
+        assert x == pytest.approx(truncnorm.ppf(u, a, b, loc=mean, scale=sd), rel=1e-9, abs=1e-12 * sd)
+    assert len({v.value(u, None) for u in (0.1, 0.5, 0.9)}) == 3, "samples differ"
+
+
+@pytest.mark.parametrize(
+    "bounds,expected",
+    [("min = 6.0, max = 5.0", "empty or inverted"), ("min = 5.0, max = 5.0", "empty or inverted"),
+     ("min = 50.0, max = 60.0", "no representable probability")],
+    ids=["inverted", "empty", "beyond-the-tail"],
+)  # fmt: skip
+def test_truncated_normal_empty_or_inverted_truncation_is_refused(tmp_path, bounds, expected):
+    from helicosim.harness.errors import SystemFileError
+    from helicosim.harness.sweep import load_spec
+
+    with pytest.raises(SystemFileError, match=expected):
+        load_spec(_sweep_spec(tmp_path, f'"plant.r_psi" = {{ normal = [0.0, 0.01], {bounds} }}'))
+
+
+def test_sweep_varying_controller_mode_with_controller_choices_is_refused_naming_both(fmus, tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"controller.mode" = { choice = [1, 2] }')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "vary.controller.mode contradicts controllers" in err and "'astw' sets controller.mode = 1" in err
+    assert not (tmp_path / "o").exists()

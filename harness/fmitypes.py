@@ -1,0 +1,38 @@
+"""What an FMI variable's type can hold, checked before a value is sent to an FMU.
+
+An FMI 2.0 Integer (and Enumeration) is a C ``int``, an FMI 3.0 Int32 an ``int32_t``: a
+larger Python integer would wrap to 32 bits in the call and the FMU would run with another
+value than the one asked for. Model descriptions read by :mod:`.contract` name both
+``Integer``.
+"""
+
+from __future__ import annotations
+
+import math
+
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
+#: the integer types of the harness's model descriptions and their range
+INTEGER_RANGES = {"Integer": (INT32_MIN, INT32_MAX), "Enumeration": (INT32_MIN, INT32_MAX)}
+
+
+def integer_problem(fmi_type: str, value) -> str | None:
+    """Why ``value`` does not fit the integer type ``fmi_type`` (None if it does, or if the
+    type is not an integer type)."""
+    limits = INTEGER_RANGES.get(fmi_type)
+    if limits is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+        return None  # not an integer at all: the type check says so
+    lo, hi = limits
+    if not lo <= int(value) <= hi:
+        return f"does not fit an FMI {fmi_type} (32-bit: [{lo}, {hi}])"
+    return None
+
+
+def value_range(fmi_type: str, declared: tuple[float, float]) -> tuple[float, float]:
+    """The declared (min, max) narrowed to what the type can hold."""
+    lo, hi = declared
+    limits = INTEGER_RANGES.get(fmi_type)
+    if limits is not None:
+        lo, hi = max(lo, limits[0]), min(hi, limits[1])
+    return lo, hi

@@ -1,0 +1,23 @@
+"""Numbers as a user writes them: plain decimal notation only.
+
+Python's ``float`` also reads ``1_000`` (as 1000), `` 12 `` and ``١٢`` (other scripts'
+digits); a scenario cell or a ``--set`` value that is not written as a decimal number is
+refused instead of being read as something the user may not have meant.
+"""
+
+from __future__ import annotations
+
+import re
+
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
+
+
+def parse_decimal(text: str) -> float:
+    """``text`` as a float if it is a decimal number (``-1.5e3``, ``inf``); ValueError if not."""
+    if not _DECIMAL.fullmatch(text):
+        raise ValueError(f"{text!r} is not a decimal number")
+    return float(text)
+
+
+def is_decimal(text: str) -> bool:
+    return _DECIMAL.fullmatch(text) is not None
