@@ -332,19 +332,21 @@ def run(
     except BaseException:
         outputs.discard(target)
         raise
+    _end_at_non_finite(rec, len(scen.columns) if scen else 0)
     warnings += rec.warnings
     warnings += [
         f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
         for (c, v), got in sorted(rec.reported.items())
         if got != values[(c, v)]
     ]
-    metrics = (
-        compute_metrics(
-            rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
+        metrics = (
+            compute_metrics(
+                rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+            )
+            if len(rec.data)
+            else {}
         )
-        if len(rec.data)
-        else {}
-    )
     manifest = {
         "status": rec.status,
         "message": rec.message,
@@ -394,9 +396,29 @@ def run(
     if target is not None:
         outputs.commit(target, lambda folder: write_results(result, folder))
         result.out = target.final
-    if rec.status == "failed" and raise_on_failure:
+    if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
+
+
+def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:
+    """A non-finite output from finite inputs (start values and scenario cells are checked
+    finite) ends the run with status ``error`` naming the component and variable; the
+    record keeps the rows before the first such one."""
+    outs = rec.data[:, 1 : rec.data.shape[1] - n_scenario]
+    bad = np.nonzero(~np.isfinite(outs).all(axis=1))[0]
+    if not len(bad):
+        return
+    i = int(bad[0])
+    j = int(np.nonzero(~np.isfinite(outs[i]))[0][0])
+    name = rec.columns[1 + j]
+    t = float(rec.data[i, 0])
+    rec.data = rec.data[:i]
+    rec.status = "error"
+    rec.message = (
+        f"{name} is {float(outs[i, j])!r} at t = {t:.6g} s, from finite inputs: the run ends "
+        "there (the rows before are recorded)"
+    )
 
 
 def format_csv_rows(data: np.ndarray) -> str:

@@ -336,3 +336,63 @@ def test_sweep_varying_controller_mode_with_controller_choices_is_refused_naming
     err = capsys.readouterr().err
     assert "vary.controller.mode contradicts controllers" in err and "'astw' sets controller.mode = 1" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("variant", ["", "_native", "_fmi3"], ids=["python", "native", "fmi3"])
+def test_plant_do_step_1e6_s_needs_too_many_substeps_and_fails_with_the_reason(
+    variant_fmus, tmp_path, variant
+):
+    from helicosim.core.plant import MAX_SUBSTEPS
+
+    system = tmp_path / "long_step.toml"
+    system.write_text(f'extends = "{ROOT / "systems" / f"closed_loop{variant}.toml"}"\nstep = 1000000.0\n')
+    res = harness.run(
+        _short(tmp_path, 1e6), system=system, window=(0, 1e6), raise_on_failure=False, out=tmp_path / "o"
+    )
+    assert res.status == "incomplete" and "plant" in res.message
+    assert f"needs more than {MAX_SUBSTEPS} RK4 substeps of at most h_int = 0.001 s" in res.message
+
+
+def test_plant_substep_limit_leaves_the_shipped_steps_alone():
+    from helicosim.core.plant import MAX_SUBSTEPS, HeliPlant, PlantParams
+
+    plant = HeliPlant(PlantParams(h_int=1e-6))
+    plant.advance(0.01)  # 10^4 substeps: inside the limit
+    with pytest.raises(ValueError, match="needs more than"):
+        plant.advance(1e-6 * (MAX_SUBSTEPS + 1))
+    with pytest.raises(ValueError, match="needs more than"):
+        HeliPlant(PlantParams()).advance(1e308)
+
+
+def test_run_of_1e6_s_is_refused_before_allocating_with_peak_rss_under_budget(fmus, tmp_path):
+    """The record of 10^8 steps would exceed MAX_RECORD_BYTES: refused before anything is
+    allocated; the whole process stays under a budget of 1 GiB of resident memory."""
+    budget_kib = 2**20
+    probe = (
+        "import resource, subprocess, sys\n"
+        "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+        "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+        "sys.stderr.write(p.stderr)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe, sys.executable, "-m", "helicosim", "run", str(_short(tmp_path, 1e6)),
+         "--window", "0", "10", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    code, rss_kib = map(int, proc.stdout.split())
+    assert code == 2 and "more than the 8 GiB a run may hold" in proc.stderr, proc.stderr
+    assert rss_kib < budget_kib, f"peak RSS {rss_kib} KiB"
+    assert "Traceback" not in proc.stderr
+
+
+def test_eps_ref_1e308_gives_status_error_naming_component_and_variable(fmus, tmp_path, capsys):
+    csv = tmp_path / "big.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,1e308,0\n2,1e308,0\n")
+    out = tmp_path / "o"
+    assert main(["run", str(csv), "--window", "0", "2", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "run error: controller.u1 is inf at t = 0 s, from finite inputs" in err and "Warning" not in err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "error" and "controller.u1" in man["message"]
+    with pytest.raises(harness.SimulationError, match="controller.u1 is inf"):
+        harness.run(csv, window=(0, 2))

@@ -26,6 +26,9 @@ from dataclasses import dataclass, fields, replace
 
 TWO_PI = 2.0 * math.pi
 DEG = math.pi / 180.0
+#: the most RK4 substeps one communication step may take (100 s at the default h_int =
+#: 1 ms); a longer step is refused instead of running for hours
+MAX_SUBSTEPS = 100_000
 
 
 @dataclass(frozen=True)
@@ -226,6 +229,11 @@ class HeliPlant:
         if not h > 0.0:
             raise ValueError(f"step size {h!r} must be > 0")
         p = self.p
+        if not h / p.h_int - 1e-9 <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"step size {h!r} s needs more than {MAX_SUBSTEPS} RK4 substeps of at most "
+                f"h_int = {p.h_int!r} s: take shorter communication steps"
+            )
         n = max(1, math.ceil(h / p.h_int - 1e-9))
         dt = h / n
         hdt = 0.5 * dt

@@ -49,6 +49,7 @@ static double quantize(double angle, int counts) {
     return q * floor(angle / q + 0.5);
 }
 
+#define MAX_SUBSTEPS 100000 /* plant.py MAX_SUBSTEPS */
 #define FAIL(...) do { snprintf(msg, MODEL_MSG_SIZE, __VA_ARGS__); return 1; } while (0)
 
 int model_setup(void *state, const double *v, char *msg) {
@@ -153,6 +154,10 @@ int model_step(void *state, double *v, double t, double h, char *msg) {
     m->Vf = v[VR_Vf], m->Vb = v[VR_Vb];
     m->F_eps = v[VR_F_eps], m->F_theta = v[VR_F_theta], m->F_psi = v[VR_F_psi];
     if (!(h > 0.0)) FAIL("step size %s must be > 0", NUM(h));
+    /* HeliPlant.advance: at most MAX_SUBSTEPS substeps (plant.py) */
+    if (!(h / m->h_int - 1e-9 <= MAX_SUBSTEPS))
+        FAIL("step size %s s needs more than %d RK4 substeps of at most h_int = %s s: take shorter "
+             "communication steps", NUM(h), MAX_SUBSTEPS, NUM(m->h_int));
     /* HeliPlant.advance: n = max(1, ceil(h / h_int - 1e-9)) RK4 substeps of h / n */
     double nn = ceil(h / m->h_int - 1e-9);
     long n = nn < 1.0 ? 1 : (long)nn;
