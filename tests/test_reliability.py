@@ -13,11 +13,11 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
 import pytest
+from waiting import PATIENCE, wait_for
 
 from conftest import ROOT
 from helicosim import harness
@@ -25,8 +25,6 @@ from helicosim.harness.cli import main
 from helicosim.harness.errors import HelicosimError
 
 SYSTEM = ROOT / "systems" / "closed_loop.toml"
-#: how long a test waits for evidence that a child got somewhere (not a bound on its speed)
-PATIENCE = 600.0
 
 
 def _short(tmp_path, t_end=2.0, name="s.csv"):
@@ -43,24 +41,6 @@ def _cli(*args, **kwargs):
         text=True,
         **kwargs,
     )
-
-
-def _wait_for(what: str, condition, proc=None, patience: float = PATIENCE):
-    """Wait until ``condition()`` holds (a child that exits meanwhile fails the test)."""
-    deadline = time.monotonic() + patience
-    while not condition():
-        if proc is not None and proc.poll() is not None:
-            out, err = proc.communicate()
-            pytest.fail(f"the child exited ({proc.returncode}) before {what}: {err[-2000:]}")
-        if time.monotonic() > deadline:
-            pytest.fail(f"no sign of {what} after {patience:g} s")
-        time.sleep(0.05)
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process [s] (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _suite(tmp_path, *entries: str) -> Path:
@@ -136,7 +116,7 @@ def test_two_concurrent_runs_into_one_out_one_refused_other_complete(fmus, tmp_p
     out = tmp_path / "same"
     first = _cli("run", str(_short(tmp_path, 20.0)), "--window", "0", "10", "--out", str(out))
     lock = tmp_path / ".same.lock"
-    _wait_for("the first run's lock", lambda: lock.is_file() and lock.read_text().strip(), first)
+    wait_for("the first run's lock", lambda: lock.is_file() and lock.read_text().strip(), first)
     os.kill(first.pid, signal.SIGSTOP)  # the first writer holds the folder for as long as needed
     try:
         second = subprocess.run(

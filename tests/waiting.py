@@ -1,0 +1,44 @@
+"""Waiting for evidence, not for time: the signal tests wait until a child shows progress
+(a file, a record, CPU time it consumed) and never assert how long anything took, so they
+hold on a loaded machine. ``PATIENCE`` only ends a wait that would never succeed."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+#: how long a test waits for evidence that a child got somewhere (not a bound on its speed) [s]
+PATIENCE = 900.0
+
+
+def wait_for(what: str, condition, proc=None, patience: float = PATIENCE) -> None:
+    """Wait until ``condition()`` holds; a child ``proc`` that exits meanwhile fails the test."""
+    deadline = time.monotonic() + patience
+    while not condition():
+        if proc is not None and proc.poll() is not None:
+            _, err = proc.communicate()
+            pytest.fail(f"the child exited ({proc.returncode}) before {what}: {(err or '')[-2000:]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"no sign of {what} after {patience:g} s")
+        time.sleep(0.05)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time a process has consumed [s] (Linux /proc); 0 once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def alive(pid: int) -> bool:
+    """Whether a process exists and is not a zombie."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
