@@ -52,7 +52,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, pythonfmu_exit
+from . import fastloop, lifeline, pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .readback import read_back
@@ -716,6 +716,7 @@ def _catch_signals(run: _Run):
 
     def handler(signum, frame):
         run.interrupted = signal.Signals(signum).name
+        lifeline.note(signum)
 
     for sig in signals:
         signal.signal(sig, handler)

@@ -13,6 +13,7 @@ how much.
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 import signal
 import sys
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from helicosim.paths import default_system, package_dir
 
+from . import lifeline
 from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
 from .pathrule import check_name, inside
@@ -238,6 +240,8 @@ def _worker_init(stop):
 
     _STOP = master.EXTERNAL_STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    lifeline.die_with_parent(parent.pid if parent is not None else None)
 
 
 def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None, progress=None) -> list[dict]:
@@ -248,12 +252,15 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
     if jobs <= 1 or len(entries) == 1:
         results = []
-        for e in entries:
-            results.append(run_entry(e, out))
-            if progress:
-                progress(results[-1])
-            if results[-1]["status"] == "interrupted":
-                raise Interrupted(results)
+        try:
+            for e in entries:
+                results.append(run_entry(e, out))
+                if progress:
+                    progress(results[-1])
+                if results[-1]["status"] == "interrupted":
+                    raise Interrupted(results)
+        except KeyboardInterrupt:  # between two runs
+            raise Interrupted(results) from None
         return results
     by_id: dict[str, dict] = {}
     ctx = get_context("spawn")
@@ -311,6 +318,7 @@ def _sigterm_as_interrupt():
     previous = signal.getsignal(signal.SIGTERM)
 
     def handler(signum, frame):
+        lifeline.note(signum)
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, handler)
@@ -349,6 +357,7 @@ def run_suite(
     entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False
+    restore = _sigterm_as_interrupt()  # between runs too (a run catches signals itself)
     try:
         results = run_entries(
             entries,
@@ -360,6 +369,8 @@ def run_suite(
         )
     except Interrupted as exc:
         results, interrupted = exc.results, True
+    finally:
+        restore()
     if results:
         print(format_table(results, man.table))
     if out is not None:
@@ -368,9 +379,9 @@ def run_suite(
         print(f"results in {out}")
     if interrupted:
         print(
-            f"helicosim: suite interrupted: {len(results)} of {len(entries)} entries recorded"
-            + (f" in {out / 'suite.json'}" if out else ""),
+            f"helicosim: suite interrupted by {lifeline.signal_name()}: {len(results)} of "
+            f"{len(entries)} entries recorded" + (f" in {out / 'suite.json'}" if out else ""),
             file=sys.stderr,
         )
-        return 130
+        return lifeline.exit_code()
     return 1 if any(r["failures"] for r in results) else 0

@@ -662,6 +662,9 @@ def run_sweep(
     t0 = time.perf_counter()
     interrupted = False
     bundle = make_bundle(spec) if todo else None
+    from .suite import _sigterm_as_interrupt
+
+    restore = _sigterm_as_interrupt()  # SIGTERM stops the sweep as Ctrl-C does (exit 143)
     try:
         if todo and scheduler:
             _run_dask(todo, bundle, scheduler, n_jobs, done)
@@ -670,6 +673,7 @@ def run_sweep(
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        restore()
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - t0
@@ -688,12 +692,14 @@ def run_sweep(
             f"  sample {r['sample']} {r['controller']}: {r['status']}: {r['message'][:200]}", file=sys.stderr
         )
     if interrupted:
+        from . import lifeline
+
         print(
-            f"helicosim: sweep interrupted: {len(records)} of {len(all_jobs)} runs recorded in {out}; "
-            "rerun the same command to resume",
+            f"helicosim: sweep interrupted by {lifeline.signal_name()}: {len(records)} of "
+            f"{len(all_jobs)} runs recorded in {out}; rerun the same command to resume",
             file=sys.stderr,
         )
-        return 130
+        return lifeline.exit_code()
     print(f"sweep: {len(records)} runs in {seconds:.1f} s; results in {out} (sweep.parquet, summary.html)")
     return 0
 

@@ -13,6 +13,7 @@ import signal
 import stat
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -376,3 +377,82 @@ def test_eps_ref_1e308_gives_status_error_naming_component_and_variable(fmus, tm
     assert man["status"] == "error" and "controller.u1" in man["message"]
     with pytest.raises(harness.SimulationError, match="controller.u1 is inf"):
         harness.run(csv, window=(0, 2))
+
+
+# -- 4. processes ---------------------------------------------------------------------------------
+def _sweep_cli(spec, out, jobs="2"):
+    return _cli("sweep", str(spec), "--out", str(out), "--jobs", jobs)
+
+
+def _long_sweep(tmp_path) -> Path:
+    return _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', samples=64).parent / "spec.toml"
+
+
+@pytest.mark.parametrize("what", ["sweep", "suite"])
+def test_workers_gone_within_5_s_of_the_parents_sigkill(variant_fmus, tmp_path, what):
+    from waiting import alive, children
+
+    out = tmp_path / "o"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}  # no pipe a worker could hold
+    if what == "sweep":
+        args = ["sweep", str(_long_sweep(tmp_path)), "--out", str(out), "--jobs", "2"]
+    else:
+        args = ["suite", "--jobs", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "helicosim", *args], **quiet)
+    wait_for("two workers", lambda: len(children(proc.pid)) >= 2, proc)
+    if what == "sweep":
+        wait_for("a finished sweep run", lambda: len(list((out / "runs").glob("*.json"))) >= 1, proc)
+    workers = children(proc.pid)
+    assert len(workers) >= 2, workers
+    proc.kill()
+    proc.wait()
+    # the kernel sends each worker SIGKILL when the parent dies (PR_SET_PDEATHSIG)
+    deadline = time.monotonic() + 5.0
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    survivors = [w for w in workers if alive(w)]
+    for w in survivors:  # a failed test leaves no process behind
+        os.kill(w, signal.SIGKILL)
+    assert not survivors, "workers outlived their parent"
+
+
+def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(variant_fmus, tmp_path):
+    out = tmp_path / "o"
+    proc = _sweep_cli(_long_sweep(tmp_path), out)
+    wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 143, err
+    assert "sweep interrupted by SIGTERM" in err and "rerun the same command to resume" in err
+    assert "Traceback" not in err
+    records = list((out / "runs").glob("*.json"))
+    assert len(records) >= 2 and all(json.loads(p.read_text())["status"] == "complete" for p in records)
+    assert (out / "sweep.parquet").is_file()
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_sigterm_suite_exits_143_with_a_message_and_keeps_finished_entries(fmus, tmp_path, jobs):
+    out = tmp_path / "suite"
+    proc = _cli("suite", "--jobs", jobs, "--out", str(out))
+    wait_for("a finished suite entry", lambda: any(out.glob("*/manifest.json")), proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 143, err
+    assert "suite interrupted by SIGTERM" in err and "Traceback" not in err
+    doc = json.loads((out / "suite.json").read_text())
+    assert doc["interrupted"] is True and len(doc["entries"]) >= 1
+
+
+def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus, tmp_path):
+    from waiting import cpu_seconds
+
+    out = tmp_path / "o"
+    proc = _cli("run", str(_short(tmp_path, 2000.0)), "--window", "0", "10", "--out", str(out))
+    wait_for("the run's temporary folder", lambda: list(tmp_path.glob(".o.partial-*")), proc)
+    cpu0 = cpu_seconds(proc.pid)
+    wait_for("the run's loop", lambda: cpu_seconds(proc.pid) > cpu0 + 0.5, proc)
+    proc.kill()
+    proc.communicate()
+    assert list(tmp_path.glob(".o.partial-*")), "the killed run left its temporary folder"
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 0
+    assert not list(tmp_path.glob(".o.*")), "the next run into the same place removed it"
