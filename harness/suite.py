@@ -351,8 +351,9 @@ def run_suite(
 ) -> int:
     """Run a suite manifest; ``fmus`` (python | native | fmi3) runs the entries on the
     shipped system with that FMU variant instead."""
-    if jobs is not None and jobs < 1:
-        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    from .sweep_checks import check_jobs
+
+    check_jobs(jobs)
     man = load_manifest(manifest, fmus)
     entries = man.entries
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)

@@ -61,7 +61,9 @@ import numpy as np
 
 from helicosim.paths import cache_dir, default_system
 
+from . import sweep_checks
 from .errors import HelicosimError, SystemFileError
+from .pathrule import inside
 from .system import System, load_system, read_toml
 
 _TOP_KEYS = {
@@ -196,6 +198,7 @@ def _parse_varied(path: Path, name: str, spec) -> Varied:
     else:
         if not isinstance(raw, list) or not raw:
             raise _err(path, key, "choice must be a non-empty list of values")
+        sweep_checks.check_choice(path, key, raw)
         args = tuple(raw)
     lo = _num(path, f"{key}.min", spec["min"]) if "min" in spec else -math.inf
     hi = _num(path, f"{key}.max", spec["max"]) if "max" in spec else math.inf
@@ -254,6 +257,9 @@ def load_spec(path: str | Path) -> SweepSpec:
     samples = doc.get("samples")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SystemFileError(f"{path}: samples = {samples!r} must be a positive integer")
+    sweep_checks.check_counts(
+        path, samples, samples * len(scenarios) * len(controllers)
+    )  # before anything is drawn
     sampling = doc.get("sampling", "random")
     if sampling not in ("random", "lhs"):
         raise SystemFileError(f"{path}: sampling = {sampling!r}: expected 'random' or 'lhs'")
@@ -453,6 +459,8 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict]]:
                 raise SystemFileError(
                     f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}"
                 )
+    sweep_checks.check_targets(spec, system, rep.plan)
+    sweep_checks.check_criteria(spec, system, rep.plan)
     for v in spec.varied:
         for ctrl in spec.controllers:
             chosen = system.choices.get("controller", {}).get(ctrl, {}) if ctrl is not None else {}
@@ -592,7 +600,7 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
 
 
 def _record_path(out: Path, job_key: str) -> Path:
-    return out / "runs" / f"{job_key}.json"
+    return inside(out / "runs", f"{job_key}.json", "sweep record")
 
 
 def run_sweep(
@@ -609,14 +617,14 @@ def run_sweep(
 
     spec = load_spec(spec_path)
     out = Path(out)
-    if jobs is not None and jobs < 1:
-        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    sweep_checks.check_jobs(jobs)
     n_jobs = jobs or os.cpu_count() or 1
     if only:
         bad = [k for k in only if not 0 <= k < spec.samples]
         if bad:
             raise HelicosimError(f"--only {bad[0]}: samples are numbered 0 to {spec.samples - 1}")
     marker = out / "sweep.json"
+    known = None
     if marker.exists():
         try:
             known = json.loads(marker.read_text())
@@ -632,9 +640,19 @@ def run_sweep(
     all_jobs, values = jobs_of(spec)
     if only:
         all_jobs = [j for j in all_jobs if j.sample in set(only)]
+    inputs = sweep_checks.inputs_digest(spec, all_jobs)
+    if known is not None:
+        sweep_checks.check_resume(out, known, inputs)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     marker.write_text(
-        strict_json({"spec": str(spec.path), "digest": spec.digest, "only": sorted(only) if only else None})
+        strict_json(
+            {
+                "spec": str(spec.path),
+                "digest": spec.digest,
+                "only": sorted(only) if only else None,
+                "inputs": inputs,
+            }
+        )
     )
     todo = [j for j in all_jobs if not _record_path(out, j.key).is_file()]
     skipped = len(all_jobs) - len(todo)

@@ -290,6 +290,7 @@ def robustness_sweep(out: Path, jobs: int | None) -> Path:
     """Run (or resume) the shipped robustness sweep into ``out``; a folder left by another
     version of the specification is replaced. Returns the folder."""
     from helicosim.harness.sweep import load_spec, run_sweep
+    from helicosim.harness.sweep_checks import StaleSweepError
 
     spec = package_dir("helicosim.scenarios") / ROBUSTNESS
     marker = out / "sweep.json"
@@ -300,7 +301,11 @@ def robustness_sweep(out: Path, jobs: int | None) -> Path:
             digest = None
         if digest != load_spec(spec).digest:
             shutil.rmtree(out)
-    code = run_sweep(spec, out=out, jobs=jobs, progress=False)
+    try:
+        code = run_sweep(spec, out=out, jobs=jobs, progress=False)
+    except StaleSweepError:  # its finished runs were made from other FMUs or scenarios
+        shutil.rmtree(out)
+        code = run_sweep(spec, out=out, jobs=jobs, progress=False)
     if code:
         raise HelicosimError(f"the robustness sweep stopped (exit {code}); rerun to resume it")
     return out

@@ -456,3 +456,74 @@ def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus
     assert list(tmp_path.glob(".o.partial-*")), "the killed run left its temporary folder"
     assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 0
     assert not list(tmp_path.glob(".o.*")), "the next run into the same place removed it"
+
+
+@pytest.mark.parametrize(
+    "vary,expected",
+    [
+        ('"plant.eps" = { uniform = [0.0, 0.1] }', "plant.eps is an output"),
+        ('"plant.Vf" = { uniform = [0.0, 1.0] }', "driven by the connection controller.Vf"),
+        ('"plant.F_psi" = { uniform = [0.0, 1.0] }', "driven by the scenario column 'F_psi'"),
+        ('gust = { scale = ["F_nope"], uniform = [0.5, 2.0] }', "scale column 'F_nope' is not a column"),
+    ],
+    ids=["varied-output", "varied-connected-input", "varied-driven-input", "absent-column"],
+)
+def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
+    variant_fmus, tmp_path, capsys, vary, expected
+):
+    spec = _sweep_spec(tmp_path, vary)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
+
+
+def test_sweep_criterion_on_an_unknown_metric_is_refused(variant_fmus, tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }')
+    spec.write_text(spec.read_text() + "\n[criteria]\nmax = { max_abs_e_nope_deg = 5.0 }\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "criteria.max.max_abs_e_nope_deg: the system computes no metric" in err
+    assert "max_abs_e_eps_deg" in err, "the known metrics are listed"
+
+
+def test_sweep_samples_or_jobs_beyond_the_stated_limits_are_refused(variant_fmus, tmp_path, capsys):
+    from helicosim.harness.sweep_checks import MAX_SAMPLES, max_jobs
+
+    vary = '"plant.tau_m" = { uniform = [0.0, 0.05] }'
+    spec = _sweep_spec(tmp_path, vary, samples=MAX_SAMPLES + 1)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert f"more than the {MAX_SAMPLES} a sweep may draw" in capsys.readouterr().err
+    spec = _sweep_spec(tmp_path, vary, samples=100_000_000_000, name="huge.toml")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert "a sweep may draw" in capsys.readouterr().err
+    spec = _sweep_spec(tmp_path, vary, name="ok.toml")
+    for command in (["sweep", str(spec)], ["suite"]):
+        assert main([*command, "--out", str(tmp_path / "o"), "--jobs", str(max_jobs() + 1)]) == 2
+        assert f"more than {max_jobs()} processes" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_choice_of_mixed_types_1_5_and_x_is_refused(tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { choice = [1.5, "x"] }')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "mixes number and string values" in err and "Traceback" not in err
+
+
+def test_sweep_resume_after_a_scenario_edit_is_refused_and_keeps_the_records(variant_fmus, tmp_path, capsys):
+    csv = _short(tmp_path, 2.0, "mine.csv")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        SWEEP.format(vary='"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw"]', samples=2)
+        .replace('scenarios = ["tracking_gust"]', 'scenarios = ["mine.csv"]')
+    )  # fmt: skip
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 0
+    records = {p: p.read_bytes() for p in (out / "runs").glob("*.json")}
+    assert len(records) == 2
+    csv.write_text("time,eps_ref,psi_ref\n0,0.1,0\n2,0.1,0\n")  # the same spec text, another scenario
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "its finished runs were made from other inputs" in err and "mine.csv" in err
+    assert {p: p.read_bytes() for p in (out / "runs").glob("*.json")} == records
