@@ -169,11 +169,20 @@ def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
 def _check_span(system: System, t0: float, t_stop: float, window) -> int:
     """Bad run spans and metric windows are input errors, found before anything runs;
     returns the number of steps."""
+    if math.isfinite(t_stop) and not math.isfinite((t_stop - t0) / system.step):
+        raise HelicosimError(
+            f"the run [{t0:g}, {t_stop:g}] s has more steps of {system.step:g} s than can be counted"
+        )
     n = step_count(t0, t_stop, system.step)
     if window is not None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
             raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
+    if window is not None and (window[0] < t0 - 1e-9 or window[1] > t_stop + 1e-9):
+        raise HelicosimError(
+            f"metric window [{window[0]:g}, {window[1]:g}] s reaches outside the run "
+            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
+        )
     win = window or system.metrics.window
     if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
         raise HelicosimError(

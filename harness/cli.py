@@ -21,7 +21,7 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
     """Shows each option's default (those without one say what happens) and keeps line breaks."""
 
     def _get_help_string(self, action):
-        if action.default in (None, []) or "default:" in (action.help or ""):
+        if action.default in (None, []) or action.nargs == 0 or "default:" in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
 
@@ -213,7 +213,7 @@ def _parser() -> argparse.ArgumentParser:
         "--no-robustness",
         dest="robustness",
         action="store_false",
-        help="leave out the robustness sweep (helicosim/scenarios/robustness.toml, native FMUs)",
+        help="leave out the robustness sweep (scenarios/robustness.toml, native FMUs; default: run it)",
     )
 
     sw = command(
@@ -483,6 +483,8 @@ def _dispatch(args) -> int:
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 
+        if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+            raise HelicosimError(f"--out {args.out}: is an existing file, not a folder")
         for name in library.names():
             if args.out:
                 Path(args.out).mkdir(parents=True, exist_ok=True)

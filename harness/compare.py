@@ -198,7 +198,10 @@ def compare(
         out.mkdir(parents=True, exist_ok=True)
         (out / "compare.json").write_text(json.dumps(result, indent=2))
         _figure(
-            out / "compare.png", base.data[1:, 0], columns, {k: v for k, v in runs.items() if k in masters}
+            out / "compare.png",
+            base.data[1:, 0],
+            columns,
+            {k: v for k, v in runs.items() if k in masters or k == "helicosim"},
         )
         result["out"] = str(out)
     return result

@@ -269,6 +269,7 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
         max_workers=min(jobs, len(entries)), mp_context=ctx, initializer=_worker_init, initargs=(stop,)
     )
     restore = _sigterm_as_interrupt()
+    finished = False
     try:
         futures = {pool.submit(_run_entry_job, (e, out)): e.id for e in entries}
         for fut in as_completed(futures):
@@ -278,12 +279,15 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
                 progress(r)
             if r["status"] == "interrupted":
                 raise KeyboardInterrupt
+        finished = True
     except KeyboardInterrupt:
         stop.set()
         raise Interrupted(_stop(pool, futures, by_id)) from None
     finally:
         restore()
-        pool.shutdown(wait=False, cancel_futures=True)
+        # done: wait for the idle workers to exit (one still starting up would otherwise
+        # find the pool's semaphores gone with its parent and print a traceback)
+        pool.shutdown(wait=finished, cancel_futures=True)
     return [by_id[e.id] for e in entries]
 
 

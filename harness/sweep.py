@@ -577,7 +577,7 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
     else:
         try:
             client = Client(scheduler, timeout=10)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not an address
             raise HelicosimError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     try:
         remote = client.scatter(bundle, broadcast=True)  # the bytes go to each worker once
@@ -618,6 +618,7 @@ def run_sweep(
     spec = load_spec(spec_path)
     out = Path(out)
     sweep_checks.check_jobs(jobs)
+    sweep_checks.check_scheduler(scheduler)
     n_jobs = jobs or os.cpu_count() or 1
     if only:
         bad = [k for k in only if not 0 <= k < spec.samples]
@@ -725,11 +726,35 @@ def run_sweep(
 def _bar(n: int, enabled: bool):
     if not enabled or n == 0:
         return None
+    if not sys.stderr.isatty():
+        return _Lines(n)  # piped: a line now and then instead of a bar
     try:
         from tqdm import tqdm
     except ImportError:
         return None
-    return tqdm(total=n, unit="run", desc="sweep", file=sys.stderr, disable=not sys.stderr.isatty())
+    return tqdm(total=n, unit="run", desc="sweep", file=sys.stderr)
+
+
+class _Lines:
+    """Progress as plain lines on stderr (a log, a pipe): at most one every 10 s, and the last."""
+
+    def __init__(self, total: int, every: float = 10.0):
+        self.total, self.n, self.every = total, 0, every
+        self.t0 = self.last = time.monotonic()
+
+    def update(self, k: int) -> None:
+        self.n += k
+        now = time.monotonic()
+        if now - self.last >= self.every or self.n == self.total:
+            self.last = now
+            print(
+                f"sweep: {self.n} of {self.total} runs done ({now - self.t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        pass
 
 
 def build_table(spec: SweepSpec, records: list[dict], values: list[dict]):

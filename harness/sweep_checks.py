@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 
 import numpy as np
 
@@ -200,3 +201,16 @@ def _file_sha(path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+_ADDRESS = re.compile(r"(?:tcp|tls|ucx|ws|wss)://[^\s/]+:\d+|[^\s/:]+:\d+")
+
+
+def check_scheduler(scheduler: str | None) -> None:
+    """``--scheduler``: ``local`` or a Dask scheduler's address with its port."""
+    if scheduler is None or scheduler == "local" or _ADDRESS.fullmatch(scheduler):
+        return
+    raise HelicosimError(
+        f"--scheduler {scheduler!r}: expected 'local' or a Dask scheduler's address "
+        "(tcp://HOST:PORT, or HOST:PORT)"
+    )

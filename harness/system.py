@@ -241,9 +241,13 @@ def read_toml(path: Path, what: str) -> dict:
     if not path.is_file():
         raise SystemFileError(f"{path}: no such {what}")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise SystemFileError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SystemFileError(f"{path}: not a text file (UTF-8 TOML expected): byte {exc.start}") from None
+    except OSError as exc:
+        raise SystemFileError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
 
 
 def _split_target(path: Path, key: str, text: str) -> tuple[str, str]:

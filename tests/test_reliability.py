@@ -527,3 +527,97 @@ def test_sweep_resume_after_a_scenario_edit_is_refused_and_keeps_the_records(var
     err = capsys.readouterr().err
     assert "its finished runs were made from other inputs" in err and "mine.csv" in err
     assert {p: p.read_bytes() for p in (out / "runs").glob("*.json")} == records
+
+
+# -- 7. smaller items and tracebacks --------------------------------------------------------------
+def test_scenario_time_1e308_is_an_input_error_not_an_overflow(fmus, tmp_path, capsys):
+    csv = tmp_path / "t.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1e308,0,0\n")
+    assert main(["run", str(csv), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "more steps of 0.01 s than can be counted" in err and "Traceback" not in err
+
+
+def test_binary_file_as_system_toml_is_an_input_error(tmp_path, capsys):
+    binary = tmp_path / "system.toml"
+    binary.write_bytes(bytes(range(256)))
+    assert main(["check", str(binary)]) == 2
+    assert "not a text file (UTF-8 TOML expected)" in capsys.readouterr().err
+
+
+def test_scheduler_foo_is_an_input_error(tmp_path, capsys):
+    assert main(["sweep", "--scheduler", "foo", "--out", str(tmp_path / "o")]) == 2
+    assert "--scheduler 'foo': expected 'local' or a Dask scheduler's address" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_scenarios_out_existing_file_is_an_input_error(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("mine")
+    assert main(["scenarios", "--out", str(target)]) == 2
+    assert "is an existing file, not a folder" in capsys.readouterr().err
+    assert target.read_text() == "mine"
+
+
+def test_window_that_starts_before_the_run_is_refused(fmus, tmp_path, capsys):
+    assert main(["run", str(_short(tmp_path)), "--window", "-5", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "metric window [-5, 2] s reaches outside the run [0, 2] s" in capsys.readouterr().err
+
+
+def test_study_help_says_what_no_robustness_does_without_default_true(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--no-robustness leave out the robustness sweep" in text and "(default: True)" not in text
+
+
+def test_compare_masters_libcosim_alone_has_no_key_error(fmus, tmp_path, capsys):
+    pytest.importorskip("libcosimpy")
+    code = main(
+        [
+            "compare",
+            str(_short(tmp_path)),
+            "--masters",
+            "libcosim",
+            "--stop-time",
+            "2",
+            "--out",
+            str(tmp_path / "c"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code in (0, 1) and "Traceback" not in err and "KeyError" not in err
+    assert (tmp_path / "c" / "compare.png").is_file()
+
+
+def test_suite_with_a_missing_csv_and_two_workers_prints_no_traceback(fmus, tmp_path):
+    manifest = _suite(tmp_path, 'id = "a"\ncsv = "missing.csv"', 'id = "b"\nscenario = "stabilization"')
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "helicosim",
+            "suite",
+            str(manifest),
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 1, proc.stderr  # entry a fails: its CSV is missing
+    assert "missing.csv: no such scenario file" in proc.stdout
+    assert "Traceback" not in proc.stderr and "FileNotFoundError" not in proc.stderr, proc.stderr
+
+
+def test_sweep_piped_prints_progress_lines(variant_fmus, tmp_path):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', samples=2)
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "sweep: 4 of 4 runs done" in proc.stderr
