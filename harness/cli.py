@@ -193,7 +193,7 @@ def _parser() -> argparse.ArgumentParser:
         "manifest",
         nargs="?",
         default=None,
-        help="suite TOML (default: the shipped helicosim/scenarios/suite.toml)",
+        help="suite TOML (default: the shipped scenarios/suite.toml)",
     )
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
@@ -230,7 +230,7 @@ def _parser() -> argparse.ArgumentParser:
         "spec",
         nargs="?",
         default=None,
-        help="sweep TOML (default: the shipped helicosim/scenarios/robustness.toml)",
+        help="sweep TOML (default: the shipped scenarios/robustness.toml)",
     )
     sw.add_argument(
         "--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)"
