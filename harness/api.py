@@ -178,9 +178,9 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> int:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
             raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
-    if window is not None and (window[0] < t0 - 1e-9 or window[1] > t_stop + 1e-9):
+    if window is not None and window[0] < t0 - 1e-9:
         raise HelicosimError(
-            f"metric window [{window[0]:g}, {window[1]:g}] s reaches outside the run "
+            f"metric window [{window[0]:g}, {window[1]:g}] s starts before the run "
             f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
         )
     win = window or system.metrics.window
@@ -336,75 +336,79 @@ def run(
         f"input {name} is not driven by any connection or scenario column: it keeps its start value"
         for name in report.undriven_inputs
     ]
+    done = False
     try:
         rec: RunRecord = simulate(sys_, plan, scen, n, values, progress=progress)
-    except BaseException:
-        outputs.discard(target)
-        raise
-    _end_at_non_finite(rec, len(scen.columns) if scen else 0)
-    warnings += rec.warnings
-    warnings += [
-        f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
-        for (c, v), got in sorted(rec.reported.items())
-        if got != values[(c, v)]
-    ]
-    with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
-        metrics = (
-            compute_metrics(
-                rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+        _end_at_non_finite(rec, len(scen.columns) if scen else 0)
+        warnings += rec.warnings
+        warnings += [
+            f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
+            for (c, v), got in sorted(rec.reported.items())
+            if got != values[(c, v)]
+        ]
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
+            metrics = (
+                compute_metrics(
+                    rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+                )
+                if len(rec.data)
+                else {}
             )
-            if len(rec.data)
-            else {}
+        manifest = {
+            "status": rec.status,
+            "message": rec.message,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "system": str(sys_.path),
+            "coupling": sys_.coupling,
+            "order": sys_.order,
+            "step": sys_.step,
+            "start_time": t0,
+            "stop_time": t_stop,
+            "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
+            "controller": controller,
+            "parameter_set": params or sys_.default_parameter_set,
+            # as the FMUs report them after they were set (what was asked where one cannot say)
+            "start_values": {
+                f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())
+            },
+            "scenario": (
+                {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
+            ),
+            "components": {
+                name: {
+                    "fmu": str(comp.fmu),
+                    "sha256": _sha256(comp.fmu),
+                    "guid": plan.descriptions[name].guid,
+                    "model": plan.descriptions[name].modelName,
+                    "generation_tool": plan.descriptions[name].generationTool,
+                    "fmi_version": plan.descriptions[name].fmiVersion,
+                }
+                for name, comp in sys_.components.items()
+            },
+            "units": rec.units,
+            "versions": _versions(),
+            "warnings": warnings,
+            "wall_time_s": None,
+            "loop_wall_time_s": round(rec.loop_seconds, 3),
+            "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
+        }
+        result = RunResult(
+            columns=rec.columns,
+            data=rec.data,
+            metrics=metrics,
+            manifest=manifest,
+            status=rec.status,
+            message=rec.message,
+            warnings=warnings,
         )
-    manifest = {
-        "status": rec.status,
-        "message": rec.message,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "system": str(sys_.path),
-        "coupling": sys_.coupling,
-        "order": sys_.order,
-        "step": sys_.step,
-        "start_time": t0,
-        "stop_time": t_stop,
-        "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
-        "controller": controller,
-        "parameter_set": params or sys_.default_parameter_set,
-        # as the FMUs report them after they were set (what was asked where one cannot say)
-        "start_values": {f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())},
-        "scenario": (
-            {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
-        ),
-        "components": {
-            name: {
-                "fmu": str(comp.fmu),
-                "sha256": _sha256(comp.fmu),
-                "guid": plan.descriptions[name].guid,
-                "model": plan.descriptions[name].modelName,
-                "generation_tool": plan.descriptions[name].generationTool,
-                "fmi_version": plan.descriptions[name].fmiVersion,
-            }
-            for name, comp in sys_.components.items()
-        },
-        "units": rec.units,
-        "versions": _versions(),
-        "warnings": warnings,
-        "wall_time_s": None,
-        "loop_wall_time_s": round(rec.loop_seconds, 3),
-        "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
-    }
-    result = RunResult(
-        columns=rec.columns,
-        data=rec.data,
-        metrics=metrics,
-        manifest=manifest,
-        status=rec.status,
-        message=rec.message,
-        warnings=warnings,
-    )
-    manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
-    if target is not None:
-        outputs.commit(target, lambda folder: write_results(result, folder))
-        result.out = target.final
+        manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+        if target is not None:
+            outputs.commit(target, lambda folder: write_results(result, folder))
+            result.out = target.final
+        done = True
+    finally:
+        if not done:  # an exception before the results were in place: no temporary folder, no lock
+            outputs.discard(target)
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result

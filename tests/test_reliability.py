@@ -561,7 +561,7 @@ def test_scenarios_out_existing_file_is_an_input_error(tmp_path, capsys):
 
 def test_window_that_starts_before_the_run_is_refused(fmus, tmp_path, capsys):
     assert main(["run", str(_short(tmp_path)), "--window", "-5", "2", "--out", str(tmp_path / "o")]) == 2
-    assert "metric window [-5, 2] s reaches outside the run [0, 2] s" in capsys.readouterr().err
+    assert "metric window [-5, 2] s starts before the run [0, 2] s" in capsys.readouterr().err
 
 
 def test_study_help_says_what_no_robustness_does_without_default_true(capsys):
