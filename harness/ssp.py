@@ -283,6 +283,45 @@ def _parameters(root, where, prefix: str = "") -> dict[str, object]:
     return out
 
 
+_SSP_KIND = {"Float64": "Real", "Float32": "Real", "Enumeration": "Integer", "Int32": "Integer"}
+
+
+def _connector_problems(name: str, el, fmu: Path) -> list[str]:
+    """A component's connectors must say what its FMU has: the variable, its causality, its
+    type and (Real) its unit; an SSP that declares otherwise does not describe this FMU."""
+    connectors = el.findall(f"{_q('ssd:Connectors')}/{_q('ssd:Connector')}")
+    if not connectors or not fmu.is_file():
+        return []  # a missing FMU is the contract check's problem
+    from fmpy import read_model_description
+
+    try:
+        variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    except Exception:  # noqa: BLE001 - an unreadable FMU is the contract check's problem
+        return []
+    problems = []
+    for c in connectors:
+        cname, kind = c.get("name"), c.get("kind")
+        what = f"component {name!r}: connector {cname!r}"
+        v = variables.get(cname)
+        if v is None:
+            problems.append(f"{what}: the FMU {fmu.name} has no such variable")
+            continue
+        if kind in ("input", "output", "parameter") and kind != v.causality:
+            problems.append(f"{what} is declared {kind}, the FMU's variable is {v.causality}")
+        typed = next((t for t in c if t.tag.split("}")[-1] in ("Real", "Integer", "Boolean", "String")), None)
+        if typed is None:
+            continue
+        declared = typed.tag.split("}")[-1]
+        actual = _SSP_KIND.get(v.type, v.type)
+        if declared != actual:
+            problems.append(f"{what} is declared {declared}, the FMU's variable is {actual}")
+        elif declared == "Real" and typed.get("unit") and typed.get("unit") != (v.unit or ""):
+            problems.append(
+                f"{what} is declared in {typed.get('unit')}, the FMU's variable is in {v.unit or 'no unit'}"
+            )
+    return problems
+
+
 def _inside(path: Path, ssd: Path, source: str, what: str) -> Path:
     """A file an SSP names, inside the archive (or the .ssd's folder); nothing outside."""
     from .pathrule import inside
@@ -387,6 +426,7 @@ def load_ssp(path: str | Path) -> System:
         start: dict[str, object] = {}
         for b in el.iter(_q("ssd:ParameterBinding")):
             start.update(_binding(path, ssd, b, f"component {name!r}", unsupported))
+        unsupported += _connector_problems(name, el, fmu)
         comps[name] = Component(name, fmu, start)
     if not comps:
         raise SystemFileError(f"{path}: the system has no FMU component")

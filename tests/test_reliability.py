@@ -621,3 +621,40 @@ def test_sweep_piped_prints_progress_lines(variant_fmus, tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "sweep: 4 of 4 runs done" in proc.stderr
+
+
+def _edited_ssp(tmp_path, old: str, new: str) -> Path:
+    from helicosim.harness.ssp import export_ssp
+
+    good = export_ssp(SYSTEM, tmp_path / "good.ssp")
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                assert text.count(old) == 1
+                data = text.replace(old, new).encode()
+            zout.writestr(item, data)
+    return bad
+
+
+@pytest.mark.parametrize(
+    "new,expected",
+    [
+        ('<ssd:Connector name="Vf" kind="input">\n            <ssc:Integer />',
+         "connector 'Vf' is declared Integer, the FMU's variable is Real"),
+        ('<ssd:Connector name="Vf" kind="input">\n            <ssc:Real unit="rad" />',
+         "connector 'Vf' is declared in rad, the FMU's variable is in V"),
+        ('<ssd:Connector name="Vf" kind="output">\n            <ssc:Real unit="V" />',
+         "connector 'Vf' is declared output, the FMU's variable is input"),
+    ],
+    ids=["declared-integer", "rad-for-a-V-port", "wrong-kind"],
+)  # fmt: skip
+def test_ssp_connector_that_contradicts_the_fmu_fails_the_contract_check(
+    fmus, tmp_path, capsys, new, expected
+):
+    old = '<ssd:Connector name="Vf" kind="input">\n            <ssc:Real unit="V" />'
+    bad = _edited_ssp(tmp_path, old, new)
+    assert main(["check", str(bad)]) == 2
+    assert expected in capsys.readouterr().out
