@@ -658,3 +658,19 @@ def test_ssp_connector_that_contradicts_the_fmu_fails_the_contract_check(
     bad = _edited_ssp(tmp_path, old, new)
     assert main(["check", str(bad)]) == 2
     assert expected in capsys.readouterr().out
+
+
+def test_pythonfmu_controller_refuses_the_plants_fmu_state(fmus, slave_factory):
+    from fmpy.fmi1 import FMICallException
+
+    plant = slave_factory(fmus["plant"], name="plant")
+    controller = slave_factory(fmus["controller"], name="controller")
+    blob = plant.fmu.serializeFMUstate(plant.fmu.getFMUstate())
+    with pytest.raises(FMICallException):
+        controller.fmu.setFMUstate(controller.fmu.deSerializeFMUstate(blob))
+    assert any(
+        "the FMU state is one of Heli3Dof, not of Heli3DofController" in m for _, m in controller.messages
+    )
+    own = controller.fmu.getFMUstate()  # its own state is still taken
+    controller.fmu.setFMUstate(controller.fmu.deSerializeFMUstate(controller.fmu.serializeFMUstate(own)))
+    assert controller.step() == 0

@@ -206,11 +206,18 @@ class TableSlave(Fmi2Slave):
         state = super()._get_fmu_state()
         for name in self._STATE_ATTRS:
             state[name] = copy.deepcopy(getattr(self, name))
+        state["__fmu__"] = type(self).__name__  # whose state it is
         return state
 
     def _set_fmu_state(self, state):
+        owner = state.get("__fmu__") if isinstance(state, dict) else None
+        if owner != type(self).__name__:  # refused; the instance keeps its own state
+            self._illegal(f"the FMU state is one of {owner or 'another FMU'}, not of {type(self).__name__}")
+            return
         # a state may be set more than once: the instance works on a copy
-        super()._set_fmu_state(copy.deepcopy(state))
+        state = copy.deepcopy(state)
+        del state["__fmu__"]
+        super()._set_fmu_state(state)
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -453,7 +453,9 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
         shim_log(s, fmi2Error, "fmi2SetFMUstate: the state is NULL");
         return fmi2Error;
     }
+    s->illegal_logged = 0;
     fmi2Status st = W.SetFMUstate(s->inner, state);
+    if (st <= fmi2Warning && s->illegal_logged) return fmi2Error; /* another FMU's state: refused */
     if (st <= fmi2Warning && s->state == ST_ERROR) s->state = ST_STEP; /* rolled back */
     return track(s, st);
 }
