@@ -162,3 +162,24 @@ class FolderLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def holds_out_lock(fn):
+    """Decorate a function with an ``out`` folder argument: it runs holding that folder's
+    :class:`FolderLock` (a second writer into the same folder is refused)."""
+    import functools
+    import inspect
+
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def locked(*args, **kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        out = bound.arguments.get("out")
+        if out is None:
+            return fn(*args, **kwargs)
+        with FolderLock(Path(out)):
+            return fn(*args, **kwargs)
+
+    return locked

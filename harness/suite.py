@@ -28,7 +28,7 @@ from helicosim.paths import default_system, package_dir
 from . import lifeline
 from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
-from .pathrule import check_name, inside
+from .pathrule import check_name, holds_out_lock, inside
 from .system import read_toml
 
 _ENTRY_KEYS = {
@@ -347,6 +347,7 @@ def format_table(results: list[dict], table: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
+@holds_out_lock  # one suite at a time writes into a folder
 def run_suite(
     manifest: str | Path | None = None,
     jobs: int | None = None,

@@ -63,7 +63,7 @@ from helicosim.paths import cache_dir, default_system
 
 from . import sweep_checks
 from .errors import HelicosimError, SystemFileError
-from .pathrule import inside
+from .pathrule import holds_out_lock, inside
 from .system import System, load_system, read_toml
 
 _TOP_KEYS = {
@@ -603,6 +603,7 @@ def _record_path(out: Path, job_key: str) -> Path:
     return inside(out / "runs", f"{job_key}.json", "sweep record")
 
 
+@holds_out_lock  # one sweep at a time writes into a folder
 def run_sweep(
     spec_path: str | Path,
     out: str | Path = "out/sweep",

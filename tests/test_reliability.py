@@ -674,3 +674,16 @@ def test_pythonfmu_controller_refuses_the_plants_fmu_state(fmus, slave_factory):
     own = controller.fmu.getFMUstate()  # its own state is still taken
     controller.fmu.setFMUstate(controller.fmu.deSerializeFMUstate(controller.fmu.serializeFMUstate(own)))
     assert controller.step() == 0
+
+
+@pytest.mark.parametrize("command", ["sweep", "suite"])
+def test_two_concurrent_sweeps_or_suites_into_one_out_one_refused(fmus, tmp_path, capsys, command):
+    from helicosim.harness.pathrule import FolderLock
+
+    out = tmp_path / "o"
+    with FolderLock(out):  # another process writing there
+        args = [command, *([str(_sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }'))]
+                          if command == "sweep" else []), "--out", str(out), "--jobs", "1"]  # fmt: skip
+        assert main(args) == 2
+        assert f"another process (pid {os.getpid()}" in capsys.readouterr().err
+    assert not out.exists()
