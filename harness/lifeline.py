@@ -57,3 +57,27 @@ def die_with_parent(parent: int | None = None) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="helicosim-parent-watch", daemon=True).start()
+
+
+class sigint_ignored:
+    """SIGINT ignored while the block runs (child processes started in it inherit that, across
+    exec too), then the previous handler back; only in the main thread."""
+
+    def __enter__(self):
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
+def quiet_dask() -> None:
+    """Dask's own loggers (scheduler, nanny, worker) say only what is critical."""
+    import logging
+
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)

@@ -570,9 +570,19 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
         ) from None
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=max(1, n_jobs), threads_per_worker=1, processes=True, dashboard_address=None
-        )
+        import logging
+
+        from .lifeline import quiet_dask, sigint_ignored
+
+        quiet_dask()  # its own shutdown (also after Ctrl-C) is no news to the user
+        with sigint_ignored():  # the workers inherit it: Ctrl-C is the parent's to handle
+            cluster = LocalCluster(
+                n_workers=max(1, n_jobs),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
         client = Client(cluster)
     else:
         try:

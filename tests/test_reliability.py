@@ -687,3 +687,23 @@ def test_two_concurrent_sweeps_or_suites_into_one_out_one_refused(fmus, tmp_path
         assert main(args) == 2
         assert f"another process (pid {os.getpid()}" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_dask_sweep_ctrl_c_to_the_process_group_shuts_down_quietly(variant_fmus, tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "o"
+    spec = _long_sweep(tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "helicosim", "sweep", str(spec), "--scheduler", "local", "--jobs", "2"]
+        + ["--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a command
+    )
+    wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
+    os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches every process of the group
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "INFO" not in err, err
+    assert "sweep interrupted by SIGINT" in err
