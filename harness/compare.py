@@ -16,7 +16,8 @@ For each master and each recorded signal it prints the largest difference from t
 harness, and for the Jacobi-type masters the largest difference from ``helicosim-jacobi``,
 the harness run with the same semantics. A difference is labelled ``explained`` when the
 master's semantics account for it: ``helicosim-jacobi`` (the one-step delay itself),
-``libcosim`` within 1e-9 of ``helicosim-jacobi``; anything else is ``FLAGGED``. It writes
+``libcosim`` within 1e-9 of ``helicosim-jacobi`` relative to each signal's magnitude (at
+least 1 in its unit); anything else is ``FLAGGED``. It writes
 ``compare.json`` and ``compare.png`` (one signal under every master, and the differences).
 """
 
@@ -40,7 +41,9 @@ SEMANTICS = {
     "fmpy-ssp": "fmpy.ssp.simulate_ssp: Jacobi; connectors start at 0; scenario one step late; "
     "no linear transformations",
 }
-AGREE = 1e-9  # [signal units] libcosim against helicosim-jacobi
+#: libcosim against helicosim-jacobi: relative to each signal's largest magnitude (at least 1 in
+#: its unit), so a voltage of 10 V may differ by 1e-8 V where an angle of 0.1 rad differs by 1e-9
+AGREE = 1e-9
 
 
 def _child(master: str, spec: dict, tmp: Path) -> np.ndarray:
@@ -179,8 +182,13 @@ def compare(
                 vs_sem = np.nanmax(np.abs(data - runs["fmpy-semantics"]), axis=0)
                 entry["max_abs_diff_vs_its_semantics"] = dict(zip(columns, map(float, vs_sem)))
                 sem = float(np.nanmax(vs_sem))
-            if m == "libcosim" and worst <= AGREE:
-                entry["label"] = f"explained: same semantics as helicosim-jacobi (agrees to {worst:.2g})"
+            scale = np.maximum(1.0, np.nanmax(np.abs(runs["helicosim-jacobi"]), axis=0))
+            worst_rel = float(np.nanmax(vs_j / scale))
+            if m == "libcosim" and worst_rel <= AGREE:
+                entry["label"] = (
+                    f"explained: same semantics as helicosim-jacobi (agrees to {worst:.2g}, "
+                    f"{worst_rel:.2g} of each signal's magnitude)"
+                )
             elif m == "fmpy-ssp" and sem <= AGREE:
                 entry["label"] = (
                     f"explained: differs from helicosim-jacobi by up to {worst:.3g}, and equals the harness's "

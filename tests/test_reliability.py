@@ -707,3 +707,13 @@ def test_dask_sweep_ctrl_c_to_the_process_group_shuts_down_quietly(variant_fmus,
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and "INFO" not in err, err
     assert "sweep interrupted by SIGINT" in err
+
+
+@pytest.mark.slow
+def test_compare_readme_example_on_tracking_is_not_flagged_for_last_bit_voltage_differences(fmus, tmp_path):
+    pytest.importorskip("libcosimpy")
+    from helicosim.harness.compare import compare
+
+    result = compare("tracking", ["helicosim", "helicosim-jacobi", "libcosim"], out=None)
+    label = result["masters"]["libcosim"]["label"]
+    assert label.startswith("explained: same semantics as helicosim-jacobi"), label
