@@ -109,19 +109,27 @@ class FolderLock:
         self.folder = Path(folder).absolute()
         self.path = self.folder.parent / f".{self.folder.name}.lock"
         self._fd: int | None = None
+        self._made: list[Path] = []  # parent folders the lock created (removed again if left empty)
 
     def acquire(self) -> FolderLock:
         try:
             import fcntl
         except ImportError:  # no flock on this platform: the folder is written unlocked
             return self
+        missing = [p for p in [self.folder.parent, *self.folder.parent.parents] if not p.exists()]
         self.folder.parent.mkdir(parents=True, exist_ok=True)
+        self._made = missing  # innermost first
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except FileNotFoundError:  # another lock removed the (empty) folder it had made
+                self.folder.parent.mkdir(parents=True, exist_ok=True)
+                continue
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
                 os.close(fd)
+                self._remove_made()
                 if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                     raise
                 raise HelicosimError(
@@ -156,6 +164,16 @@ class FolderLock:
         finally:
             os.close(self._fd)
             self._fd = None
+            self._remove_made()
+
+    def _remove_made(self) -> None:
+        """The parent folders the lock created, if nothing was written into them."""
+        for p in self._made:
+            try:
+                p.rmdir()
+            except OSError:
+                break
+        self._made = []
 
     def __enter__(self) -> FolderLock:
         return self.acquire()
