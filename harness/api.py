@@ -336,79 +336,75 @@ def run(
         f"input {name} is not driven by any connection or scenario column: it keeps its start value"
         for name in report.undriven_inputs
     ]
-    done = False
     try:
         rec: RunRecord = simulate(sys_, plan, scen, n, values, progress=progress)
-        _end_at_non_finite(rec, len(scen.columns) if scen else 0)
-        warnings += rec.warnings
-        warnings += [
-            f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
-            for (c, v), got in sorted(rec.reported.items())
-            if got != values[(c, v)]
-        ]
-        with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
-            metrics = (
-                compute_metrics(
-                    rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
-                )
-                if len(rec.data)
-                else {}
+    except BaseException:
+        outputs.discard(target)
+        raise
+    _end_at_non_finite(rec, len(scen.columns) if scen else 0)
+    warnings += rec.warnings
+    warnings += [
+        f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
+        for (c, v), got in sorted(rec.reported.items())
+        if got != values[(c, v)]
+    ]
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
+        metrics = (
+            compute_metrics(
+                rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
             )
-        manifest = {
-            "status": rec.status,
-            "message": rec.message,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "system": str(sys_.path),
-            "coupling": sys_.coupling,
-            "order": sys_.order,
-            "step": sys_.step,
-            "start_time": t0,
-            "stop_time": t_stop,
-            "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
-            "controller": controller,
-            "parameter_set": params or sys_.default_parameter_set,
-            # as the FMUs report them after they were set (what was asked where one cannot say)
-            "start_values": {
-                f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())
-            },
-            "scenario": (
-                {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
-            ),
-            "components": {
-                name: {
-                    "fmu": str(comp.fmu),
-                    "sha256": _sha256(comp.fmu),
-                    "guid": plan.descriptions[name].guid,
-                    "model": plan.descriptions[name].modelName,
-                    "generation_tool": plan.descriptions[name].generationTool,
-                    "fmi_version": plan.descriptions[name].fmiVersion,
-                }
-                for name, comp in sys_.components.items()
-            },
-            "units": rec.units,
-            "versions": _versions(),
-            "warnings": warnings,
-            "wall_time_s": None,
-            "loop_wall_time_s": round(rec.loop_seconds, 3),
-            "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
-        }
-        result = RunResult(
-            columns=rec.columns,
-            data=rec.data,
-            metrics=metrics,
-            manifest=manifest,
-            status=rec.status,
-            message=rec.message,
-            warnings=warnings,
+            if len(rec.data)
+            else {}
         )
-        manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
-        if target is not None:
-            outputs.commit(target, lambda folder: write_results(result, folder))
-            result.out = target.final
-        done = True
-    finally:
-        if not done:  # an exception before the results were in place: no temporary folder, no lock
-            outputs.discard(target)
+    manifest = {
+        "status": rec.status,
+        "message": rec.message,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "system": str(sys_.path),
+        "coupling": sys_.coupling,
+        "order": sys_.order,
+        "step": sys_.step,
+        "start_time": t0,
+        "stop_time": t_stop,
+        "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
+        "controller": controller,
+        "parameter_set": params or sys_.default_parameter_set,
+        # as the FMUs report them after they were set (what was asked where one cannot say)
+        "start_values": {f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())},
+        "scenario": (
+            {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
+        ),
+        "components": {
+            name: {
+                "fmu": str(comp.fmu),
+                "sha256": _sha256(comp.fmu),
+                "guid": plan.descriptions[name].guid,
+                "model": plan.descriptions[name].modelName,
+                "generation_tool": plan.descriptions[name].generationTool,
+                "fmi_version": plan.descriptions[name].fmiVersion,
+            }
+            for name, comp in sys_.components.items()
+        },
+        "units": rec.units,
+        "versions": _versions(),
+        "warnings": warnings,
+        "wall_time_s": None,
+        "loop_wall_time_s": round(rec.loop_seconds, 3),
+        "loop_cpu_time_s": round(rec.loop_cpu_seconds, 4),
+    }
+    result = RunResult(
+        columns=rec.columns,
+        data=rec.data,
+        metrics=metrics,
+        manifest=manifest,
+        status=rec.status,
+        message=rec.message,
+        warnings=warnings,
+    )
+    manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+    if target is not None:
+        outputs.commit(target, lambda folder: write_results(result, folder))
+        result.out = target.final
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
