@@ -1,4 +1,4 @@
-"""Command line: ``helicosim build | check | run | suite | study | sweep | export-ssp | export-fmu | compare | doctor | scenarios``
+"""Command line: ``helicosim build | check | run | suite | study | sweep | calibrate | export-ssp | export-fmu | compare | doctor | scenarios``
 (also ``python -m helicosim``).
 
 Exit codes: 0 success; 1 a run or a suite criterion failed; 2 bad input (one-line error,
@@ -186,8 +186,11 @@ def _parser() -> argparse.ArgumentParser:
 
     s = command(
         "suite",
-        "run a scenario suite manifest against its criteria",
-        "Run every entry of a suite manifest, print one table, exit 1 if any criterion fails.",
+        "run a scenario suite manifest against its criteria and baselines",
+        "Run every entry of a suite manifest, check its metric bounds and its trajectory\n"
+        "criteria against the entry's accepted baseline, print one table, exit 1 if any\n"
+        "criterion fails. --accept stores the runs as the baselines (Parquet with a manifest,\n"
+        "in the folder the manifest's `baselines` names); put MANIFEST before --accept.",
     )
     s.add_argument(
         "manifest",
@@ -198,6 +201,30 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
     _fmus_option(s, "run the entries on the shipped system with these FMUs")
+    s.add_argument(
+        "--accept",
+        nargs="*",
+        default=None,
+        metavar="ENTRY",
+        help="store the runs of these entries (none named: of every entry run) as their baselines",
+    )
+    s.add_argument("--diff", action="store_true", help="list what each run changes against its baseline")
+    s.add_argument("--only", nargs="+", default=None, metavar="ENTRY", help="run only these entries")
+    s.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML (default: none)")
+    s.add_argument(
+        "--html", default=None, metavar="DIR", help="write the HTML dashboard into DIR (default: none)"
+    )
+    s.add_argument(
+        "--baselines", default=None, metavar="DIR", help="baseline folder (default: the manifest's)"
+    )
+    s.add_argument(
+        "--set",
+        dest="set_values",
+        action="append",
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="start value override for every entry (repeatable)",
+    )
 
     st = command(
         "study",
@@ -207,7 +234,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--out", default="out/study", help="output folder")
     st.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
-    st.add_argument("--params", nargs="+", default=["rig", "paper"], help="parameter sets")
+    st.add_argument("--params", nargs="+", default=["paper", "rig", "calibrated"], help="parameter sets")
     _fmus_option(st, "run the study on the shipped system with these FMUs", default="python")
     st.add_argument(
         "--no-robustness",
@@ -238,6 +265,30 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
     sw.add_argument("--out", default="out/sweep", help="output folder")
     sw.add_argument("--only", type=int, nargs="+", default=None, metavar="K", help="run only these samples")
+
+    ca = command(
+        "calibrate",
+        "fit parameters to measured metrics or traces (default: the paper's Tables IV-VI)",
+        "Fit the start values a calibration specification names, within its bounds, to the\n"
+        "metrics of a target table (one row per run) or to measured traces (least squares on\n"
+        "the trajectories), with scipy.optimize (least_squares or differential_evolution).\n"
+        "Held-out runs or columns are reported, not fitted. The runs execute on the sweep\n"
+        "engine (local processes or Dask); each is cached in --out, so a rerun resumes.\n"
+        "Writes calibrated.toml (the fitted parameter set), system.toml (naming it\n"
+        "'calibrated'), report.md, report.html and convergence.png into --out.\n"
+        "Needs scipy: pip install 'helicosim[calibrate]'.",
+    )
+    ca.add_argument(
+        "spec",
+        nargs="?",
+        default=None,
+        help="calibration TOML (default: the shipped helicosim/scenarios/calibration.toml)",
+    )
+    ca.add_argument(
+        "--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)"
+    )
+    ca.add_argument("--scheduler", default=None, help="'local' or the address of a Dask scheduler")
+    ca.add_argument("--out", default="out/calibrate", help="output folder")
 
     ex = command(
         "export-ssp",
@@ -294,6 +345,17 @@ def _parser() -> argparse.ArgumentParser:
         "--stop-time", type=float, default=None, help="end of the runs [s] (default: the scenario's)"
     )
     cp.add_argument("--out", default="out/compare", help="output folder")
+    cp.add_argument(
+        "--rtol", type=float, default=1e-9, help="relative tolerance, of each signal's peak |value|"
+    )
+    cp.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance [signal unit]")
+    cp.add_argument(
+        "--tolerance",
+        action="append",
+        default=[],
+        metavar="SIGNAL=RTOL,ATOL",
+        help="one signal's tolerances (repeatable), e.g. plant.Vf=1e-8,1e-9",
+    )
 
     dr = command(
         "doctor",
@@ -406,15 +468,17 @@ def _dispatch(args) -> int:
         if result.status == "interrupted":
             print(f"helicosim: run {result.message} (partial results in {result.out})", file=sys.stderr)
             return EXIT_INTERRUPTED
-        if result.status != "complete":
+        if result.status not in ("complete", "terminated"):
             print(
                 f"helicosim: run {result.status}: {result.message} (partial results in {result.out})",
                 file=sys.stderr,
             )
             return EXIT_FAILED
         rows = len(result.data)
+        if result.status == "terminated":
+            print(f"run terminated: {result.message}")
         print(
-            f"run complete: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
+            f"run {result.status}: {rows - 1} steps to t = {result.data[-1, 0]:g} s "
             f"in {result.manifest['wall_time_s']:.2f} s"
         )
         print(summary(result.metrics))
@@ -423,7 +487,19 @@ def _dispatch(args) -> int:
     if args.command == "suite":
         from .suite import run_suite
 
-        return run_suite(args.manifest, jobs=args.jobs, out=Path(args.out), fmus=args.fmus)
+        return run_suite(
+            args.manifest,
+            jobs=args.jobs,
+            out=Path(args.out),
+            fmus=args.fmus,
+            accept=args.accept,
+            diff=args.diff,
+            junit=Path(args.junit) if args.junit else None,
+            html=Path(args.html) if args.html else None,
+            baselines=Path(args.baselines) if args.baselines else None,
+            set_values=args.set_values,
+            only=args.only,
+        )
     if args.command == "study":
         from helicosim.scenarios.study import run_study
 
@@ -454,7 +530,7 @@ def _dispatch(args) -> int:
         )
         return EXIT_OK
     if args.command == "compare":
-        from .compare import compare, text
+        from .compare import compare, parse_tolerances, text
 
         result = compare(
             args.csv,
@@ -464,6 +540,9 @@ def _dispatch(args) -> int:
             params=args.params,
             stop_time=args.stop_time,
             out=Path(args.out),
+            rtol=args.rtol,
+            atol=args.atol,
+            tolerances=parse_tolerances(args.tolerance),
         )
         print(text(result))
         print(f"results in {result['out']} (compare.json, compare.png)")
@@ -480,6 +559,13 @@ def _dispatch(args) -> int:
 
         spec = args.spec or package_dir("helicosim.scenarios") / "robustness.toml"
         return run_sweep(spec, out=Path(args.out), jobs=args.jobs, scheduler=args.scheduler, only=args.only)
+    if args.command == "calibrate":
+        from helicosim.paths import package_dir
+
+        from .calibrate import run_calibration
+
+        spec = args.spec or package_dir("helicosim.scenarios") / "calibration.toml"
+        return run_calibration(spec, out=Path(args.out), jobs=args.jobs, scheduler=args.scheduler)
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 

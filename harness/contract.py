@@ -3,8 +3,10 @@
 From the model descriptions alone: every named port exists, outputs feed inputs, types
 match, units match or convert (through each FMU's own unit definitions, e.g. deg <-> rad),
 each input is driven at most once, start values name existing variables, the metrics name
-recorded columns. Real, Integer, Boolean and Enumeration variables are supported; String
-variables are listed as not supported (they are neither recorded nor driven). Undriven
+recorded columns. Real, Integer, Boolean and Enumeration variables are supported, and FMI 3.0's
+Float32, Int8-UInt64 (Enumeration as Int64); String, Binary and Clock variables are listed
+by name as not supported (they are neither recorded nor driven), a Model Exchange FMU as
+not supported. Undriven
 inputs and unused outputs are listed. All problems are collected, each naming component and
 variable, and reported at once.
 """
@@ -46,6 +48,7 @@ class Plan:
     types: dict[str, str] = field(default_factory=dict)  # "comp.var" -> FMI type
     error_factor: float = 1.0  # SI base unit -> metrics.error_unit
     scenario_types: dict[str, str] = field(default_factory=dict)  # column -> FMI type it drives
+    loops: list[list[str]] = field(default_factory=list)  # algebraic loops: their "comp.var" members
 
 
 @dataclass
@@ -55,7 +58,8 @@ class Report:
     problems: list[str] = field(default_factory=list)
     undriven_inputs: list[str] = field(default_factory=list)
     unused_outputs: list[str] = field(default_factory=list)
-    unsupported: list[str] = field(default_factory=list)  # String variables: not recorded or driven
+    unsupported: list[str] = field(default_factory=list)  # not recorded or driven (String inputs, Clocks)
+    text_outputs: list[str] = field(default_factory=list)  # String/Binary outputs: recorded as text only
     plan: Plan = field(default_factory=Plan)
 
     @property
@@ -76,6 +80,11 @@ class Report:
             lines.append("inputs not driven (keep their start values): " + ", ".join(self.undriven_inputs))
         if self.unused_outputs:
             lines.append("outputs not connected (recorded only): " + ", ".join(self.unused_outputs))
+        if self.text_outputs:
+            lines.append(
+                "outputs recorded as text only (strings.csv; not connectable, no metrics): "
+                + ", ".join(f"{k} ({self.plan.types.get(k, '?')})" for k in self.text_outputs)
+            )
         if self.unsupported:
             lines.append(
                 "variables of a type not supported (not recorded, not driven): "
@@ -127,10 +136,30 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
 
 
 #: FMI 3.0 variable types -> the FMI 2.0 names the harness works with (the master calls the
-#: FMI 3.0 functions of each); other FMI 3.0 types are listed as not supported
+#: FMI 3.0 functions of each); FMI 3.0's other numeric types keep their names
 FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+#: FMI 3.0 numeric types beside Float64 and Int32 (Enumeration travels as Int64)
+FMI3_NUMERIC = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
 #: variable types the master records and drives
-SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
+#: the value range of each integer type
+INT_RANGES = {
+    "Integer": (-(2**31), 2**31 - 1),
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+
+
+def _shown(md, fmi_type: str) -> str:
+    """A variable type by the name its FMU's FMI version gives it (FMI 3.0: Float64, Int32)."""
+    if str(md.fmiVersion).startswith("3"):
+        return {v: k for k, v in FMI3_TYPES.items()}.get(fmi_type, fmi_type)
+    return fmi_type
 
 
 def read_description(path):
@@ -212,7 +241,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
             rep.problems.append(f"{name}: cannot read the model description of {comp.fmu}: {exc}")
             continue
         if mds[name].coSimulation is None:
-            rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface")
+            what = " (Model Exchange only: not supported)" if mds[name].modelExchange is not None else ""
+            rep.problems.append(f"{name}: {comp.fmu.name} has no co-simulation interface{what}")
     rep.plan.descriptions = mds
     rep.problems += [f"{system.path}: {text}" for text in system.unsupported]
     vars_ = {c: {v.name: v for v in md.modelVariables} for c, md in mds.items()}
@@ -221,7 +251,12 @@ def check(system: System, load_binaries: bool = False) -> Report:
             key = f"{c}.{v.name}"
             rep.plan.types[key] = v.type
             if v.type not in SUPPORTED_TYPES:
-                if v.causality in ("input", "output"):
+                text_output = v.causality == "output" and (
+                    v.type == "String" or (v.type == "Binary" and str(md.fmiVersion).startswith("3"))
+                )
+                if text_output:
+                    rep.text_outputs.append(key)
+                elif v.causality in ("input", "output") or v.type == "Clock":
                     rep.unsupported.append(key)
                 continue
             rep.plan.units[key] = (v.unit or "") if v.type == "Real" else ""
@@ -252,8 +287,8 @@ def check(system: System, load_binaries: bool = False) -> Report:
     def conversion(src_c, src_v, dst_c, dst_v, role):
         if src_v.type != dst_v.type:
             rep.problems.append(
-                f"{role}: type mismatch, {src_c}.{src_v.name} is {src_v.type} "
-                f"but {dst_c}.{dst_v.name} is {dst_v.type}"
+                f"{role}: type mismatch, {src_c}.{src_v.name} is {_shown(mds[src_c], src_v.type)} "
+                f"but {dst_c}.{dst_v.name} is {_shown(mds[dst_c], dst_v.type)}"
             )
             return None
         if src_v.type not in SUPPORTED_TYPES:
@@ -261,7 +296,15 @@ def check(system: System, load_binaries: bool = False) -> Report:
                 f"{role}: {src_c}.{src_v.name} is a {src_v.type}; {src_v.type} connections are not supported"
             )
             return None
-        if src_v.type != "Real" or (src_v.unit or "") == (dst_v.unit or ""):
+        if (src_v.unit or "") == (dst_v.unit or ""):
+            return (1.0, 0.0)
+        if src_v.type != "Real":
+            if src_v.type == "Float32":  # the master scales Float64 (Real) values only
+                rep.problems.append(
+                    f"{role}: unit mismatch, {src_c}.{src_v.name} is [{src_v.unit or 'no unit'}] but "
+                    f"{dst_c}.{dst_v.name} is [{dst_v.unit or 'no unit'}]: Float32 connections are not converted"
+                )
+                return None
             return (1.0, 0.0)
         a = _unit_info(mds[src_c], src_v.unit)
         b = _unit_info(mds[dst_c], dst_v.unit)
@@ -293,6 +336,12 @@ def check(system: System, load_binaries: bool = False) -> Report:
             conv = conversion(conn.src, s, conn.dst, d, role)
             if conv and conn.factor is not None:  # an explicit transformation replaces it
                 conv = (conn.factor, conn.offset or 0.0)
+                if conv != (1.0, 0.0) and s.type != "Real":
+                    rep.problems.append(
+                        f"{role}: a linear transformation of a {s.type} connection is not supported "
+                        "(Float64/Real connections are transformed)"
+                    )
+                    conv = None
             if conv:
                 rep.plan.links.append(Link(conn.src, conn.src_var, conn.dst, conn.dst_var, *conv))
         if d is not None:
@@ -311,7 +360,7 @@ def check(system: System, load_binaries: bool = False) -> Report:
             if d.type not in SUPPORTED_TYPES:
                 rep.problems.append(
                     f"{role}: {comp}.{var} is a {d.type} input; scenario columns "
-                    "drive Real, Integer, Boolean and Enumeration inputs"
+                    "drive numeric, Boolean and Enumeration inputs"
                 )
                 continue
             known = rep.plan.scenario_types.setdefault(col, d.type)
@@ -359,6 +408,28 @@ def check(system: System, load_binaries: bool = False) -> Report:
     if load_binaries:
         rep.problems += binary_problems(system)
 
+    rep.plan.loops = algebraic_loops(system, mds)
+    for members in rep.plan.loops:
+        path = " -> ".join(members + [members[0]])
+        if system.algebraic_loops is None:
+            rep.problems.append(
+                f"algebraic loop of direct feedthrough: {path} (the model descriptions' dependencies); "
+                "add an [algebraic_loops] table (method, tolerance, max_iterations) to solve it"
+            )
+    if rep.plan.loops and system.algebraic_loops is not None and system.coupling == "jacobi":
+        rep.problems.append(
+            'algebraic_loops: loops are solved with coupling = "gauss-seidel" (the other components '
+            "in the declared order, the loop's as one implicit block)"
+        )
+    if rep.plan.loops and system.algebraic_loops is not None:
+        for c in sorted({m.split(".", 1)[0] for ms in rep.plan.loops for m in ms}):
+            cs = mds[c].coSimulation
+            if cs is None or not cs.canGetAndSetFMUstate:
+                rep.problems.append(
+                    f"{c}: in an algebraic loop, but its FMU cannot get and set its state "
+                    "(canGetAndSetFMUState): the loop's steps cannot be rolled back"
+                )
+
     used_outputs = {f"{c.src}.{c.src_var}" for c in system.connections}
     for c, md in mds.items():
         for v in md.modelVariables:
@@ -396,7 +467,8 @@ def start_value_problems(plan: Plan, system: System, values, role: str = "start 
                 "only parameters and inputs take start values"
             )
         elif not _fits(v.type, values[(comp, var)]):
-            problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} is not a valid {v.type}")
+            why = integer_problem(v.type, values[(comp, var)]) or f"is not a valid {v.type}"
+            problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} {why}")
         else:
             problem = _range_problem(v, values[(comp, var)])
             if problem:
@@ -431,13 +503,109 @@ def _range_problem(v, value) -> str | None:
 def _fits(fmi_type: str, value) -> bool:
     """Whether a start value can be set as a variable of this FMI type."""
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if fmi_type == "Real":
+    if fmi_type in ("Real", "Float32"):
         return number
-    if fmi_type in ("Integer", "Enumeration"):
+    if fmi_type in INT_RANGES:
+        lo, hi = INT_RANGES[fmi_type]
+        return number and float(value).is_integer() and lo <= int(value) <= hi
+    if fmi_type == "Enumeration":
         return number and float(value).is_integer()
     if fmi_type == "Boolean":
         return isinstance(value, bool) or (number and value in (0, 1))
     return isinstance(value, str)
+
+
+def feedthrough(path, md) -> dict[str, set[str]]:
+    """{output: the inputs it depends on directly} from the model description's
+    ModelStructure; an output without a ``dependencies`` attribute depends on every input
+    (FMI 2.0 and 3.0)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    variables = list(md.modelVariables)
+    inputs = {v.name for v in variables if v.causality == "input"}
+    out: dict[str, set[str]] = {}
+    ms = root.find("ModelStructure")
+    if ms is None:
+        return out
+    if str(md.fmiVersion).startswith("3"):
+        by_vr = {v.valueReference: v.name for v in variables}
+        entries = [
+            (by_vr.get(int(u.get("valueReference"))), u.get("dependencies")) for u in ms.findall("Output")
+        ]
+        resolve = lambda d: by_vr.get(int(d))  # noqa: E731
+    else:
+        by_index = {i + 1: v.name for i, v in enumerate(variables)}
+        entries = [
+            (by_index.get(int(u.get("index"))), u.get("dependencies")) for u in ms.findall("Outputs/Unknown")
+        ]
+        resolve = lambda d: by_index.get(int(d))  # noqa: E731
+    for name, deps in entries:
+        if name is None:
+            continue
+        if deps is None:
+            out[name] = set(inputs)
+        else:
+            out[name] = {resolve(d) for d in deps.split()} & inputs
+    return out
+
+
+def algebraic_loops(system: System, mds: dict) -> list[list[str]]:
+    """The loops of direct feedthrough through the system's connections: each the members
+    (``component.variable``, inputs and outputs) of one strongly connected part of the graph
+    whose edges are the connections and each FMU's output-on-input dependencies."""
+    edges: dict[str, set[str]] = {}
+    for c, md in mds.items():
+        try:
+            ft = feedthrough(system.components[c].fmu, md)
+        except Exception:  # noqa: BLE001 - an unreadable FMU is reported by check() already
+            continue
+        for y, us in ft.items():
+            for u in us:
+                edges.setdefault(f"{c}.{u}", set()).add(f"{c}.{y}")
+    for conn in system.connections:
+        edges.setdefault(f"{conn.src}.{conn.src_var}", set()).add(f"{conn.dst}.{conn.dst_var}")
+    # Tarjan's strongly connected components (iterative)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    loops = []
+    for start in sorted(edges):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(edges.get(start, ()))))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on.add(start)
+        while work:
+            node, it = work[-1]
+            nxt = next(it, None)
+            if nxt is not None:
+                if nxt not in index:
+                    index[nxt] = low[nxt] = len(index)
+                    stack.append(nxt)
+                    on.add(nxt)
+                    work.append((nxt, iter(sorted(edges.get(nxt, ())))))
+                elif nxt in on:
+                    low[node] = min(low[node], index[nxt])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                part = []
+                while True:
+                    x = stack.pop()
+                    on.discard(x)
+                    part.append(x)
+                    if x == node:
+                        break
+                if len(part) > 1 or node in edges.get(node, ()):
+                    loops.append(sorted(part, key=lambda m: index[m]))
+    return loops
 
 
 def require(system: System) -> Plan:

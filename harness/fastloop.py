@@ -6,7 +6,8 @@ objects: each instance's port groups (value-reference and value arrays), the FMU
 function pointers that fmpy loaded, the scenario rows converted beforehand and the
 record. Python runs it in chunks of 64 steps and between chunks checks for an interrupt,
 updates the progress bar and logs a doStep that returned Warning; a status above
-Warning returns to Python, which reports it exactly as the Python loop does.
+Warning, or an FMI 3.0 doStep that asks to terminate the simulation, returns to Python,
+which reports it (or finishes the step and ends the run) exactly as the Python loop does.
 
 The library is compiled on first use with the ``ziglang`` package's ``zig cc`` into the
 cache (:mod:`.cbuild`). Where that fails, or with
@@ -30,6 +31,17 @@ SOURCE = Path(__file__).with_name("step_loop.c")
 CHUNK = 64
 
 E_DOUBLE, E_INT32, E_BOOL_INT, E_BOOL_BYTE = 0, 1, 2, 3
+#: element kinds of FMI 3.0's other numeric types (step_loop.c's enum)
+E_OTHER = {
+    ctypes.c_float: 4,
+    ctypes.c_int8: 5,
+    ctypes.c_uint8: 6,
+    ctypes.c_int16: 7,
+    ctypes.c_uint16: 8,
+    ctypes.c_uint32: 9,
+    ctypes.c_int64: 10,
+    ctypes.c_uint64: 11,
+}
 
 
 class Link(ctypes.Structure):
@@ -84,6 +96,9 @@ class Loop(ctypes.Structure):
         ("stop_call", ctypes.c_int32),
         ("stop_group", ctypes.c_int32),
         ("stop_status", ctypes.c_int32),
+        ("stop_terminate", ctypes.c_int32),
+        ("stop_early", ctypes.c_int32),
+        ("stop_time", ctypes.c_double),
     ]
 
 
@@ -119,7 +134,9 @@ def _elem(group) -> int:
         return E_BOOL_BYTE
     if group.ctype == "Boolean":
         return E_BOOL_INT
-    return E_INT32
+    if group.ctype in ("Integer", "Real"):
+        return E_INT32
+    return E_OTHER[t]
 
 
 class Prepared:
@@ -172,6 +189,8 @@ class Prepared:
                 la = (Link * len(links))()
                 for li, (i, src, j, scaled, gain, offset) in enumerate(links):
                     src_elem = {ctypes.c_double: E_DOUBLE, ctypes.c_bool: E_BOOL_BYTE}.get(src._type_)
+                    if src_elem is None and src._type_ in E_OTHER and g.ctype not in ("Integer", "Boolean"):
+                        src_elem = E_OTHER[src._type_]
                     if src_elem is None:  # an int array: Integer or FMI 2.0 Boolean (copied as int)
                         src_elem = E_INT32
                     la[li] = Link(i, src_elem, ctypes.cast(src, ctypes.c_void_p), j, scaled, gain, offset)

@@ -18,14 +18,16 @@ INTEGER_RANGES = {"Integer": (INT32_MIN, INT32_MAX), "Enumeration": (INT32_MIN, 
 def integer_problem(fmi_type: str, value) -> str | None:
     """Why ``value`` does not fit the integer type ``fmi_type`` (None if it does, or if the
     type is not an integer type)."""
-    limits = INTEGER_RANGES.get(fmi_type)
+    from .contract import INT_RANGES  # FMI 3.0's integer types too
+
+    limits = INTEGER_RANGES.get(fmi_type) or INT_RANGES.get(fmi_type)
     if limits is None or isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
     if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
         return None  # not an integer at all: the type check says so
     lo, hi = limits
     if not lo <= int(value) <= hi:
-        return f"does not fit an FMI {fmi_type} (32-bit: [{lo}, {hi}])"
+        return f"does not fit an FMI {fmi_type} ([{lo}, {hi}]{', 32-bit' if hi == INT32_MAX else ''})"
     return None
 
 

@@ -13,11 +13,16 @@ Row k of the record holds the outputs at t_k (row 0 right after initialization) 
 scenario columns at t_k. Value references are resolved once by name; values move through
 prebuilt ctypes arrays.
 
-Status policy: Warning is logged and the run goes on; Discard asks the FMU whether it
-terminated and stops with the partial record marked incomplete; Error or Fatal stops with
-a :class:`SimulationError` naming the component, FMI function, time, status and the
-FMU's last log message. Instances are terminated and freed, and unzipped folders
-removed, on every path.
+Status policy: Warning is logged and the run goes on; an FMU that ends the simulation
+(FMI 2.0: doStep returns Discard and ``fmi2GetBooleanStatus(fmi2Terminated)`` is true;
+FMI 3.0: doStep sets ``terminateSimulation``, at any status below Error; not a Discard
+after which the FMU's last log message is an Error) ends the run
+with status ``terminated``: the other components finish that step, its row is recorded
+(at the FMU's last successful time when it stopped inside the step) and the run stops
+there, as fmpy's ``simulate_fmu`` does. Discard otherwise stops with the partial record
+marked incomplete; Error or Fatal stops with a :class:`SimulationError` naming the
+component, FMI function, time, status and the FMU's last log message. Instances are
+terminated and freed, and unzipped folders removed, on every path.
 """
 
 from __future__ import annotations
@@ -62,7 +67,9 @@ from .system import System
 log = logging.getLogger("helicosim")
 
 STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-FMI2_TERMINATED = 2  # fmi2StatusKind fmi2Terminated
+# fmi2StatusKind: fmi2DoStepStatus 0, fmi2PendingStatus 1, fmi2LastSuccessfulTime 2, fmi2Terminated 3
+FMI2_LAST_SUCCESSFUL_TIME = 2
+FMI2_TERMINATED = 3
 
 
 @dataclass
@@ -71,7 +78,7 @@ class RunRecord:
 
     columns: list[str]
     data: np.ndarray
-    status: str = "complete"  # complete | incomplete | failed
+    status: str = "complete"  # complete | terminated (by an FMU) | incomplete | failed | interrupted
     message: str = ""
     warnings: list[str] = field(default_factory=list)
     log: dict[str, list[str]] = field(default_factory=dict)
@@ -79,6 +86,8 @@ class RunRecord:
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
     loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
     reported: dict = field(default_factory=dict)  # {(component, variable): start value read back}
+    algebraic: dict | None = None  # the algebraic loops' iterations and residuals, when solved
+    text: dict[str, list[str]] = field(default_factory=dict)  # String/Binary outputs, one value a row
 
 
 # fmpy's native logger proxy (which formats the variadic message) keeps one logger for the
@@ -102,19 +111,34 @@ def _route_log(env, instance, status, category, message):
 
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
-# FMI 2 variable types -> (C type group, ctypes element type); Enumeration travels as Integer
-_C_TYPES = {
-    "Real": ("Real", fmi2Real),
-    "Integer": ("Integer", fmi2Integer),
-    "Enumeration": ("Integer", fmi2Integer),
-    "Boolean": ("Boolean", fmi2Boolean),
+#: FMI 3.0 value types beside Float64 (Real), Int32 (Integer) and Boolean, each moved by its
+#: own fmi3Get*/fmi3Set* call, with its ctypes element type; FMI 3.0 enumerations travel as Int64
+FMI3_NUMERIC = {
+    "Float32": ctypes.c_float,
+    "Int8": ctypes.c_int8,
+    "UInt8": ctypes.c_uint8,
+    "Int16": ctypes.c_int16,
+    "UInt16": ctypes.c_uint16,
+    "UInt32": ctypes.c_uint32,
+    "Int64": ctypes.c_int64,
+    "UInt64": ctypes.c_uint64,
 }
+#: port groups whose values are floating point (scenario rows are not rounded for them)
+FLOAT_GROUPS = ("Real", "Float32")
+
+
+def _group_of(fmi_type: str, api) -> str:
+    """The port group (C type) a variable of ``fmi_type`` travels in under ``api``."""
+    if fmi_type == "Enumeration":
+        return "Int64" if api.version == 3 else "Integer"
+    return fmi_type
 
 
 @dataclass(frozen=True)
 class Api:
     """The C functions and value types of one FMI version, by port group type (Real,
-    Integer, Boolean: FMI 3.0's Float64, Int32, Boolean)."""
+    Integer, Boolean: FMI 3.0's Float64, Int32, Boolean; FMI 3.0 also every other numeric
+    type by its own name)."""
 
     version: int
     set: dict[str, str]
@@ -139,12 +163,18 @@ FMI2 = Api(
 )
 FMI3 = Api(
     3,
-    {"Real": "fmi3SetFloat64", "Integer": "fmi3SetInt32", "Boolean": "fmi3SetBoolean"},
-    {"Real": "fmi3GetFloat64", "Integer": "fmi3GetInt32", "Boolean": "fmi3GetBoolean"},
-    {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool},
+    {"Real": "fmi3SetFloat64", "Integer": "fmi3SetInt32", "Boolean": "fmi3SetBoolean"}
+    | {t: f"fmi3Set{t}" for t in FMI3_NUMERIC},
+    {"Real": "fmi3GetFloat64", "Integer": "fmi3GetInt32", "Boolean": "fmi3GetBoolean"}
+    | {t: f"fmi3Get{t}" for t in FMI3_NUMERIC},
+    {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool} | FMI3_NUMERIC,
     "fmi3DoStep",
     "fmi3InstantiateCoSimulation",
 )
+#: the variable types the master records and drives
+RECORDED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
+#: the order of an instance's port groups (its record columns follow it)
+GROUP_ORDER = ("Real", "Integer", "Boolean", *FMI3_NUMERIC)
 
 
 def api_of(md) -> Api:
@@ -236,18 +266,26 @@ class Recorder:
         self.data[:, 0] = grid
         self.data[:, first_scen:] = scen
         self.rows = 0  # rows recorded
+        # String and Binary outputs (Binary as hexadecimal text): one list of values a column
+        self.text = {f"{name}.{v.name}": [] for name, inst in instances.items() for v in inst.text_outputs}
 
     def record(self, k: int) -> None:
         row = self.data[k]
         for inst, start in self.starts:
             inst.record_into(row, start)
         self.rows = k + 1
+        if self.text:
+            for inst, _ in self.starts:
+                for v, value in zip(inst.text_outputs, inst.read_text(), strict=True):
+                    values = self.text[f"{inst.name}.{v.name}"]
+                    del values[k:]
+                    values.append(value)
 
 
-def _groups(variables, api: Api = FMI2, ctypes_order=("Real", "Integer", "Boolean")) -> list[PortGroup]:
+def _groups(variables, api: Api = FMI2, ctypes_order=GROUP_ORDER) -> list[PortGroup]:
     by_type: dict[str, list] = {c: [] for c in ctypes_order}
     for v in variables:
-        by_type[_C_TYPES[v.type][0]].append(v)
+        by_type[_group_of(v.type, api)].append(v)
     return [
         PortGroup(c, [v.name for v in vs], [v.valueReference for v in vs], api)
         for c, vs in by_type.items()
@@ -268,9 +306,22 @@ class Instance:
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
-        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in _C_TYPES]
+        outputs = [
+            v
+            for v in md.modelVariables
+            if v.causality == "output"
+            and v.type in RECORDED_TYPES
+            and (self.api.version == 3 or v.type not in FMI3_NUMERIC)
+        ]
         self.out_groups = _groups(outputs, self.api)
         self.output_names = [n for g in self.out_groups for n in g.names]
+        #: String (and FMI 3.0 Binary) outputs: recorded as text, read with one call a row
+        self.text_outputs = [
+            v
+            for v in md.modelVariables
+            if v.causality == "output"
+            and (v.type == "String" or (v.type == "Binary" and self.api.version == 3))
+        ]
         self.in_groups: list[PortGroup] = []
         try:
             cwd = os.getcwd()
@@ -355,10 +406,19 @@ class Instance:
             elif v.type in ("Integer", "Enumeration"):
                 if float(value) != int(value):
                     raise ValueError
-                fn = self.fmu.setInt32 if v3 else self.fmu.setInteger
-                self.call(self.api.set["Integer"], None, fn, vr, [int(value)])
+                group = _group_of(v.type, self.api)
+                fn = {"Int64": "setInt64", "Integer": "setInt32"}[group] if v3 else "setInteger"
+                self.call(self.api.set[group], None, getattr(self.fmu, fn), vr, [int(value)])
             elif v.type == "Boolean":
                 self.call(self.api.set["Boolean"], None, self.fmu.setBoolean, vr, [bool(value)])
+            elif v3 and v.type in FMI3_NUMERIC:
+                if v.type == "Float32":
+                    x = float(value)
+                else:
+                    if float(value) != int(value):
+                        raise ValueError
+                    x = int(value)
+                self.call(self.api.set[v.type], None, getattr(self.fmu, f"set{v.type}"), vr, [x])
             elif v.type == "String":
                 self.call(f"fmi{self.api.version}SetString", None, self.fmu.setString, vr, [str(value)])
         except (TypeError, ValueError):
@@ -409,8 +469,8 @@ class Instance:
                         for b in scen_b
                     ]
                 )
-                if g.ctype != "Real":
-                    block = block.astype(np.int64)
+                if g.ctype not in FLOAT_GROUPS:
+                    block = block.astype(np.uint64 if g.ctype == "UInt64" else np.int64)
                 g.scen_rows = block.tolist()
             for i, n in enumerate(g.names[g.n_scen :], start=g.n_scen):
                 b = by_var[n]
@@ -444,6 +504,17 @@ class Instance:
             if status > 1:
                 raise self._error(names[g.ctype], t, STATUS.get(status, str(status)))
 
+    def read_text(self) -> list[str]:
+        """The String outputs' values, and the Binary ones as hexadecimal text."""
+        out = []
+        for v in self.text_outputs:
+            fn = self.fmu.getString if v.type == "String" else self.fmu.getBinary
+            value = self.call(f"fmi{self.api.version}Get{v.type}", None, fn, [v.valueReference])[0]
+            if isinstance(value, bytes) and v.type == "String":
+                value = value.decode("utf-8", "replace")
+            out.append(value.hex() if v.type == "Binary" else str(value))
+        return out
+
     def record_into(self, row: np.ndarray, start: int) -> None:
         """Write the latest outputs into ``row[start:]`` (the instance's columns)."""
         for g in self.out_groups:
@@ -473,17 +544,48 @@ class Instance:
         """fmi2GetBooleanStatus(fmi2Terminated), or the terminateSimulation flag of the last
         fmi3DoStep; None if the FMU does not answer."""
         if self.api.version == 3:
-            if getattr(self, "_last_terminate", None) is not None:
-                return self._last_terminate
             return bool(self._step3_flags[1].value) if hasattr(self, "_step3_flags") else None
+        value = self._fmi2_status("fmi2GetBooleanStatus", FMI2_TERMINATED, ctypes.c_int)
+        return None if value is None else bool(value)
+
+    def _fmi2_status(self, function: str, kind: int, ctype):
+        """The value of one fmi2Get*Status call, or None where the FMU does not answer (the
+        status functions are optional in FMI 2.0; a refusal is not logged as a problem)."""
         n = len(self.messages)
+        value = ctype()
         try:
-            value = ctypes.c_int(0)
-            self.fmu.fmi2GetBooleanStatus(self.fmu.component, FMI2_TERMINATED, ctypes.byref(value))
-            return bool(value.value)
-        except Exception:  # noqa: BLE001 - optional in FMI 2.0: an FMU may not support it
+            status = self._c(function)(self.fmu.component, kind, ctypes.byref(value))
+        except Exception:  # noqa: BLE001 - an FMU may not export a usable status function
+            status = 3
+        if status != 0:
             del self.messages[n:]
             return None
+        return value.value
+
+    def ends_run(self, status: int) -> bool:
+        """Whether the doStep that returned ``status`` (OK, Warning or Discard) ended the
+        simulation: FMI 3.0's terminateSimulation at any of them, FMI 2.0's Discard with
+        fmi2Terminated. A Discard whose FMU logged an Error or Fatal message last is a
+        failed step, not an end (pythonfmu answers fmi2Terminated after any exception in
+        its model's doStep)."""
+        if self.api.version == 3:
+            ends = bool(self._step3_flags[1].value)
+        else:
+            ends = status == 2 and self.terminated() is True
+        return ends and not (status == 2 and self.messages and self.messages[-1][0] >= 3)
+
+    def stopped_at(self, t: float, h: float) -> float | None:
+        """The time an FMU that ended the run stopped at inside the step [t, t + h): FMI 3.0's
+        lastSuccessfulTime after an early return, FMI 2.0's fmi2LastSuccessfulTime; None
+        when it completed the step (or cannot say)."""
+        if self.api.version == 3:
+            flags = self._step3_flags
+            last = flags[3].value if flags[2].value else None
+        else:
+            last = self._fmi2_status("fmi2GetRealStatus", FMI2_LAST_SUCCESSFUL_TIME, fmi2Real)
+        if last is None or not math.isfinite(last) or not (t <= last < t + h - 1e-9 * h):
+            return None
+        return float(last)
 
     # -- life cycle --------------------------------------------------------------------
     def close(self, terminate: bool = True) -> None:
@@ -557,6 +659,7 @@ class _Run:
     loop_seconds: float = 0.0
     loop_cpu_seconds: float = 0.0
     reported: dict = field(default_factory=dict)
+    algebraic: dict | None = None
 
 
 def _instantiate(system: System, plan: Plan, run: _Run) -> None:
@@ -564,10 +667,11 @@ def _instantiate(system: System, plan: Plan, run: _Run) -> None:
         run.instances[name] = Instance(name, comp.fmu, plan.descriptions[name])
 
 
-def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_values: dict) -> None:
+def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_values: dict, block=None) -> None:
     """Start values, setup, initialization mode; exit it in reverse order, each component
     after its inputs are set from those initialized before it (the plant before the
-    controller), so row 0 holds consistent outputs."""
+    controller), so row 0 holds consistent outputs. Algebraic loops being solved are
+    iterated in Initialization Mode first (``block``)."""
     for name, inst in run.instances.items():
         for (comp, var), value in start_values.items():
             if comp == name:
@@ -576,6 +680,8 @@ def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_value
         inst.initialized = True
         mine = [var for (comp, var) in start_values if comp == name]
         run.reported.update({(name, v): x for v, x in read_back(inst, mine).items()})
+    if block is not None:
+        block.initialize(t0)
     for name in reversed(system.order):
         inst = run.instances[name]
         inst.push_inputs(0, t0)
@@ -596,10 +702,221 @@ def _discard_message(inst: Instance, t: float) -> str:
     )
 
 
+def _end_step(run: _Run, order: list, ci: int, k: int, t: float, h: float, jacobi: bool, status: int) -> None:
+    """Step k after ``order[ci]`` ended the simulation in its doStep (returning ``status``):
+    the components after it finish the step (unless it stopped inside the step), row k + 1
+    is recorded, and the run ends with status ``terminated`` at that row's time."""
+    inst = order[ci]
+    if status == 1:
+        run.warnings.append(
+            f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Warning: {inst.last_message()}"
+        )
+    stopped = inst.stopped_at(t, h)
+    rest = order[ci + 1 :] if stopped is None else []
+    if not jacobi:
+        inst.pull_outputs(t)
+    for other in rest:
+        if not jacobi:
+            other.push_inputs(k, t)
+        st = other.do_step(t, h)
+        if st == 1:
+            run.warnings.append(
+                f"{other.name}: {other.api.do_step} at t = {t:.6g} s returned Warning: {other.last_message()}"
+            )
+        elif st == 2 and not other.ends_run(st):
+            run.status, run.message = "incomplete", _discard_message(other, t)
+            return
+        if not jacobi:
+            other.pull_outputs(t)
+    if jacobi:
+        for other in order:
+            other.pull_outputs(t)
+    rec = run.recorder
+    if stopped is not None:
+        rec.data[k + 1, 0] = stopped
+    rec.record(k + 1)
+    at = float(rec.data[k + 1, 0])
+    how = (
+        f"{inst.api.do_step} set terminateSimulation (status {STATUS.get(status, status)})"
+        if inst.api.version == 3
+        else "fmi2DoStep returned Discard and fmi2Terminated is true"
+    )
+    run.status = "terminated"
+    run.message = f"{inst.name} terminated the simulation at t = {at:.6g} s ({how})"
+    if stopped is not None and len(order) > 1:
+        run.message += (
+            "; it stopped inside the step: the others' columns of that row hold their previous outputs"
+        )
+
+
+class _LoopBlock:
+    """The components of the system's algebraic loops, solved together at each step: the
+    unknowns are their connection-driven inputs that a loop member's output drives; one
+    evaluation restores every member's FMU state, sets the inputs (the unknowns from ``x``),
+    steps each member and reads what the loop's outputs say the unknowns are (``G(x)``)."""
+
+    def __init__(self, system: System, plan: Plan, run: _Run):
+        cfg = system.algebraic_loops
+        self.method, self.tol, self.max_it = cfg.method, cfg.tolerance, cfg.max_iterations
+        members = {m for loop in plan.loops for m in loop}
+        names = {m.split(".", 1)[0] for m in members}
+        self.insts = [run.instances[c] for c in system.order if c in names]
+        self.unknowns = []  # (inst, group, index, source group, source index, gain, offset)
+        for ln in plan.links:
+            if f"{ln.dst}.{ln.dst_var}" in members and f"{ln.src}.{ln.src_var}" in members:
+                dst = run.instances[ln.dst]
+                g = next(g for g in dst.in_groups if ln.dst_var in g.names)
+                sg, j = run.instances[ln.src].output_source(ln.src_var)
+                self.unknowns.append((dst, g, g.names.index(ln.dst_var), sg, j, ln.gain, ln.offset))
+        self.states: dict = {}
+        self.stats = {"method": self.method, "tolerance": self.tol, "max_iterations": self.max_it,
+                      "unknowns": [f"{u[0].name}.{u[1].names[u[2]]}" for u in self.unknowns],
+                      "steps": 0, "iterations_total": 0, "iterations_max": 0, "residual_max": 0.0,
+                      "initialization_iterations": 0, "initialization_residual": 0.0}  # fmt: skip
+
+    def _g(self) -> np.ndarray:
+        return np.array([gain * sg.val[j] + off for _, _, _, sg, j, gain, off in self.unknowns])
+
+    def _x0(self) -> np.ndarray:
+        return self._g()  # the unknowns as the latest outputs drive them
+
+    def _set(self, k: int, t: float, x: np.ndarray) -> None:
+        for inst in self.insts:
+            for g in inst.in_groups:
+                g.fill(k)
+            for m, (dst, g, i, *_rest) in enumerate(self.unknowns):
+                if dst is inst:
+                    g.val[i] = x[m]
+            for g in inst.in_groups:
+                status = inst._c(inst.api.set[g.ctype])(inst.fmu.component, *g.args)
+                if status > 1:
+                    raise inst._error(inst.api.set[g.ctype], t, STATUS.get(status, str(status)))
+
+    def _evaluate(self, k: int, t: float, h: float, x: np.ndarray, run: _Run) -> np.ndarray:
+        for inst in self.insts:
+            inst.fmu.setFMUState(self.states[inst.name])
+        self._set(k, t, x)
+        for inst in self.insts:
+            st = inst.do_step(t, h)
+            if st == 2:
+                raise SimulationError(_discard_message(inst, t), component=inst.name, time=t)
+            inst.pull_outputs(t)
+        return self._g()
+
+    def _solve(self, fn, x: np.ndarray, what: str, t: float) -> tuple[np.ndarray, int, float]:
+        """x with |fn(x) - x| <= tolerance by the configured method; (x, evaluations, residual).
+        ``fn`` leaves the FMUs at the x it was last called with."""
+        evals = 0
+        while True:
+            g = fn(x)
+            evals += 1
+            r = float(np.max(np.abs(g - x))) if len(x) else 0.0
+            if r <= self.tol:
+                return x, evals, r
+            if evals >= self.max_it:
+                raise SimulationError(
+                    f"algebraic loop ({', '.join(self.stats['unknowns'])}): {what} did not converge in "
+                    f"{self.max_it} evaluations (residual {r:.3g} > tolerance {self.tol:g})",
+                    time=t,
+                )
+            if self.method == "newton":
+                n = len(x)
+                jac = np.empty((n, n))
+                for m in range(n):
+                    d = 1e-7 * max(1.0, abs(x[m]))
+                    xp = x.copy()
+                    xp[m] += d
+                    jac[:, m] = (fn(xp) - g) / d
+                    evals += 1
+                x = x + np.linalg.solve(np.eye(n) - jac, g - x)
+            else:
+                x = g
+
+    def initialize(self, t0: float) -> None:
+        """The loop solved in Initialization Mode (inputs set, outputs read)."""
+
+        def fn(x):
+            self._set(0, t0, x)
+            for inst in self.insts:
+                inst.pull_outputs(t0)
+            return self._g()
+
+        x, evals, r = self._solve(fn, self._x0(), "initialization", t0)
+        fn(x)
+        self.stats["initialization_iterations"], self.stats["initialization_residual"] = evals, r
+
+    def step(self, k: int, t: float, h: float, run: _Run) -> None:
+        for inst in self.insts:
+            old = self.states.pop(inst.name, None)
+            if old is not None:
+                inst.fmu.freeFMUState(old)
+            self.states[inst.name] = inst.fmu.getFMUState()
+        last = {}
+
+        def fn(x):
+            last["x"] = x
+            return self._evaluate(k, t, h, x, run)
+
+        x, evals, r = self._solve(fn, self._x0(), f"the step at t = {t:.6g} s", t)
+        if last["x"] is not x:  # leave the FMUs stepped with the solution
+            fn(x)
+            evals += 1
+        st = self.stats
+        st["steps"] += 1
+        st["iterations_total"] += evals
+        st["iterations_max"] = max(st["iterations_max"], evals)
+        st["residual_max"] = max(st["residual_max"], r)
+
+    def close(self) -> None:
+        for inst in self.insts:
+            old = self.states.pop(inst.name, None)
+            if old is not None and inst.fmu is not None and getattr(inst.fmu, "component", None) is not None:
+                inst.fmu.freeFMUState(old)
+
+
+def _solved_step_loop(block: _LoopBlock, system: System, run: _Run, t0: float, h: float, n: int) -> None:
+    """Gauss-Seidel in the declared order with the algebraic loops' components stepped
+    together as one implicit block where the first of them comes (:class:`_LoopBlock`)."""
+    order = [run.instances[name] for name in system.order]
+    in_block = {inst.name for inst in block.insts}
+    wall, cpu = time.perf_counter(), time.thread_time()
+    try:
+        for k in range(n):
+            t = t0 + k * h
+            if run.interrupted:
+                run.status = "interrupted"
+                run.message = (
+                    f"interrupted by {run.interrupted} at t = {t:.6g} s (the steps before are recorded)"
+                )
+                return
+            done_block = False
+            for inst in order:
+                if inst.name in in_block:
+                    if not done_block:
+                        block.step(k, t, h, run)
+                        done_block = True
+                    continue
+                inst.push_inputs(k, t)
+                st = inst.do_step(t, h)
+                if st == 2:
+                    run.status, run.message = "incomplete", _discard_message(inst, t)
+                    return
+                if st == 1:
+                    run.warnings.append(
+                        f"{inst.name}: {inst.api.do_step} at t = {t:.6g} s returned Warning: {inst.last_message()}"
+                    )
+                inst.pull_outputs(t)
+            run.recorder.record(k + 1)
+    finally:
+        run.loop_seconds = time.perf_counter() - wall
+        run.loop_cpu_seconds = time.thread_time() - cpu
+        run.algebraic = dict(block.stats)
+
+
 def _step_loop(system: System, run: _Run, t0: float, h: float, n: int, progress: bool) -> None:
     """Steps 0..n-1 in the C loop (:mod:`.fastloop`), or in Python where it is not available."""
     lib = fastloop.library()
-    if lib is None:
+    if lib is None or run.recorder.text:  # text outputs are read in Python at every row
         _python_step_loop(system, run, t0, h, n, progress)
     else:
         _c_step_loop(lib, system, run, t0, h, n, progress)
@@ -627,10 +944,12 @@ def _c_step_loop(lib, system: System, run: _Run, t0: float, h: float, n: int, pr
             run.recorder.rows = k + 1
             if bar is not None:
                 bar.update(k - bar.n)
-            if not loop.stop_status:
+            if not loop.stop_status and not loop.stop_terminate:
                 continue
-            inst = order[loop.stop_comp]
-            if loop.stop_call == 1 and loop.stop_status == 1:  # the step k - 1 completed
+            ci = loop.stop_comp
+            inst = order[ci]
+            if loop.stop_call == 1 and loop.stop_status == 1 and not loop.stop_terminate:
+                # the step k - 1 completed
                 run.warnings.append(
                     f"{inst.name}: {inst.api.do_step} at t = {t0 + (k - 1) * h:.6g} s returned Warning: "
                     f"{inst.last_message()}"
@@ -638,8 +957,14 @@ def _c_step_loop(lib, system: System, run: _Run, t0: float, h: float, n: int, pr
                 continue
             t, status = t0 + k * h, STATUS.get(loop.stop_status, str(loop.stop_status))
             if loop.stop_call == 1:
-                if loop.stop_group >= 0:
-                    inst._last_terminate = bool(loop.stop_group)
+                if inst.api.version == 3:  # the flags of the doStep the C loop made
+                    _ = inst._step3  # makes the flag objects
+                    flags = inst._step3_flags
+                    flags[1].value, flags[2].value = bool(loop.stop_terminate), bool(loop.stop_early)
+                    flags[3].value = loop.stop_time
+                if loop.stop_status <= 2 and inst.ends_run(loop.stop_status):
+                    _end_step(run, order, ci, k, t, h, system.coupling == "jacobi", loop.stop_status)
+                    return
                 if loop.stop_status == 2:
                     run.status, run.message = "incomplete", _discard_message(inst, t)
                     return
@@ -681,6 +1006,9 @@ def _python_step_loop(system: System, run: _Run, t0: float, h: float, n: int, pr
                 if not jacobi:
                     inst.push_inputs(k, t)
                 st = inst.do_step(t, h)
+                if inst.ends_run(st):
+                    _end_step(run, order, order.index(inst), k, t, h, jacobi, st)
+                    return
                 if st:
                     if st == 2:
                         run.status, run.message = "incomplete", _discard_message(inst, t)
@@ -755,8 +1083,15 @@ def simulate(
         driven = bindings(plan, scen_cols)
         for inst in run.instances.values():
             inst.bind_inputs(driven, run.instances, scen, scen_cols)
-        _initialize(system, run, t0, float(grid[-1]), start_values)
-        _step_loop(system, run, t0, h, n, progress)
+        block = _LoopBlock(system, plan, run) if plan.loops and system.algebraic_loops else None
+        _initialize(system, run, t0, float(grid[-1]), start_values, block)
+        if block is None:
+            _step_loop(system, run, t0, h, n, progress)
+        else:
+            try:
+                _solved_step_loop(block, system, run, t0, h, n)
+            finally:
+                block.close()
     except SimulationError as exc:
         run.status, run.message = "failed", str(exc)
     finally:
@@ -778,6 +1113,8 @@ def simulate(
         loop_cpu_seconds=run.loop_cpu_seconds,
         units={c: plan.units.get(c, "") for c in columns[1:]},
         reported=run.reported,
+        algebraic=run.algebraic,
+        text={c: v[: rec.rows] for c, v in rec.text.items()} if rec is not None else {},
     )
 
 

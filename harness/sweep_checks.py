@@ -144,20 +144,27 @@ def metric_names(system, plan) -> set[str] | None:
             )
     except Exception:  # noqa: BLE001 - a metric that cannot be computed on zeros: no check
         return None
-    return set(m) - {"window", "samples", "note"}
+    names = set(m) - {"window", "samples", "note"}
+    # a sweep window's own metric (harness.sweep.window_metrics)
+    names |= {f"settling_in_window_{e.name}_s" for e in system.metrics.errors}
+    return names
 
 
 def check_criteria(spec, system, plan) -> None:
+    """Every criterion of every window bounds a metric the system computes."""
     names = metric_names(system, plan)
     if names is None:
         return
-    for kind, table in (("max", spec.max), ("min", spec.min)):
-        for metric in table:
-            if metric not in names:
-                raise SystemFileError(
-                    f"{spec.path}: criteria.{kind}.{metric}: the system computes no metric "
-                    f"{metric!r} (metrics: {', '.join(sorted(names))})"
-                )
+    windows = getattr(spec, "windows", None) or [spec]
+    for w in windows:
+        where = f"windows.{w.name}" if hasattr(w, "span") and w.name != "window" else "criteria"
+        for kind, table in (("max", w.max), ("min", w.min)):
+            for metric in table:
+                if metric not in names:
+                    raise SystemFileError(
+                        f"{spec.path}: {where}.{kind}.{metric}: the system computes no metric "
+                        f"{metric!r} (metrics: {', '.join(sorted(names))})"
+                    )
 
 
 def inputs_digest(spec, jobs) -> dict:

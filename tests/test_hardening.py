@@ -77,7 +77,9 @@ def test_interrupted_run_keeps_partial_results_and_exits_130(fmus, tmp_path, sig
 def test_interrupted_suite_writes_finished_entries_and_exits_130(fmus, tmp_path):
     out = tmp_path / "suite"
     proc = _cli("suite", "--jobs", "2", "--out", str(out))
-    wait_for("a finished suite entry", lambda: any(out.glob("*/manifest.json")), proc)
+    # a worker writes its next entry's run only after it returned the previous one: with 3 run
+    # folders of 2 workers, at least one entry is finished in the parent
+    wait_for("3 suite runs written", lambda: len(list(out.glob("*/manifest.json"))) >= 3, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 130, err

@@ -200,7 +200,10 @@ def test_integer_2_32_and_beyond_int32_is_refused_before_running(fmus, tmp_path,
     args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]
     assert main([*args, "--set", f"plant.encoder_counts_eps={value}"]) == 2
     err = capsys.readouterr().err
-    assert f"plant.encoder_counts_eps = {value} does not fit an FMI Integer (32-bit" in err
+    assert (
+        f"plant.encoder_counts_eps = {value} does not fit an FMI Integer ([-2147483648, 2147483647], 32-bit"
+        in err
+    )
     assert not out.exists() and not list(tmp_path.glob(".o*"))
 
 
@@ -434,7 +437,10 @@ def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(varia
 def test_sigterm_suite_exits_143_with_a_message_and_keeps_finished_entries(fmus, tmp_path, jobs):
     out = tmp_path / "suite"
     proc = _cli("suite", "--jobs", jobs, "--out", str(out))
-    wait_for("a finished suite entry", lambda: any(out.glob("*/manifest.json")), proc)
+    # a worker writes its next entry's run only after it returned the previous entry: with
+    # one more run folder than workers, at least one entry is finished in the parent
+    n = int(jobs) + 1
+    wait_for(f"{n} suite runs written", lambda: len(list(out.glob("*/manifest.json"))) >= n, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=PATIENCE)
     assert proc.returncode == 143, err
