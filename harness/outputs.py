@@ -25,7 +25,7 @@ from .pathrule import FolderLock
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
 OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
 #: the files a run writes (:func:`helicosim.harness.api.write_results`): the only ones deleted
-RUN_FILES = frozenset({"results.csv", "metrics.json", "manifest.json"})
+RUN_FILES = frozenset({"results.csv", "strings.csv", "metrics.json", "manifest.json"})
 
 
 @dataclass(frozen=True)

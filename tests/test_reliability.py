@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -723,3 +724,14 @@ def test_compare_readme_example_on_tracking_is_not_flagged_for_last_bit_voltage_
     result = compare("tracking", ["helicosim", "helicosim-jacobi", "libcosim"], out=None)
     label = result["masters"]["libcosim"]["label"]
     assert label.startswith("explained: same semantics as helicosim-jacobi"), label
+
+
+def test_run_files_are_the_files_write_results_writes(tmp_path):
+    """The files a replaced run may lose are exactly those a run writes (strings.csv too)."""
+    import inspect
+
+    from helicosim.harness import api
+    from helicosim.harness.outputs import RUN_FILES
+
+    written = set(re.findall(r'out / "([^"]+)"', inspect.getsource(api.write_results)))
+    assert written == set(RUN_FILES)
