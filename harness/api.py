@@ -28,8 +28,10 @@ from helicosim.paths import default_system
 from . import outputs
 from .contract import Report, check, declared_range, start_value_problems
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
+from .fmitypes import value_range
 from .master import RunRecord, simulate, step_count
 from .metrics import compute_metrics
+from .numbers import is_decimal, parse_decimal
 from .scenario import read_scenario
 from .system import System, load_parameter_set, load_system
 
@@ -111,11 +113,23 @@ def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
     v = value.strip()
     if v.lower() in ("true", "false"):
         return (comp, var), v.lower() == "true"
-    try:
-        num = float(v)
-        return (comp, var), int(num) if num.is_integer() and "." not in v and "e" not in v.lower() else num
-    except ValueError:
+    if not is_decimal(v):
+        if any(c.isdigit() for c in v) and _looks_numeric(v):
+            raise HelicosimError(f"--set {text!r}: {v!r} is not a decimal number (write 1000, not 1_000)")
         return (comp, var), v
+    if "." not in v and "e" not in v.lower() and v.lstrip("+-").isdigit():
+        return (comp, var), int(v)  # exactly: 4294968296 stays 4294968296 to be range-checked
+    num = parse_decimal(v)
+    return (comp, var), int(num) if num.is_integer() and "." not in v and "e" not in v.lower() else num
+
+
+def _looks_numeric(text: str) -> bool:
+    """A value Python would read as a number though it is not written as one (1_000)."""
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
 
 
 def start_values(
@@ -138,6 +152,12 @@ def start_values(
                 f"[choices.controller] option (known: {known})"
             )
         values.update(group[controller])
+        for key, value in (overrides or {}).items():
+            if key in group[controller] and value != group[controller][key]:
+                raise HelicosimError(
+                    f"--set {key[0]}.{key[1]}={value!r} contradicts --controller {controller} "
+                    f"(which sets {key[0]}.{key[1]} = {group[controller][key]!r}): give one of them"
+                )
     values.update(overrides or {})
     return values
 
@@ -152,11 +172,20 @@ def check_system(system: str | Path = DEFAULT_SYSTEM) -> Report:
 def _check_span(system: System, t0: float, t_stop: float, window) -> int:
     """Bad run spans and metric windows are input errors, found before anything runs;
     returns the number of steps."""
+    if math.isfinite(t_stop) and not math.isfinite((t_stop - t0) / system.step):
+        raise HelicosimError(
+            f"the run [{t0:g}, {t_stop:g}] s has more steps of {system.step:g} s than can be counted"
+        )
     n = step_count(t0, t_stop, system.step)
     if window is not None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
             raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
+    if window is not None and window[0] < t0 - 1e-9:
+        raise HelicosimError(
+            f"metric window [{window[0]:g}, {window[1]:g}] s starts before the run "
+            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
+        )
     win = window or system.metrics.window
     if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
         raise HelicosimError(
@@ -205,10 +234,10 @@ def _scenario_range_problems(plan, scen) -> list[str]:
         for ln in plan.scenario_links.get(col, []):
             md = plan.descriptions[ln.dst]
             v = next(x for x in md.modelVariables if x.name == ln.dst_var)
-            if v.min is None and v.max is None:
+            lo, hi = value_range(v.type, declared_range(v))  # an Integer: 32 bits
+            if not (math.isfinite(lo) or math.isfinite(hi)):
                 continue
             values = scen.values[:, j] * ln.gain + ln.offset
-            lo, hi = declared_range(v)
             bad = np.nonzero((values < lo) | (values > hi))[0]
             if len(bad):
                 i = int(bad[0])
@@ -358,14 +387,21 @@ def run(
     except BaseException:
         outputs.discard(target)
         raise
+    _end_at_non_finite(rec, len(scen.columns) if scen else 0)
     warnings += rec.warnings
-    metrics = (
-        compute_metrics(
-            rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+    warnings += [
+        f"start value {c}.{v} = {values[(c, v)]!r}: the FMU reports {got!r}"
+        for (c, v), got in sorted(rec.reported.items())
+        if got != values[(c, v)]
+    ]
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: metrics inf/null
+        metrics = (
+            compute_metrics(
+                rec.columns, rec.data, sys_.metrics, plan.to_base, window, sys_.step, plan.error_factor
+            )
+            if len(rec.data)
+            else {}
         )
-        if len(rec.data)
-        else {}
-    )
     manifest = {
         "status": rec.status,
         "message": rec.message,
@@ -379,7 +415,8 @@ def run(
         "recorded_until": float(rec.data[-1, 0]) if len(rec.data) else None,
         "controller": controller,
         "parameter_set": params or sys_.default_parameter_set,
-        "start_values": {f"{c}.{v}": val for (c, v), val in sorted(values.items())},
+        # as the FMUs report them after they were set (what was asked where one cannot say)
+        "start_values": {f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())},
         "scenario": (
             {"path": str(scen.path), "sha256": scen.sha256, "columns": scen.columns} if scen else None
         ),
@@ -417,9 +454,29 @@ def run(
     if target is not None:
         outputs.commit(target, lambda folder: write_results(result, folder))
         result.out = target.final
-    if rec.status == "failed" and raise_on_failure:
+    if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
+
+
+def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:
+    """A non-finite output from finite inputs (start values and scenario cells are checked
+    finite) ends the run with status ``error`` naming the component and variable; the
+    record keeps the rows before the first such one."""
+    outs = rec.data[:, 1 : rec.data.shape[1] - n_scenario]
+    bad = np.nonzero(~np.isfinite(outs).all(axis=1))[0]
+    if not len(bad):
+        return
+    i = int(bad[0])
+    j = int(np.nonzero(~np.isfinite(outs[i]))[0][0])
+    name = rec.columns[1 + j]
+    t = float(rec.data[i, 0])
+    rec.data = rec.data[:i]
+    rec.status = "error"
+    rec.message = (
+        f"{name} is {float(outs[i, j])!r} at t = {t:.6g} s, from finite inputs: the run ends "
+        "there (the rows before are recorded)"
+    )
 
 
 def format_csv_rows(data: np.ndarray) -> str:

@@ -21,7 +21,7 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
     """Shows each option's default (those without one say what happens) and keeps line breaks."""
 
     def _get_help_string(self, action):
-        if action.default in (None, []) or "default:" in (action.help or ""):
+        if action.default in (None, []) or action.nargs == 0 or "default:" in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
 
@@ -196,7 +196,7 @@ def _parser() -> argparse.ArgumentParser:
         "manifest",
         nargs="?",
         default=None,
-        help="suite TOML (default: the shipped helicosim/scenarios/suite.toml)",
+        help="suite TOML (default: the shipped scenarios/suite.toml)",
     )
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
     s.add_argument("--out", default="out/suite", help="output folder")
@@ -240,7 +240,7 @@ def _parser() -> argparse.ArgumentParser:
         "--no-robustness",
         dest="robustness",
         action="store_false",
-        help="leave out the robustness sweep (helicosim/scenarios/robustness.toml, native FMUs)",
+        help="leave out the robustness sweep (scenarios/robustness.toml, native FMUs; default: run it)",
     )
 
     sw = command(
@@ -257,7 +257,7 @@ def _parser() -> argparse.ArgumentParser:
         "spec",
         nargs="?",
         default=None,
-        help="sweep TOML (default: the shipped helicosim/scenarios/robustness.toml)",
+        help="sweep TOML (default: the shipped scenarios/robustness.toml)",
     )
     sw.add_argument(
         "--jobs", type=int, default=None, help="local processes or LocalCluster workers (default: CPU count)"
@@ -302,6 +302,7 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
     ex.add_argument("--params", default=None, help="the parameter set to bind")
     ex.add_argument("--out", required=True, help="the .ssp file to write")
+    ex.add_argument("--force", action="store_true", help="replace an existing --out file")
     _fmus_option(ex)
 
     ef = command(
@@ -317,6 +318,7 @@ def _parser() -> argparse.ArgumentParser:
     ef.add_argument("--params", default=None, help="parameter set for the parameters' start values")
     ef.add_argument("--controller", default=None, help="controller choice for the start values")
     ef.add_argument("--out", required=True, help="the .fmu file to write")
+    ef.add_argument("--force", action="store_true", help="replace an existing --out file")
     ef.add_argument(
         "--keep-fmus", action="store_true", help="put the system's own FMUs inside, not FMI 3.0 twins"
     )
@@ -511,7 +513,7 @@ def _dispatch(args) -> int:
     if args.command == "export-ssp":
         from .ssp import export_ssp
 
-        print(export_ssp(_system_of(args), Path(args.out), params=args.params))
+        print(export_ssp(_system_of(args), Path(args.out), params=args.params, force=args.force))
         return EXIT_OK
     if args.command == "export-fmu":
         from .container import export_fmu
@@ -523,6 +525,7 @@ def _dispatch(args) -> int:
                 params=args.params,
                 controller=args.controller,
                 prefer_native=not args.keep_fmus,
+                force=args.force,
             )
         )
         return EXIT_OK
@@ -566,6 +569,8 @@ def _dispatch(args) -> int:
     if args.command == "scenarios":
         from helicosim.scenarios import generate, library
 
+        if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+            raise HelicosimError(f"--out {args.out}: is an existing file, not a folder")
         for name in library.names():
             if args.out:
                 Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -57,9 +57,10 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, pythonfmu_exit
+from . import fastloop, lifeline, pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
+from .readback import read_back
 from .scenario import Scenario
 from .system import System
 
@@ -84,6 +85,7 @@ class RunRecord:
     units: dict[str, str] = field(default_factory=dict)
     loop_seconds: float = 0.0  # wall time of the stepping loop alone
     loop_cpu_seconds: float = 0.0  # CPU time of this thread in the stepping loop (the FMUs' too)
+    reported: dict = field(default_factory=dict)  # {(component, variable): start value read back}
     algebraic: dict | None = None  # the algebraic loops' iterations and residuals, when solved
     text: dict[str, list[str]] = field(default_factory=dict)  # String/Binary outputs, one value a row
 
@@ -656,6 +658,7 @@ class _Run:
     message: str = ""
     loop_seconds: float = 0.0
     loop_cpu_seconds: float = 0.0
+    reported: dict = field(default_factory=dict)
     algebraic: dict | None = None
 
 
@@ -675,6 +678,8 @@ def _initialize(system: System, run: _Run, t0: float, t_stop: float, start_value
                 inst.set_value(var, value)
         inst.enter_initialization(t0, t_stop)
         inst.initialized = True
+        mine = [var for (comp, var) in start_values if comp == name]
+        run.reported.update({(name, v): x for v, x in read_back(inst, mine).items()})
     if block is not None:
         block.initialize(t0)
     for name in reversed(system.order):
@@ -1039,6 +1044,7 @@ def _catch_signals(run: _Run):
 
     def handler(signum, frame):
         run.interrupted = signal.Signals(signum).name
+        lifeline.note(signum)
 
     for sig in signals:
         signal.signal(sig, handler)
@@ -1106,6 +1112,7 @@ def simulate(
         loop_seconds=run.loop_seconds,
         loop_cpu_seconds=run.loop_cpu_seconds,
         units={c: plan.units.get(c, "") for c in columns[1:]},
+        reported=run.reported,
         algebraic=run.algebraic,
         text={c: v[: rec.rows] for c, v in rec.text.items()} if rec is not None else {},
     )

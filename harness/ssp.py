@@ -159,10 +159,16 @@ def _initial_inputs(system: System, plan, params: str | None) -> dict[str, dict[
     return out
 
 
-def export_ssp(system_path: str | Path, out: str | Path, params: str | None = None) -> Path:
-    """Write the system as an SSP archive ``out`` and validate it against the SSP schemas."""
+def export_ssp(
+    system_path: str | Path, out: str | Path, params: str | None = None, force: bool = False
+) -> Path:
+    """Write the system as an SSP archive ``out`` and validate it against the SSP schemas
+    (an existing ``out`` is replaced only with ``force``)."""
     from .contract import check
+    from .pathrule import export, export_target
     from .system import _read_with_base, load_system, placeholders
+
+    out = export_target(out, force)
 
     system = load_system(system_path)
     rep = check(system)
@@ -272,22 +278,20 @@ def export_ssp(system_path: str | Path, out: str | Path, params: str | None = No
     ann = ET.SubElement(notes, _q("ssc:Annotation"), type=ANNOTATION)
     ET.SubElement(ann, f"{{{HELICOSIM_NS}}}System").text = json.dumps(info, sort_keys=True)
     ET.indent(root)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    part = out.with_name(out.name + ".part")
-    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
-        for comp_name, comp in system.components.items():
-            z.write(comp.fmu, f"resources/{sources[comp_name]}")
-        for pname, member in pset_files.items():
-            values = load_parameter_set(system, pname)
-            z.writestr(member, _ssv(pname, values, plan.types, plan.units))
-    problems = schema_problems(part)
-    if problems:
-        part.unlink(missing_ok=True)
-        raise HelicosimError(f"{out}: the SSP written does not validate: " + "; ".join(problems[:5]))
-    part.replace(out)
-    return out
+
+    def write(part: Path) -> None:
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
+            for comp_name, comp in system.components.items():
+                z.write(comp.fmu, f"resources/{sources[comp_name]}")
+            for pname, member in pset_files.items():
+                values = load_parameter_set(system, pname)
+                z.writestr(member, _ssv(pname, values, plan.types, plan.units))
+        problems = schema_problems(part)
+        if problems:
+            raise HelicosimError(f"{out}: the SSP written does not validate: " + "; ".join(problems[:5]))
+
+    return export(out, write)
 
 
 #: the SSP 1.0 schemas, by the root element they check (fmpy ships the standard's v1.0.1 files)
@@ -363,6 +367,57 @@ def _parameters(root, where, prefix: str = "") -> dict[str, object]:
             except (TypeError, ValueError):
                 raise SystemFileError(f"{where}: parameter {name}: {value!r} is not a valid {kind}") from None
     return out
+
+
+_SSP_KIND = {"Float64": "Real", "Float32": "Real", "Enumeration": "Integer", "Int32": "Integer"}
+
+
+def _connector_problems(name: str, el, fmu: Path) -> list[str]:
+    """A component's connectors must say what its FMU has: the variable, its causality, its
+    type and (Real) its unit; an SSP that declares otherwise does not describe this FMU."""
+    connectors = el.findall(f"{_q('ssd:Connectors')}/{_q('ssd:Connector')}")
+    if not connectors or not fmu.is_file():
+        return []  # a missing FMU is the contract check's problem
+    from fmpy import read_model_description
+
+    try:
+        variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    except Exception:  # noqa: BLE001 - an unreadable FMU is the contract check's problem
+        return []
+    problems = []
+    for c in connectors:
+        cname, kind = c.get("name"), c.get("kind")
+        what = f"component {name!r}: connector {cname!r}"
+        v = variables.get(cname)
+        if v is None:
+            problems.append(f"{what}: the FMU {fmu.name} has no such variable")
+            continue
+        if kind in ("input", "output", "parameter") and kind != v.causality:
+            problems.append(f"{what} is declared {kind}, the FMU's variable is {v.causality}")
+        typed = next((t for t in c if t.tag.split("}")[-1] in ("Real", "Integer", "Boolean", "String")), None)
+        if typed is None:
+            continue
+        declared = typed.tag.split("}")[-1]
+        actual = _SSP_KIND.get(v.type, v.type)
+        if declared != actual:
+            problems.append(f"{what} is declared {declared}, the FMU's variable is {actual}")
+        elif declared == "Real" and typed.get("unit") and typed.get("unit") != (v.unit or ""):
+            problems.append(
+                f"{what} is declared in {typed.get('unit')}, the FMU's variable is in {v.unit or 'no unit'}"
+            )
+    return problems
+
+
+def _inside(path: Path, ssd: Path, source: str, what: str) -> Path:
+    """A file an SSP names, inside the archive (or the .ssd's folder); nothing outside."""
+    from .pathrule import inside
+
+    try:
+        return inside(ssd.parent, source, "")
+    except HelicosimError:
+        raise SystemFileError(
+            f"{path}: {what} {source!r} leaves the SSP (only files inside it are read)"
+        ) from None
 
 
 def _unpacked(path: Path) -> Path:
@@ -453,10 +508,11 @@ def load_ssp(path: str | Path) -> System:
             unsupported.append(f"component {name!r}: type {kind} is not supported (FMUs are)")
             continue
         src = el.get("source", "")
-        fmu = (ssd.parent / src).resolve()
+        fmu = _inside(path, ssd, src, f"component {name!r}: source")
         start: dict[str, object] = {}
         for b in el.iter(_q("ssd:ParameterBinding")):
             start.update(_binding(path, ssd, b, f"component {name!r}", unsupported))
+        unsupported += _connector_problems(name, el, fmu)
         comps[name] = Component(name, fmu, start)
     if not comps:
         raise SystemFileError(f"{path}: the system has no FMU component")
@@ -491,10 +547,10 @@ def load_ssp(path: str | Path) -> System:
         # a connection to a system output: the source is recorded anyway
     psets, default = {}, None
     for name, member in (info.get("parameter_sets") or {}).items():
-        psets[name] = (ssd.parent / member).resolve()
+        psets[name] = _inside(path, ssd, member, f"parameter set {name!r}")
     for b in sys_el.findall(f"{_q('ssd:ParameterBindings')}/{_q('ssd:ParameterBinding')}"):
         if b.get("source"):
-            p = (ssd.parent / b.get("source")).resolve()
+            p = _inside(path, ssd, b.get("source"), "system parameter binding: source")
             pname = next((n for n, q in psets.items() if q == p), None) or p.stem
             psets[pname] = p
             default = default or pname
@@ -555,7 +611,7 @@ def _binding(path, ssd: Path, b, what: str, unsupported: list[str]) -> dict[str,
     prefix = b.get("prefix", "")
     values = {}
     if b.get("source"):
-        values.update(read_ssv((ssd.parent / b.get("source")).resolve(), prefix))
+        values.update(read_ssv(_inside(path, ssd, b.get("source"), "parameter binding: source"), prefix))
     inline = b.find(_q("ssd:ParameterValues"))
     if inline is not None:
         values.update(_parameters(inline, f"{path}: {what}", prefix))

@@ -86,7 +86,9 @@ import numpy as np
 
 from helicosim.paths import cache_dir, default_system
 
+from . import sweep_checks
 from .errors import HelicosimError, SystemFileError
+from .pathrule import holds_out_lock, inside
 from .system import System, load_system, read_toml
 
 _TOP_KEYS = {
@@ -136,10 +138,33 @@ class Varied:
         if self.dist == "choice":
             return self.args[min(int(u * len(self.args)), len(self.args) - 1)]
         mean, sd = self.args
+        a, b = ((x - mean) / sd for x in self.bounds)  # the truncation in standard units
+        if a > 0.0 or b <= 0.0:  # one tail: there, sample the lower tail's mirror image precisely
+            sign = -1.0 if a > 0.0 else 1.0
+            a, b = sorted((sign * a, sign * b))
+            lo, hi = _lower_tail_cdf(a), _lower_tail_cdf(b)
+            q = lo + u * (hi - lo) if sign > 0 else hi - u * (hi - lo)  # quantile u, mirrored
+            z = statistics.NormalDist().inv_cdf(min(max(q, 5e-324), 0.5))
+            return mean + sd * sign * min(max(z, a), b)
         nd = statistics.NormalDist(mean, sd)
         lo, hi = (nd.cdf(b) if math.isfinite(b) else float(b > 0) for b in self.bounds)
         q = lo + u * (hi - lo)
         return nd.inv_cdf(min(max(q, 1e-15), 1.0 - 1e-15))
+
+
+def _truncated_mass(a: float, b: float) -> float:
+    """The standard normal's probability in [a, b] (computed in the tail it lies in)."""
+    if a > 0.0:
+        a, b = -b, -a
+    if b <= 0.0:
+        return _lower_tail_cdf(b) - _lower_tail_cdf(a)
+    return 1.0 - _lower_tail_cdf(a) - _lower_tail_cdf(-b)
+
+
+def _lower_tail_cdf(z: float) -> float:
+    """The standard normal's cdf at z <= 0, without the cancellation of 1 + erf (exact to
+    the last digits far into the tail, down to about -38)."""
+    return 0.5 * math.erfc(-z / math.sqrt(2.0)) if math.isfinite(z) else 0.0
 
 
 @dataclass(frozen=True)
@@ -251,11 +276,23 @@ def _parse_varied(path: Path, name: str, spec) -> Varied:
     else:
         if not isinstance(raw, list) or not raw:
             raise _err(path, key, "choice must be a non-empty list of values")
+        sweep_checks.check_choice(path, key, raw)
         args = tuple(raw)
     lo = _num(path, f"{key}.min", spec["min"]) if "min" in spec else -math.inf
     hi = _num(path, f"{key}.max", spec["max"]) if "max" in spec else math.inf
     if ("min" in spec or "max" in spec) and dist != "normal":
         raise _err(path, key, "min and max truncate a normal distribution only")
+    if dist == "normal":
+        if not lo < hi:
+            raise _err(path, key, f"the truncation [min, max] = [{lo:g}, {hi:g}] is empty or inverted")
+        mass = _truncated_mass((lo - args[0]) / args[1], (hi - args[0]) / args[1])
+        if not mass > 0.0:
+            raise _err(
+                path,
+                key,
+                f"normal = {raw!r} puts no representable probability in [{lo:g}, {hi:g}] "
+                "(the bounds lie too many standard deviations from the mean)",
+            )
     if "scale" in spec:
         cols = spec["scale"]
         if isinstance(cols, str):
@@ -382,6 +419,9 @@ def load_spec(path: str | Path) -> SweepSpec:
     samples = doc.get("samples")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SystemFileError(f"{path}: samples = {samples!r} must be a positive integer")
+    sweep_checks.check_counts(
+        path, samples, samples * len(scenarios) * len(controllers)
+    )  # before anything is drawn
     sampling = doc.get("sampling", "random")
     if sampling not in ("random", "lhs"):
         raise SystemFileError(f"{path}: sampling = {sampling!r}: expected 'random' or 'lhs'")
@@ -711,6 +751,16 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
                 raise SystemFileError(
                     f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}"
                 )
+    sweep_checks.check_targets(spec, system, rep.plan)
+    sweep_checks.check_criteria(spec, system, rep.plan)
+    for v in spec.varied:
+        for ctrl in spec.controllers:
+            chosen = system.choices.get("controller", {}).get(ctrl, {}) if ctrl is not None else {}
+            if v.start in chosen:
+                raise SystemFileError(
+                    f"{spec.path}: vary.{v.name} contradicts controllers = {spec.controllers!r}: the "
+                    f"choice {ctrl!r} sets {v.name} = {chosen[v.start]!r}; vary it or choose it, not both"
+                )
     base = {}
     for md_name, md in rep.plan.descriptions.items():
         for x in md.modelVariables:
@@ -817,14 +867,24 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
         ) from None
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=max(1, n_jobs), threads_per_worker=1, processes=True, dashboard_address=None
-        )
+        import logging
+
+        from .lifeline import quiet_dask, sigint_ignored
+
+        quiet_dask()  # its own shutdown (also after Ctrl-C) is no news to the user
+        with sigint_ignored():  # the workers inherit it: Ctrl-C is the parent's to handle
+            cluster = LocalCluster(
+                n_workers=max(1, n_jobs),
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
         client = Client(cluster)
     else:
         try:
             client = Client(scheduler, timeout=10)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not an address
             raise HelicosimError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     try:
         remote = client.scatter(bundle, broadcast=True)  # the bytes go to each worker once
@@ -847,9 +907,10 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
 
 
 def _record_path(out: Path, job_key: str) -> Path:
-    return out / "runs" / f"{job_key}.json"
+    return inside(out / "runs", f"{job_key}.json", "sweep record")
 
 
+@holds_out_lock  # one sweep at a time writes into a folder
 def run_sweep(
     spec_path: str | Path,
     out: str | Path = "out/sweep",
@@ -864,14 +925,15 @@ def run_sweep(
 
     spec = load_spec(spec_path)
     out = Path(out)
-    if jobs is not None and jobs < 1:
-        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    sweep_checks.check_jobs(jobs)
+    sweep_checks.check_scheduler(scheduler)
     n_jobs = jobs or os.cpu_count() or 1
     if only:
         bad = [k for k in only if not 0 <= k < spec.samples]
         if bad:
             raise HelicosimError(f"--only {bad[0]}: samples are numbered 0 to {spec.samples - 1}")
     marker = out / "sweep.json"
+    known = None
     if marker.exists():
         try:
             known = json.loads(marker.read_text())
@@ -887,9 +949,19 @@ def run_sweep(
     all_jobs, values, screens = jobs_of(spec)
     if only:
         all_jobs = [j for j in all_jobs if j.sample in set(only)]
+    inputs = sweep_checks.inputs_digest(spec, all_jobs)
+    if known is not None:
+        sweep_checks.check_resume(out, known, inputs)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     marker.write_text(
-        strict_json({"spec": str(spec.path), "digest": spec.digest, "only": sorted(only) if only else None})
+        strict_json(
+            {
+                "spec": str(spec.path),
+                "digest": spec.digest,
+                "only": sorted(only) if only else None,
+                "inputs": inputs,
+            }
+        )
     )
     todo = [j for j in all_jobs if not _record_path(out, j.key).is_file()]
     skipped = len(all_jobs) - len(todo)
@@ -917,6 +989,9 @@ def run_sweep(
     t0 = time.perf_counter()
     interrupted = False
     bundle = make_bundle(spec) if todo else None
+    from .suite import _sigterm_as_interrupt
+
+    restore = _sigterm_as_interrupt()  # SIGTERM stops the sweep as Ctrl-C does (exit 143)
     try:
         if todo and scheduler:
             _run_dask(todo, bundle, scheduler, n_jobs, done)
@@ -925,6 +1000,7 @@ def run_sweep(
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        restore()
         if bar is not None:
             bar.close()
     seconds = time.perf_counter() - t0
@@ -943,12 +1019,14 @@ def run_sweep(
             f"  sample {r['sample']} {r['controller']}: {r['status']}: {r['message'][:200]}", file=sys.stderr
         )
     if interrupted:
+        from . import lifeline
+
         print(
-            f"helicosim: sweep interrupted: {len(records)} of {len(all_jobs)} runs recorded in {out}; "
-            "rerun the same command to resume",
+            f"helicosim: sweep interrupted by {lifeline.signal_name()}: {len(records)} of "
+            f"{len(all_jobs)} runs recorded in {out}; rerun the same command to resume",
             file=sys.stderr,
         )
-        return 130
+        return lifeline.exit_code()
     print(f"sweep: {len(records)} runs in {seconds:.1f} s; results in {out} (sweep.parquet, summary.html)")
     return 0
 
@@ -956,11 +1034,35 @@ def run_sweep(
 def _bar(n: int, enabled: bool):
     if not enabled or n == 0:
         return None
+    if not sys.stderr.isatty():
+        return _Lines(n)  # piped: a line now and then instead of a bar
     try:
         from tqdm import tqdm
     except ImportError:
         return None
-    return tqdm(total=n, unit="run", desc="sweep", file=sys.stderr, disable=not sys.stderr.isatty())
+    return tqdm(total=n, unit="run", desc="sweep", file=sys.stderr)
+
+
+class _Lines:
+    """Progress as plain lines on stderr (a log, a pipe): at most one every 10 s, and the last."""
+
+    def __init__(self, total: int, every: float = 10.0):
+        self.total, self.n, self.every = total, 0, every
+        self.t0 = self.last = time.monotonic()
+
+    def update(self, k: int) -> None:
+        self.n += k
+        now = time.monotonic()
+        if now - self.last >= self.every or self.n == self.total:
+            self.last = now
+            print(
+                f"sweep: {self.n} of {self.total} runs done ({now - self.t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        pass
 
 
 def build_table(
