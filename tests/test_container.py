@@ -125,12 +125,6 @@ def test_on_rig_the_container_matches_jacobi_where_the_motors_have_no_lag(
         assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-8, c
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the plant's motor lag starts at its inputs at initialization: the container gives it the "
-    "controller's first command, the harness 0 V (plant initialized before the controller); "
-    "matching needs the plant's initial motor state defined apart from its inputs",
-)
 def test_on_rig_with_its_motor_lag_the_container_matches_jacobi(rig_container, tmp_path):
     stop = 10.0
     res = _container_run(rig_container, stop, {})

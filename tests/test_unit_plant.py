@@ -32,6 +32,8 @@ def test_motor_lag_is_first_order_and_exact():
     plant = HeliPlant(PlantParams(tau_m=0.05))
     plant.Vf = 10.0
     plant.initialize()
+    assert plant.x[6:8] == [0.0, 0.0]  # the motors start at rest, whatever the commands
+    plant.x[6] = 10.0
     plant.Vf = 20.0
     plant.advance(0.05)
     assert plant.x[6] == pytest.approx(20.0 - 10.0 * math.exp(-1.0), abs=1e-12)
@@ -50,6 +52,7 @@ def _run_hover(extra: dict, seconds: float) -> list[list[float]]:
     plant = HeliPlant(PlantParams.from_mapping({**load_params("rig"), "eps0": 0.0, **extra}))
     plant.Vf, plant.Vb = _hover_inputs(0.0)
     plant.initialize()
+    plant.x[6], plant.x[7] = _hover_inputs(0.0)  # the motors already spun up (they start at rest)
     rows = []
     for k in range(int(round(seconds / 0.01))):
         plant.Vf, plant.Vb = _hover_inputs(k * 0.01)
@@ -371,13 +374,13 @@ def _delayed_run(
     T_delay: float, steps: int, h: float = 0.01, shift: int = 0, sub: int = 1
 ) -> list[list[float]]:
     """The rig plant flying from eps = 0; with shift/sub the no-delay twin: steps of h/sub
-    fed the command of step k - shift (the initial command before)."""
+    fed the command of step k - shift (0 V before: the delay line starts with the motors off)."""
     plant = HeliPlant(PlantParams.from_mapping({**load_params("rig"), "eps0": 0.0, "T_delay": T_delay}))
     plant.Vf, plant.Vb = _commands(0)
     plant.initialize()
     rows = []
     for k in range(steps * sub):
-        plant.Vf, plant.Vb = _commands(max(0, (k - shift) // sub) if k >= shift else 0)
+        plant.Vf, plant.Vb = _commands((k - shift) // sub) if k >= shift else (0.0, 0.0)
         plant.advance(h / sub)
         if (k + 1) % sub == 0:
             rows.append(list(plant.x))

@@ -339,14 +339,14 @@ class HeliPlant:
             x[2], x[3] = p.theta_max, min(x[3], 0.0)
 
     def initialize(self) -> None:
-        """Make the motor states consistent with the current commands (call before stepping)."""
-        p = self.p
+        """Clamp the start to the stops (call before stepping). The motors start at rest: the
+        lag states at 0 V and the delay line holding 0 V, whatever the commands held at
+        initialization (the rig starts with its motors off), so a master that propagates
+        its connections in Initialization Mode starts the plant as one that does not."""
         self._clamp_stops(self.x)
         self.pending = []
-        self.acting = [self.Vf, self.Vb]  # delayed: as if the commands had always been these
-        if p.tau_m > 0.0:
-            self.x[6] = saturate(self.Vf, p.V_max)
-            self.x[7] = saturate(self.Vb, p.V_max)
+        self.acting = [0.0, 0.0]  # delayed: the motors were off before the start
+        self.x[6] = self.x[7] = 0.0
 
     def advance(self, h: float) -> None:
         """Integrate over one communication interval of length h [s] by RK4 substeps.

@@ -123,12 +123,10 @@ int model_setup(void *state, const double *v, char *msg) {
     else if (x[0] > m->eps_max) x[0] = m->eps_max, x[1] = 0.0 < x[1] ? 0.0 : x[1];
     if (x[2] < m->theta_min) x[2] = m->theta_min, x[3] = 0.0 > x[3] ? 0.0 : x[3];
     else if (x[2] > m->theta_max) x[2] = m->theta_max, x[3] = 0.0 < x[3] ? 0.0 : x[3];
+    /* the motors start at rest (HeliPlant.initialize): lag states and delay line at 0 V */
     m->n_pending = 0;
-    m->acting[0] = m->Vf, m->acting[1] = m->Vb; /* delayed: as if the commands had always been these */
-    if (m->tau_m > 0.0) {
-        x[6] = saturate(m->Vf, m->V_max);
-        x[7] = saturate(m->Vb, m->V_max);
-    }
+    m->acting[0] = 0.0, m->acting[1] = 0.0;
+    x[6] = 0.0, x[7] = 0.0;
     return 0;
 }
 
