@@ -5,11 +5,9 @@ and matches the harness's Jacobi coupling (its semantics), not Gauss-Seidel.
 fmpy's container copies every connection once in Initialization Mode, before
 exitInitializationMode, and then after each step. The FMUs' outputs read there are the
 initial ones (the plant's quantized encoder reading on `rig`, the controller's first
-command), so the controller starts from the measurement the harness gives it. What still
-differs on a set with a motor lag (tau_m > 0, `rig` and `calibrated`): the plant's motor
-voltages start at its inputs at initialization, which the container gives the controller's
-first command and the harness its start value 0 (the harness leaves the plant's
-initialization first, then the controller's)."""
+command), so the controller starts from the measurement the harness gives it; the plant's
+motors start at rest whatever its inputs at initialization, so a motor lag (tau_m > 0,
+`rig` and `calibrated`) starts alike in both."""
 
 from __future__ import annotations
 
@@ -126,8 +124,9 @@ def test_on_rig_the_container_matches_jacobi_where_the_motors_have_no_lag(
 
 
 def test_on_rig_with_its_motor_lag_the_container_matches_jacobi(rig_container, tmp_path):
-    stop = 10.0
+    stop = 30.0
     res = _container_run(rig_container, stop, {})
     jacobi = _harness(tmp_path, "jacobi", "astw", stop, "rig").df
     for c in ANGLES:
         assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-9, c
+    assert np.max(np.abs(jacobi["controller.Vf"].to_numpy())) > 1.0, "the motors are driven"
