@@ -91,8 +91,9 @@ def read_scenario(
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
     raw = path.read_bytes()
+    digest = hashlib.sha256(raw).hexdigest()
     key = (
-        hashlib.sha256(raw).hexdigest(),
+        digest,
         tuple(required),
         tuple(optional),
         t_start,
@@ -102,7 +103,7 @@ def read_scenario(
     if key in _PARSED:  # a file read before with the same expectations: validated already
         hit = _PARSED[key]
         return replace(hit, path=path, time=hit.time.copy(), values=hit.values.copy())
-    scen = _parse(path, raw, required, optional, t_start, t_stop, types)
+    scen = _parse(path, raw, digest, required, optional, t_start, t_stop, types)
     _PARSED[key] = scen
     while len(_PARSED) > 8:
         del _PARSED[next(iter(_PARSED))]
@@ -124,17 +125,38 @@ _INT_RANGES = {
 }
 
 
-def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -> Scenario:
+def _parse(path: Path, raw: bytes, digest: str, required, optional, t_start, t_stop, types) -> Scenario:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    fast = _parse_fast(text, raw)
+    if fast is not None:
+        header_cells, data = fast
+        header = _check_header(path, header_cells, required, optional)
+        if _values_valid(data, header, types):
+            return _finish(path, digest, header, data, data.shape[0] + 1, t_start, t_stop, types)
+        # some cell is rejected: the cell walk below words the first error, row and column
     rows = list(csv.reader(text.splitlines()))
     while rows and not any(cell.strip() for cell in rows[-1]):
         rows.pop()
     if not rows:
         _fail(path, None, None, "the file is empty")
-    header = [h.strip().strip('"') for h in rows[0]]
+    header = _check_header(path, rows[0], required, optional)
+    if len(rows) < 2:
+        _fail(path, None, None, "the table has no data rows")
+    data = np.empty((len(rows) - 1, len(header)))
+    for i, row in enumerate(rows[1:]):
+        line = i + 2
+        if len(row) != len(header):
+            _fail(path, line, None, f"{len(row)} cells, expected {len(header)}")
+        for j, cell in enumerate(row):
+            data[i, j] = _cell_value(path, line, header[j], cell, types, i == 0 and not _is_number(row[0]))
+    return _finish(path, digest, header, data, len(rows), t_start, t_stop, types)
+
+
+def _check_header(path: Path, cells: list[str], required, optional) -> list[str]:
+    header = [h.strip().strip('"') for h in cells]
     if header[0] != "time":
         _fail(path, 1, header[0] if header else None, "the first column must be 'time'")
     seen = set()
@@ -157,71 +179,147 @@ def _parse(path: Path, raw: bytes, required, optional, t_start, t_stop, types) -
     missing = [c for c in required if c not in columns]
     if missing:
         _fail(path, 1, missing[0], "required column is missing")
-    if len(rows) < 2:
-        _fail(path, None, None, "the table has no data rows")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:]):
-        line = i + 2
-        if len(row) != len(header):
-            _fail(path, line, None, f"{len(row)} cells, expected {len(header)}")
-        for j, cell in enumerate(row):
-            cell = cell.strip()
-            if cell == "":
-                _fail(path, line, header[j], "empty cell")
-            kind = types.get(header[j], "Real")
-            if kind == "Boolean" and cell.lower() in ("true", "false"):
-                data[i, j] = 1.0 if cell.lower() == "true" else 0.0
-                continue
-            try:
-                value = float(cell)
-            except ValueError:
-                if i == 0 and not _is_number(row[0]):
-                    _fail(
-                        path,
-                        line,
-                        header[j],
-                        f"non-numeric value {cell!r}: a units row is "
-                        "not part of the format (units are SI base units)",
-                    )
-                _fail(path, line, header[j], f"non-numeric value {cell!r}")
-            if not math.isfinite(value):
-                _fail(path, line, header[j], f"value {cell!r} is not finite")
-            if kind == "Boolean" and value not in (0.0, 1.0):
-                _fail(path, line, header[j], f"value {cell!r} is not a Boolean (0, 1, true or false)")
-            if kind in ("Integer", "Enumeration") and not value.is_integer():
-                _fail(path, line, header[j], f"value {cell!r} is not an integer ({kind} input)")
-            if kind in ("Integer", "Enumeration") and abs(value) > 2**31 - 1:
-                _fail(path, line, header[j], f"value {cell!r} does not fit a 32-bit {kind}")
-            if kind in _INT_RANGES:  # FMI 3.0's other integer types
-                if not value.is_integer():
-                    _fail(path, line, header[j], f"value {cell!r} is not an integer ({kind} input)")
-                lo, hi = _INT_RANGES[kind]
-                if not lo <= value <= hi:
-                    _fail(path, line, header[j], f"value {cell!r} does not fit an {kind} [{lo}, {hi}]")
-            data[i, j] = value
+    return header
+
+
+def _cell_value(path: Path, line: int, column: str, cell: str, types, units_row: bool) -> float:
+    """One cell's value, or the error that names its row and column."""
+    cell = cell.strip()
+    if cell == "":
+        _fail(path, line, column, "empty cell")
+    kind = types.get(column, "Real")
+    if kind == "Boolean" and cell.lower() in ("true", "false"):
+        return 1.0 if cell.lower() == "true" else 0.0
+    try:
+        value = float(cell)
+    except ValueError:
+        if units_row:
+            _fail(
+                path,
+                line,
+                column,
+                f"non-numeric value {cell!r}: a units row is not part of the format (units are SI base units)",
+            )
+        _fail(path, line, column, f"non-numeric value {cell!r}")
+    if not math.isfinite(value):
+        _fail(path, line, column, f"value {cell!r} is not finite")
+    if kind == "Boolean" and value not in (0.0, 1.0):
+        _fail(path, line, column, f"value {cell!r} is not a Boolean (0, 1, true or false)")
+    if kind in ("Integer", "Enumeration") and not value.is_integer():
+        _fail(path, line, column, f"value {cell!r} is not an integer ({kind} input)")
+    if kind in ("Integer", "Enumeration") and abs(value) > 2**31 - 1:
+        _fail(path, line, column, f"value {cell!r} does not fit a 32-bit {kind}")
+    if kind in _INT_RANGES:  # FMI 3.0's other integer types
+        if not value.is_integer():
+            _fail(path, line, column, f"value {cell!r} is not an integer ({kind} input)")
+        lo, hi = _INT_RANGES[kind]
+        if not lo <= value <= hi:
+            _fail(path, line, column, f"value {cell!r} does not fit an {kind} [{lo}, {hi}]")
+    return value
+
+
+#: the bytes a data row of plain decimal numbers is made of; anything else takes the cell walk
+_PLAIN = b"0123456789.eE+-, \t\n"
+#: characters str.splitlines breaks a line at, besides "\n"
+_LINE_BREAKS = "\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"
+
+
+def _parse_fast(text: str, raw: bytes) -> tuple[list[str], np.ndarray] | None:
+    """Header cells and the data as an array, parsed by Arrow's C CSV reader; None when the
+    file is not a plain numeric table (quotes, words, blank or short rows, line breaks other
+    than "\n" and "\r\n") or any cell fails to parse: the cell walk then reads it and words
+    the error. Arrow's number parser (fast_float) rounds correctly, as Python's ``float``
+    does, so both give the same bits for every cell this path accepts."""
+    first = text.find("\n")
+    if first < 0:
+        return None
+    head = text[:first].removesuffix("\r")
+    if '"' in head or any(c in head for c in _LINE_BREAKS):
+        return None
+    body = raw[raw.index(b"\n") + 1 :]
+    if b"\r" in body:
+        body = body.replace(b"\r\n", b"\n")
+        if b"\r" in body:
+            return None
+    body = body.rstrip(b"\n")
+    if not body or body.translate(None, _PLAIN):
+        return None
+    header_cells = next(csv.reader([head]))
+    names = [f"c{j}" for j in range(len(header_cells))]
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+
+    try:
+        table = pcsv.read_csv(
+            pa.py_buffer(body),
+            read_options=pcsv.ReadOptions(column_names=names, use_threads=False),
+            parse_options=pcsv.ParseOptions(ignore_empty_lines=False),
+            convert_options=pcsv.ConvertOptions(
+                column_types={n: pa.float64() for n in names},
+                null_values=[],
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+        )
+    except pa.ArrowException:
+        return None
+    data = np.empty((table.num_rows, len(names)))
+    for j, column in enumerate(table.columns):
+        if column.null_count:
+            return None
+        data[:, j] = column.to_numpy()
+    return header_cells, data
+
+
+def _values_valid(data: np.ndarray, header: list[str], types) -> bool:
+    """Whether every cell passes :func:`_cell_value`'s checks (the whole array at once)."""
+    if not np.isfinite(data).all():
+        return False
+    for j, name in enumerate(header):
+        kind = types.get(name, "Real")
+        v = data[:, j]
+        if kind == "Boolean" and not ((v == 0.0) | (v == 1.0)).all():
+            return False
+        if kind in ("Integer", "Enumeration") and not ((v == np.floor(v)) & (np.abs(v) <= 2**31 - 1)).all():
+            return False
+        if kind in _INT_RANGES:
+            lo, hi = _INT_RANGES[kind]  # compared as Python numbers: 2**64 - 1 is no float
+            if not all(x.is_integer() and lo <= x <= hi for x in v.tolist()):
+                return False
+    return True
+
+
+def _finish(path: Path, digest: str, header, data, n_lines: int, t_start, t_stop, types) -> Scenario:
+    """Check the time column of a parsed table (``n_lines``: its last row's line number)."""
+    columns = header[1:]
     time = data[:, 0]
-    for i in range(1, len(time)):
-        if time[i] < time[i - 1]:
-            _fail(path, i + 2, "time", f"time decreases ({time[i]:.10g} after {time[i - 1]:.10g})")
-        if i >= 2 and time[i] == time[i - 1] == time[i - 2]:
+    if len(time) > 1:
+        bad = np.flatnonzero(time[1:] < time[:-1]) + 1
+        if len(time) > 2:
+            triple = np.flatnonzero((time[2:] == time[1:-1]) & (time[1:-1] == time[:-2])) + 2
+            bad = np.union1d(bad, triple)
+        if len(bad):
+            i = int(bad[0])
+            if time[i] < time[i - 1]:
+                _fail(path, i + 2, "time", f"time decreases ({time[i]:.10g} after {time[i - 1]:.10g})")
             _fail(path, i + 2, "time", f"time {time[i]:.10g} appears three times (a jump is two rows)")
     if t_start is not None and time[0] > t_start + 1e-12:
         _fail(path, 2, "time", f"the table starts at {time[0]:.10g} s, after the run start {t_start:.10g} s")
     if t_stop is not None and time[-1] < t_stop - 1e-12:
         _fail(
             path,
-            len(rows),
+            n_lines,
             "time",
             f"the table ends at {time[-1]:.10g} s, before the run end {t_stop:.10g} s",
         )
     if not time[-1] > time[0]:
-        _fail(path, len(rows), "time", "the table spans no time: it needs rows at two different times")
+        _fail(path, n_lines, "time", "the table spans no time: it needs rows at two different times")
     return Scenario(
         path=path,
         columns=columns,
         time=time,
         values=data[:, 1:],
-        sha256=hashlib.sha256(raw).hexdigest(),
+        sha256=digest,
         held=frozenset(c for c in columns if types.get(c, "Real") not in ("Real", "Float32")),
     )
 
