@@ -7,9 +7,28 @@ the system file's contract runs where ours do. (:mod:`helicosim.build`, beside i
 the part that makes FMUs from the models' code.)
 """
 
-from .api import DEFAULT_SYSTEM, RunResult, check_system, run
 from .errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
-from .simulation import Simulation
+
+#: public names and the module that holds each: loaded on first use, so that a command that
+#: needs none of them (``helicosim --version``, ``--help``) does not import numpy or fmpy
+_LAZY = {
+    "run": "api",
+    "check_system": "api",
+    "RunResult": "api",
+    "DEFAULT_SYSTEM": "api",
+    "Simulation": "simulation",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "run",

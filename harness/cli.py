@@ -26,51 +26,8 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
         return super()._get_help_string(action)
 
 
-def _default_system():
-    from helicosim.paths import default_system
-
-    from .system import load_system
-
-    try:
-        return load_system(default_system())
-    except HelicosimError:
-        return None
-
-
-def _columns_text() -> str:
-    """Which scenario columns the shipped system requires and which it takes optionally."""
-    system = _default_system()
-    if system is None:
-        return "see the system file's [scenario] table."
-    required = ", ".join(system.required_columns) or "none"
-    optional = ", ".join(system.optional_columns) or "none"
-    return f"for the shipped system, required: {required};\noptional (0 when absent): {optional}."
-
-
-def _shipped_controller(system) -> str:
-    """The controller choice the shipped system's FMUs start with (their own start values)."""
-    if system is None:
-        return "?"
-    try:
-        from fmpy import read_model_description
-
-        for option, values in system.choices.get("controller", {}).items():
-            matches = []
-            for (comp, var), value in values.items():
-                md = read_model_description(str(system.components[comp].fmu))
-                v = next(x for x in md.modelVariables if x.name == var)
-                matches.append(float(v.start) == float(value))
-            if all(matches):
-                return option
-    except Exception:  # noqa: BLE001 - help text only: FMUs not built yet
-        pass
-    return "see the FMU"
-
-
-def _window_text() -> str:
-    system = _default_system()
-    w = system.metrics.window if system is not None else None
-    return f"{w[0]:g} {w[1]:g} s for the shipped system" if w else "the whole run when it has none"
+#: help text names where a value comes from; it reads no file (``helicosim check`` shows the values)
+_SHIPPED = "the shipped closed_loop.toml (--fmus picks its native and fmi3 twins)"
 
 
 def _fmus_option(parser, text: str = "use the shipped system with these FMUs", default=None) -> None:
@@ -85,7 +42,6 @@ def _fmus_option(parser, text: str = "use the shipped system with these FMUs", d
 
 def _parser() -> argparse.ArgumentParser:
     from helicosim import __version__
-    from helicosim.paths import default_system, fmu_dir
 
     p = argparse.ArgumentParser(
         prog="helicosim",
@@ -107,7 +63,13 @@ def _parser() -> argparse.ArgumentParser:
         "  ${fmus}/fmi3/*.fmu    C, FMI 3.0, x86_64/aarch64 Linux and macOS, x86_64 Windows\n"
         "The native ones are cross-compiled with the ziglang package's zig cc.",
     )
-    b.add_argument("--dest", "--out", dest="dest", default=str(fmu_dir()), help="output folder")
+    b.add_argument(
+        "--dest",
+        "--out",
+        dest="dest",
+        default=None,
+        help="output folder (default: ${fmus}: build/fmus of a source checkout, else the user cache)",
+    )
     b.add_argument("--python-only", action="store_true", help="build only the pythonfmu FMUs")
 
     c = command(
@@ -125,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
         "system",
         nargs="?",
         default=None,
-        help=f"system file: TOML, .ssp or .ssd (default: {default_system()})",
+        help=f"system file: TOML, .ssp or .ssd (default: {_SHIPPED})",
     )
     _fmus_option(c)
 
@@ -135,32 +97,24 @@ def _parser() -> argparse.ArgumentParser:
         "Run one scenario; write results.csv, metrics.json and manifest.json into --out.\n\n"
         "SCENARIO is a CSV file or a shipped scenario's name (see 'helicosim scenarios').\n"
         "A CSV has a 'time' column [s] and the system's [scenario] columns in SI base\n"
-        f"units; {_columns_text()}\n"
+        "units (required unless the system's optional_columns lists them: those are 0 when\n"
+        "absent; 'helicosim check' lists both).\n"
         "Values are interpolated linearly; a repeated time row is a jump. The run ends\n"
         "at --stop-time or the CSV's last row; metrics cover the system's [metrics]\n"
-        f"window ({_window_text()}) unless --window says.",
+        "window (the whole run when it has none) unless --window says.",
     )
     r.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
-    r.add_argument(
-        "--system", default=None, help=f"system file: TOML, .ssp or .ssd (default: {default_system()})"
-    )
+    r.add_argument("--system", default=None, help=f"system file: TOML, .ssp or .ssd (default: {_SHIPPED})")
     _fmus_option(r)
-    shipped = _default_system()
-    controllers = " | ".join(shipped.choices.get("controller", {})) if shipped else "?"
-    psets = " | ".join(shipped.parameter_sets) if shipped else "?"
-    start = _shipped_controller(shipped)
     r.add_argument(
         "--controller",
         default=None,
-        help=f"controller choice of the system file's [choices.controller] (shipped system: "
-        f"{controllers}; default: the FMUs' start values, {start} for the shipped system)",
+        help="controller choice of the system file's [choices.controller] (default: the FMUs' start values)",
     )
     r.add_argument(
         "--params",
         default=None,
-        help=f"parameter set of the system file (shipped system: {psets}; default: the "
-        f"system's default_parameter_set, "
-        f"{shipped.default_parameter_set if shipped else '?'} for the shipped system)",
+        help="parameter set of the system file's [parameter_sets] (default: its default_parameter_set)",
     )
     r.add_argument(
         "--set",
@@ -299,7 +253,7 @@ def _parser() -> argparse.ArgumentParser:
         "resources/; --params (default: the system's default) is bound. Validated against the\n"
         "SSP schemas. `--system loop.ssp` runs it again.",
     )
-    ex.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
+    ex.add_argument("system", nargs="?", default=None, help=f"system file (default: {_SHIPPED})")
     ex.add_argument("--params", default=None, help="the parameter set to bind")
     ex.add_argument("--out", required=True, help="the .ssp file to write")
     _fmus_option(ex)
@@ -313,7 +267,7 @@ def _parser() -> argparse.ArgumentParser:
         "native FMI 3.0 FMUs go inside where they exist, so the block needs no Python. The\n"
         "container couples its components Jacobi-style: their signals lag one step.",
     )
-    ef.add_argument("system", nargs="?", default=None, help=f"system file (default: {default_system()})")
+    ef.add_argument("system", nargs="?", default=None, help=f"system file (default: {_SHIPPED})")
     ef.add_argument("--params", default=None, help="parameter set for the parameters' start values")
     ef.add_argument("--controller", default=None, help="controller choice for the start values")
     ef.add_argument("--out", required=True, help="the .fmu file to write")
@@ -335,7 +289,7 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument(
         "--masters", default="helicosim,helicosim-jacobi,libcosim,fmpy-ssp", help="comma-separated masters"
     )
-    cp.add_argument("--system", default=None, help=f"system file (default: {default_system()})")
+    cp.add_argument("--system", default=None, help=f"system file (default: {_SHIPPED})")
     _fmus_option(cp)
     cp.add_argument("--controller", default=None, help="controller choice")
     cp.add_argument("--params", default=None, help="parameter set")
@@ -433,9 +387,11 @@ def _system_of(args) -> str:
 def _dispatch(args) -> int:
     if args.command == "build":
         from helicosim.build import build_all
+        from helicosim.paths import fmu_dir
 
-        print(f"building the FMUs into {args.dest} ...", file=sys.stderr)
-        for path in build_all(Path(args.dest), native=not args.python_only):
+        dest = Path(args.dest) if args.dest is not None else fmu_dir()
+        print(f"building the FMUs into {dest} ...", file=sys.stderr)
+        for path in build_all(dest, native=not args.python_only):
             print(path)
         return EXIT_OK
     if args.command == "check":

@@ -1,0 +1,52 @@
+"""Start-up: ``helicosim --version`` and every ``--help`` load neither numpy nor fmpy nor the
+harness's machinery, and the help text opens no file (system files, FMUs, scenarios)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+PROBE = r"""
+import json, sys
+opened = []
+sys.addaudithook(lambda event, args: opened.append(str(args[0])) if event == "open" else None)
+from helicosim.harness.cli import main
+try:
+    main(sys.argv[1:])
+except SystemExit:
+    pass
+heavy = sorted(m for m in ("numpy", "fmpy", "pandas", "pyarrow", "lxml", "helicosim.harness.api") if m in sys.modules)
+data = [p for p in opened if p.endswith((".toml", ".fmu", ".xml", ".csv", ".ssp", ".ssd"))]
+print(json.dumps({"heavy": heavy, "data": data}), file=sys.stderr)
+"""
+
+
+def _probe(*argv: str) -> tuple[str, dict]:
+    proc = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True, text=True, timeout=60)
+    return proc.stdout, json.loads(proc.stderr.strip().splitlines()[-1])
+
+
+def test_version_loads_nothing_heavy():
+    out, seen = _probe("--version")
+    assert out.startswith("helicosim ")
+    assert seen == {"heavy": [], "data": []}
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["build", "--help"], ["sweep", "--help"]])
+def test_help_reads_no_file_and_loads_nothing_heavy(argv):
+    out, seen = _probe(*argv)
+    assert "usage: helicosim" in out
+    assert seen == {"heavy": [], "data": []}
+
+
+def test_package_names_still_resolve():
+    from helicosim import harness
+
+    assert callable(harness.run) and callable(harness.check_system)
+    assert harness.RunResult.__name__ == "RunResult" and harness.Simulation.__name__ == "Simulation"
+    assert str(harness.DEFAULT_SYSTEM).endswith("closed_loop.toml")
+    with pytest.raises(AttributeError):
+        harness.no_such_name  # noqa: B018
