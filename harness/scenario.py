@@ -267,7 +267,11 @@ def _parse_fast(text: str, raw: bytes) -> tuple[list[str], np.ndarray] | None:
     for j, column in enumerate(table.columns):
         if column.null_count:
             return None
-        data[:, j] = column.to_numpy()
+        row = 0
+        for chunk in column.chunks:  # the chunks' value buffers as they are (no pandas in between)
+            buf = chunk.buffers()[1]
+            data[row : row + len(chunk), j] = np.frombuffer(buf, np.float64, len(chunk), 8 * chunk.offset)
+            row += len(chunk)
     return header_cells, data
 
 
