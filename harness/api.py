@@ -11,6 +11,7 @@ them); the system defaults to the shipped closed loop.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import hashlib
 import json
 import logging
@@ -18,7 +19,6 @@ import math
 import platform
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +75,14 @@ def _sha256(path: Path) -> str:
 
 
 def _versions() -> dict:
+    """Versions of Python, helicosim and the packages a run depends on (read once a process)."""
+    return dict(_versions_once())
+
+
+@functools.cache
+def _versions_once() -> dict:
+    from importlib import metadata
+
     out = {"python": platform.python_version()}
     from helicosim import __version__
 

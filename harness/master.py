@@ -57,7 +57,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, pythonfmu_exit
+from . import fastloop, libinfo, pythonfmu_exit
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
@@ -339,6 +339,7 @@ class Instance:
                 ) from None
             # a pythonfmu binary without helicosim's C front: release its state at exit
             pythonfmu_exit.watch(Path(self.fmu.dll._name), self.fmu.dll)
+            self.runs_python = libinfo.may_run_python(Path(self.fmu.dll._name))
             _LIVE[name] = self
             if self.api.version == 3:
                 # FMI 3.0's logger has no instance name: one callback per instance
@@ -608,7 +609,9 @@ class Instance:
             # An FMU that embeds Python (pythonfmu) leaves its freed model objects in
             # reference cycles; collect them while its library is still loaded; a later
             # collection would run code of the unloaded library and crash the process.
-            gc.collect()
+            # A binary that cannot reach this interpreter leaves nothing to collect.
+            if getattr(self, "runs_python", True):
+                gc.collect()
             self.fmu.freeLibrary()
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]

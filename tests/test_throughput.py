@@ -1,0 +1,53 @@
+"""The per-run savings keep every record: garbage is collected at an instance's close only
+where the FMU can hold Python objects, and the records are the same either way."""
+
+from __future__ import annotations
+
+import gc
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helicosim import harness
+from helicosim.harness import libinfo, master
+from helicosim.paths import default_system
+
+
+def _binary(fmu: Path, tmp_path: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path)
+    return next(p for p in tmp_path.glob("binaries/*linux*/*.so") if "_pythonfmu" not in p.name)
+
+
+@pytest.mark.parametrize("variant, expected", [("native", False), ("fmi3", False), ("python", True)])
+def test_which_binaries_may_run_python(variant_fmus, variant, expected, tmp_path):
+    for fmu in variant_fmus[variant].values():
+        assert libinfo.may_run_python(_binary(fmu, tmp_path / fmu.stem)) is expected
+
+
+def test_not_elf_counts_as_running_python(tmp_path):
+    lib = tmp_path / "lib.dylib"
+    lib.write_bytes(b"\xcf\xfa\xed\xfe" + bytes(64))
+    assert libinfo.may_run_python(lib) is True
+    assert libinfo.may_run_python(tmp_path / "absent.so") is True
+
+
+@pytest.mark.parametrize("variant, collects", [("native", False), ("python", True)])
+def test_close_collects_only_where_python_lives(variant_fmus, variant, collects, monkeypatch):
+    calls = []
+    real = gc.collect
+    monkeypatch.setattr(master.gc, "collect", lambda *a: calls.append(1) or real(*a))
+    res = harness.run("tracking_gust", system=default_system(variant), stop_time=2.0, window=(0.0, 2.0))
+    assert res.ok
+    assert bool(calls) is collects
+
+
+def test_native_record_same_with_and_without_the_collection(variant_fmus, monkeypatch):
+    system = default_system("native")
+    plain = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    monkeypatch.setattr(libinfo, "may_run_python", lambda library: True)
+    collected = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert plain.columns == collected.columns
+    assert np.array_equal(plain.data.view(np.int64), collected.data.view(np.int64))
