@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from fmpy import read_model_description
 
@@ -164,7 +165,26 @@ def _shown(md, fmi_type: str) -> str:
 def read_description(path):
     """fmpy's model description of an FMI 2.0 or 3.0 FMU; FMI 3.0 Float64, Int32 and Boolean
     variables carry the type names Real, Integer and Boolean (``fmiVersion`` tells which
-    API the master calls)."""
+    API the master calls). Read once a process per FMU file (its path, size and
+    modification time): the runs of a sweep or suite share it; nothing changes it."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return _read_description(path)
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    md = _DESCRIPTIONS.get(key)
+    if md is None:
+        md = _DESCRIPTIONS[key] = _read_description(path)
+        while len(_DESCRIPTIONS) > 32:
+            del _DESCRIPTIONS[next(iter(_DESCRIPTIONS))]
+    return md
+
+
+#: model descriptions by (FMU path, size, mtime)
+_DESCRIPTIONS: dict[tuple, object] = {}
+
+
+def _read_description(path):
     md = read_model_description(str(path))
     if str(md.fmiVersion).startswith("3"):
         for v in md.modelVariables:

@@ -32,7 +32,6 @@ import gc
 import logging
 import math
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -41,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -57,7 +56,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, libinfo, pythonfmu_exit
+from . import fastloop, libinfo, pythonfmu_exit, unpacked
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
@@ -300,7 +299,8 @@ class Instance:
         self.api = api_of(md)
         self.messages: list[tuple[int, str]] = []
         self.fmu = None
-        self.unzipdir = extract(str(fmu_path))
+        self.unzipdir = unpacked.take(fmu_path)
+        self.library: str | None = None
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
@@ -339,6 +339,7 @@ class Instance:
                 ) from None
             # a pythonfmu binary without helicosim's C front: release its state at exit
             pythonfmu_exit.watch(Path(self.fmu.dll._name), self.fmu.dll)
+            self.library = self.fmu.dll._name
             self.runs_python = libinfo.may_run_python(Path(self.fmu.dll._name))
             _LIVE[name] = self
             if self.api.version == 3:
@@ -620,7 +621,10 @@ class Instance:
             # sys.path at every instantiation and never removes it
             folder = str(Path(self.unzipdir).resolve())
             sys.path[:] = [p for p in sys.path if not str(p).startswith(folder)]
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            # kept for this process's next run when no Python lives in the FMU (the folder
+            # of a Fatal instance, whose library stays loaded, is removed)
+            reusable = not self.fatal and not getattr(self, "runs_python", True)
+            unpacked.give_back(self.unzipdir, self.library, reusable)
             self.unzipdir = None
 
     def __enter__(self):

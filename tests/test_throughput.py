@@ -51,3 +51,45 @@ def test_native_record_same_with_and_without_the_collection(variant_fmus, monkey
     collected = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     assert plain.columns == collected.columns
     assert np.array_equal(plain.data.view(np.int64), collected.data.view(np.int64))
+
+
+def _digest(res) -> bytes:
+    return np.ascontiguousarray(res.data).tobytes()
+
+
+def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkeypatch):
+    from helicosim.harness import unpacked
+
+    system = default_system("native")
+    unpacked._remove_all()
+    extracted = []
+    real = unpacked.extract
+    monkeypatch.setattr(unpacked, "extract", lambda p: extracted.append(p) or real(p))
+    first = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 2 and sum(len(v) for v in unpacked._FREE.values()) == 2
+    again = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 2  # the second run unpacked nothing
+    unpacked._remove_all()
+    fresh = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 4
+    assert _digest(first) == _digest(again) == _digest(fresh)
+
+
+def test_pythonfmu_folders_are_not_kept(variant_fmus):
+    from helicosim.harness import unpacked
+
+    unpacked._remove_all()
+    res = harness.run("tracking_gust", system=default_system("python"), stop_time=1.0, window=(0.0, 1.0))
+    assert res.ok and not any(unpacked._FREE.values()) and not unpacked._TAKEN
+
+
+def test_a_loaded_library_is_seen_as_loaded(variant_fmus, tmp_path):
+    import ctypes
+
+    from helicosim.harness import unpacked
+
+    lib = _binary(variant_fmus["native"]["plant"], tmp_path)
+    assert not unpacked.still_loaded(str(lib))
+    handle = ctypes.CDLL(str(lib))
+    assert unpacked.still_loaded(str(lib))
+    del handle
