@@ -13,6 +13,7 @@ variable, and reported at once.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,7 +248,41 @@ def binary_problems(system: System) -> list[str]:
 
 
 def check(system: System, load_binaries: bool = False) -> Report:
-    """Check the system against its FMUs' model descriptions; never raises for mismatches."""
+    """Check the system against its FMUs' model descriptions; never raises for mismatches.
+
+    The check of one system (its whole content, and each FMU file's path, size and
+    modification time) is made once a process: the runs of a sweep or suite repeat it, and
+    each caller gets its own copy (the model descriptions shared)."""
+    key = _check_key(system, load_binaries)
+    hit = _CHECKS.get(key) if key is not None else None
+    if hit is None:
+        hit = _check(system, load_binaries)
+        if key is not None:
+            _CHECKS[key] = hit
+            while len(_CHECKS) > 16:
+                del _CHECKS[next(iter(_CHECKS))]
+    return copy.deepcopy(hit, {id(md): md for md in hit.plan.descriptions.values()})
+
+
+#: check reports by :func:`_check_key`
+_CHECKS: dict[tuple, Report] = {}
+
+
+def _check_key(system: System, load_binaries: bool) -> tuple | None:
+    files = []
+    for comp in system.components.values():
+        try:
+            st = Path(comp.fmu).stat()
+        except OSError:
+            return None  # reported by the check, every time
+        files.append((str(Path(comp.fmu).resolve()), st.st_size, st.st_mtime_ns))
+    try:
+        return (repr(system), load_binaries, tuple(files))
+    except Exception:  # noqa: BLE001 - a system whose repr fails is checked every time
+        return None
+
+
+def _check(system: System, load_binaries: bool) -> Report:
     rep = Report()
     mds = {}
     for name, comp in system.components.items():

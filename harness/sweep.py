@@ -506,9 +506,12 @@ def make_bundle(spec: SweepSpec) -> Bundle:
 
 def materialize(bundle: Bundle, key: str) -> Path:
     """The local file of blob ``key`` (cached by hash in this machine's cache; the hash of
-    the file is checked before every use, and a damaged file is written again)."""
+    the file is checked before every use (hashed again when its size or modification time
+    changed), and a damaged file is written again)."""
+    from .filehash import sha256_file
+
     path = cache_dir() / "sweep" / key / bundle.names[key]
-    if path.is_file() and _sha(path.read_bytes()) == key:
+    if path.is_file() and sha256_file(path) == key:
         return path
     data = bundle.blobs[key]
     if _sha(data) != key:

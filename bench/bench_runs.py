@@ -1,0 +1,82 @@
+"""Per-run cost of a sweep run on the native pair, with the per-process savings and without
+them, interleaved in one process (CPU time, medians). Without them: garbage collected at every
+close, model descriptions read and FMUs unpacked for every run, version information read for
+every run, the contract checked and the files hashed for every use, as before. Prints one JSON line: CPU ms per run, the stepping share, the ratios.
+
+    .venv/bin/python bench/bench_runs.py [--runs N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+from helicosim.harness import api, contract, filehash, libinfo, sweep, unpacked
+from helicosim.paths import package_dir
+
+
+def _spec():
+    return sweep.load_spec(package_dir("helicosim.scenarios") / "robustness.toml")
+
+
+def _one(job, bundle, saving: bool) -> float:
+    if not saving:
+        contract._DESCRIPTIONS.clear()
+        contract._CHECKS.clear()
+        filehash._DIGESTS.clear()
+        unpacked._remove_all()
+        api._versions_once.cache_clear()
+    saved = libinfo.may_run_python
+    if not saving:
+        libinfo.may_run_python = lambda library: True
+    try:
+        t0 = time.process_time()
+        rec = sweep.run_job(job, bundle)
+        cpu = time.process_time() - t0
+    finally:
+        libinfo.may_run_python = saved
+    assert rec["status"] == "complete", rec["message"]
+    return cpu
+
+
+def main(runs: int) -> dict:
+    out = {}
+    spec = _spec()
+    jobs, _values, _screens = sweep.jobs_of(spec)
+    for stop in (200.0, 20.0):
+        spec.stop_time = stop
+        bundle = sweep.make_bundle(spec)
+        loop = []
+        real_simulate = api.simulate
+
+        def timed_simulate(*a, _real=real_simulate, _loop=loop, **k):
+            rec = _real(*a, **k)
+            _loop.append(rec.loop_cpu_seconds)
+            return rec
+
+        api.simulate = timed_simulate
+        try:
+            sweep.run_job(jobs[0], bundle)  # warm: imports, caches
+            new, old = [], []
+            for i in range(runs):
+                job = jobs[i % len(jobs)]
+                new.append(_one(job, bundle, True))
+                old.append(_one(job, bundle, False))
+        finally:
+            api.simulate = real_simulate
+        step = statistics.median(loop)
+        key = f"{stop:g}s"
+        out[f"run_cpu_ms_{key}"] = round(1e3 * statistics.median(new), 1)
+        out[f"run_cpu_ms_{key}_before"] = round(1e3 * statistics.median(old), 1)
+        out[f"stepping_cpu_ms_{key}"] = round(1e3 * step, 1)
+        out[f"run_over_stepping_{key}"] = round(statistics.median(new) / step, 2)
+        out[f"run_over_stepping_{key}_before"] = round(statistics.median(old) / step, 2)
+    return out
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=16)
+    print(json.dumps(main(ap.parse_args().runs)))
