@@ -180,7 +180,7 @@ class Prepared:
                 continue
             s.n_scen = g.n_scen
             if g.n_scen:
-                rows = np.ascontiguousarray(np.asarray(g.scen_rows, dtype=np.float64))
+                rows = np.ascontiguousarray(g.scen_block, dtype=np.float64)
                 self._keep.append(rows)
                 s.scen = rows.ctypes.data_as(ctypes.c_void_p)
             links = [(i, src, j, 0, 1.0, 0.0) for i, src, j in g.copies]

@@ -197,9 +197,18 @@ class PortGroup:
         # the arguments of the get/set call after the instance
         self.args = (self.vr, len(names), self.val) + ((len(names),) if api.counted else ())
         self.n_scen = 0
-        self.scen_rows: list[list] = []
+        #: the scenario's values for these inputs, one row a step (NumPy, as read); the C
+        #: loop reads it as it is, the Python loop as lists (made on its first step past 0)
+        self.scen_block: np.ndarray | None = None
+        self._scen_rows: list[list] | None = None
         self.copies: list[tuple] = []
         self.scaled: list[tuple] = []
+
+    @property
+    def scen_rows(self) -> list[list]:
+        if self._scen_rows is None:
+            self._scen_rows = self.scen_block.tolist() if self.scen_block is not None else []
+        return self._scen_rows
 
     def __len__(self) -> int:
         return len(self.names)
@@ -208,7 +217,10 @@ class PortGroup:
         """Set the values of step k from the scenario and the sources' latest outputs."""
         val = self.val
         if self.n_scen:
-            val[0 : self.n_scen] = self.scen_rows[k]
+            if self._scen_rows is None and k == 0:  # initialization: no lists for one row
+                val[0 : self.n_scen] = self.scen_block[0].tolist()
+            else:
+                val[0 : self.n_scen] = self.scen_rows[k]
         for i, src, j in self.copies:
             val[i] = src[j]
         for i, src, j, gain, offset in self.scaled:
@@ -471,7 +483,7 @@ class Instance:
                 )
                 if g.ctype not in FLOAT_GROUPS:
                     block = block.astype(np.uint64 if g.ctype == "UInt64" else np.int64)
-                g.scen_rows = block.tolist()
+                g.scen_block = block
             for i, n in enumerate(g.names[g.n_scen :], start=g.n_scen):
                 b = by_var[n]
                 src_group, j = instances[b.source].output_source(b.source_var)
