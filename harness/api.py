@@ -427,6 +427,10 @@ def run(
     return result
 
 
+#: rows formatted and written at a time to results.csv
+CSV_BLOCK_ROWS = 4096
+
+
 def format_csv_rows(data: np.ndarray) -> str:
     """The rows of ``data`` as CSV text, each double in its shortest form that reads back
     bit for bit (``repr``). Finite data goes through orjson's C float formatter (the same
@@ -468,7 +472,9 @@ def write_results(result: RunResult, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as f:
         f.write(",".join(result.columns) + "\n")
-        f.write(format_csv_rows(result.data))
+        # in blocks of rows: the text of one block exists at a time, not the whole file's
+        for i in range(0, len(result.data), CSV_BLOCK_ROWS):
+            f.write(format_csv_rows(result.data[i : i + CSV_BLOCK_ROWS]))
     if result.text:
         import csv
 

@@ -93,3 +93,17 @@ def test_a_loaded_library_is_seen_as_loaded(variant_fmus, tmp_path):
     handle = ctypes.CDLL(str(lib))
     assert unpacked.still_loaded(str(lib))
     del handle
+
+
+def test_results_csv_in_blocks_is_the_whole_text(tmp_path, monkeypatch):
+    from helicosim.harness import api
+
+    rng = np.random.default_rng(7)
+    data = rng.normal(size=(1000, 5)) * 10.0 ** rng.integers(-300, 300, size=(1000, 5))
+    data[17, 2], data[500, 0], data[999, 4] = np.nan, np.inf, -0.0
+    res = api.RunResult(columns=list("abcde"), data=data, metrics={}, manifest={}, status="complete")
+    whole = "a,b,c,d,e\n" + api.format_csv_rows(data)
+    for block in (1, 7, 64, 4096):
+        monkeypatch.setattr(api, "CSV_BLOCK_ROWS", block)
+        api.write_results(res, tmp_path / str(block))
+        assert (tmp_path / str(block) / "results.csv").read_text() == whole
