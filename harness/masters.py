@@ -64,16 +64,25 @@ def run_libcosim(spec: dict) -> np.ndarray:
     return out
 
 
+def input_functions(grid: np.ndarray, rows: np.ndarray, columns: list[str]) -> dict:
+    """{column: t -> its value at t}, linear between the grid's rows (``np.interp``). Each
+    column and the grid are contiguous arrays made once: ``np.interp`` on a column view of
+    ``rows`` would copy the whole column at every call (every step of the run)."""
+    t = np.ascontiguousarray(grid[: len(rows)], dtype=np.float64)
+    out = {}
+    for j, col in enumerate(columns):
+        if col not in out:
+            v = np.ascontiguousarray(rows[:, j], dtype=np.float64)
+            out[col] = lambda x, v=v: float(np.interp(x, t, v))
+    return out
+
+
 def run_fmpy_ssp(spec: dict) -> np.ndarray:
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
     grid = spec["step"] * np.arange(spec["steps"] + 1)
-    rows = np.asarray(spec["rows"], dtype=float)
-    inputs = {}
-    for j, col in enumerate(spec["columns"]):
-        if col not in inputs:
-            inputs[col] = lambda t, j=j: float(np.interp(t, grid[: len(rows)], rows[:, j]))
+    inputs = input_functions(grid, np.asarray(spec["rows"], dtype=float), spec["columns"])
     pset = ParameterSet(name="start")
     for name, value in spec["parameters"].items():
         p = Parameter(name=name)

@@ -107,3 +107,19 @@ def test_results_csv_in_blocks_is_the_whole_text(tmp_path, monkeypatch):
         monkeypatch.setattr(api, "CSV_BLOCK_ROWS", block)
         api.write_results(res, tmp_path / str(block))
         assert (tmp_path / str(block) / "results.csv").read_text() == whole
+
+
+def test_fmpy_ssp_inputs_are_the_interpolation_of_the_rows():
+    from helicosim.harness.masters import input_functions
+
+    rng = np.random.default_rng(3)
+    h, n = 0.01, 5000
+    grid = h * np.arange(n + 1)
+    rows = rng.normal(size=(n + 1, 3))
+    fns = input_functions(grid, rows, ["a", "b", "a"])
+    assert sorted(fns) == ["a", "b"]
+    times = np.concatenate([grid[::37], rng.uniform(-1.0, n * h + 1.0, size=500)])
+    for t in times:
+        for j, col in ((0, "a"), (1, "b")):
+            want = float(np.interp(t, grid[: len(rows)], rows[:, j]))
+            assert np.float64(fns[col](t)).tobytes() == np.float64(want).tobytes()
