@@ -1,7 +1,9 @@
 """Per-run cost of a sweep run on the native pair, with the per-process savings and without
-them, interleaved in one process (CPU time, medians). Without them: garbage collected at every
-close, model descriptions read and FMUs unpacked for every run, version information read for
-every run, the contract checked and the files hashed for every use, as before. Prints one JSON line: CPU ms per run, the stepping share, the ratios.
+them, interleaved in one process (CPU time, medians). Without them, as before: a fresh
+instance for every run, garbage collected at every close, FMUs unpacked, model descriptions
+read, the contract checked, files hashed and version information read for every run. (The
+scenario rows kept as NumPy cannot be switched off: both columns have them.) Prints one JSON
+line: CPU ms per run, the stepping CPU, their ratios.
 
     .venv/bin/python bench/bench_runs.py [--runs N]
 """
@@ -13,7 +15,7 @@ import json
 import statistics
 import time
 
-from helicosim.harness import api, contract, filehash, libinfo, sweep, unpacked
+from helicosim.harness import api, contract, filehash, instances, libinfo, sweep, unpacked
 from helicosim.paths import package_dir
 
 
@@ -29,7 +31,9 @@ def _one(job, bundle, saving: bool) -> float:
         unpacked._remove_all()
         api._versions_once.cache_clear()
     saved = libinfo.may_run_python
+    instances.ENABLED = saving
     if not saving:
+        instances.free_all()
         libinfo.may_run_python = lambda library: True
     try:
         t0 = time.process_time()
@@ -37,6 +41,7 @@ def _one(job, bundle, saving: bool) -> float:
         cpu = time.process_time() - t0
     finally:
         libinfo.may_run_python = saved
+        instances.ENABLED = True
     assert rec["status"] == "complete", rec["message"]
     return cpu
 

@@ -56,7 +56,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, libinfo, pythonfmu_exit, unpacked
+from . import fastloop, instances, libinfo, pythonfmu_exit, unpacked
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .scenario import Scenario
@@ -311,8 +311,10 @@ class Instance:
         self.api = api_of(md)
         self.messages: list[tuple[int, str]] = []
         self.fmu = None
-        self.unzipdir = unpacked.take(fmu_path)
         self.library: str | None = None
+        self._reuse_key = (unpacked.key_of(fmu_path), name, bool(logging_on), md.guid)
+        kept = instances.take(self._reuse_key) if self._reuse_key[0] is not None else None
+        self.unzipdir = kept.unzipdir if kept is not None else unpacked.take(fmu_path)
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
@@ -333,6 +335,11 @@ class Instance:
             and (v.type == "String" or (v.type == "Binary" and self.api.version == 3))
         ]
         self.in_groups: list[PortGroup] = []
+        if kept is not None:  # a reset instance of an earlier run of this process
+            self.fmu, self._callbacks, self.library = kept.fmu, kept.callbacks, kept.library
+            self.runs_python = False
+            _LIVE[name] = self
+            return
         try:
             cwd = os.getcwd()
             try:
@@ -613,6 +620,44 @@ class Instance:
                     self.fmu.terminate()
                 except Exception as exc:  # noqa: BLE001 - cleanup must go on
                     log.warning("%s: fmi2Terminate failed during cleanup: %s", self.name, exc)
+                    terminate = False
+            if terminate and self.initialized and self._keep_for_reuse():
+                return
+            self._free()
+        self._release()
+
+    def _keep_for_reuse(self) -> bool:
+        """Reset the instance and keep it for this process's next run (see
+        :mod:`helicosim.harness.instances`); False when it cannot be kept."""
+        if not instances.ENABLED or getattr(self, "runs_python", True) or self._reuse_key[0] is None:
+            return False
+        if self._reuse_key in instances._KEPT:
+            return False
+        try:
+            status = self._c(f"fmi{self.api.version}Reset")(self.fmu.component)
+        except Exception:  # noqa: BLE001 - no reset: freed instead
+            return False
+        if status != 0:
+            return False
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
+        fmu, unzipdir, library = self.fmu, self.unzipdir, self.library
+        inst = self
+
+        def free() -> None:
+            inst.fmu, inst.unzipdir = fmu, unzipdir
+            inst._free()
+            inst._release()
+
+        instances.keep(
+            self._reuse_key, instances.Kept(fmu, getattr(self, "_callbacks", None), unzipdir, library, free)
+        )
+        self.fmu, self.unzipdir = None, None
+        return True
+
+    def _free(self) -> None:
+        """Free the instance and unload its library."""
+        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
             try:
                 # not fmpy's freeInstance(): it also unloads the library, before the collection below
                 getattr(self.fmu, f"fmi{self.api.version}FreeInstance")(self.fmu.component)
@@ -626,6 +671,9 @@ class Instance:
             if getattr(self, "runs_python", True):
                 gc.collect()
             self.fmu.freeLibrary()
+
+    def _release(self) -> None:
+        """Leave the live instances and return the unpacked folder."""
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
         if self.unzipdir:

@@ -24,7 +24,8 @@ _FREE: dict[tuple, list[str]] = {}
 _TAKEN: dict[str, tuple] = {}
 
 
-def _key(fmu_path: Path) -> tuple | None:
+def key_of(fmu_path: Path) -> tuple | None:
+    """(path, size, modification time) of an FMU file; None when it cannot be read."""
     try:
         st = Path(fmu_path).stat()
     except OSError:
@@ -34,7 +35,7 @@ def _key(fmu_path: Path) -> tuple | None:
 
 def take(fmu_path: Path) -> str:
     """A folder holding the FMU's unpacked files, not used by any live instance."""
-    key = _key(fmu_path)
+    key = key_of(fmu_path)
     free = _FREE.get(key, [])
     while free:
         folder = free.pop()

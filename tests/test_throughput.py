@@ -36,6 +36,10 @@ def test_not_elf_counts_as_running_python(tmp_path):
 
 @pytest.mark.parametrize("variant, collects", [("native", False), ("python", True)])
 def test_close_collects_only_where_python_lives(variant_fmus, variant, collects, monkeypatch):
+    from helicosim.harness import instances
+
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
     calls = []
     real = gc.collect
     monkeypatch.setattr(master.gc, "collect", lambda *a: calls.append(1) or real(*a))
@@ -45,6 +49,10 @@ def test_close_collects_only_where_python_lives(variant_fmus, variant, collects,
 
 
 def test_native_record_same_with_and_without_the_collection(variant_fmus, monkeypatch):
+    from helicosim.harness import instances
+
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
     system = default_system("native")
     plain = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     monkeypatch.setattr(libinfo, "may_run_python", lambda library: True)
@@ -58,8 +66,10 @@ def _digest(res) -> bytes:
 
 
 def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkeypatch):
-    from helicosim.harness import unpacked
+    from helicosim.harness import instances, unpacked
 
+    monkeypatch.setattr(instances, "ENABLED", False)  # folders alone (no instance kept)
+    instances.free_all()
     system = default_system("native")
     unpacked._remove_all()
     extracted = []
@@ -123,3 +133,42 @@ def test_fmpy_ssp_inputs_are_the_interpolation_of_the_rows():
         for j, col in ((0, "a"), (1, "b")):
             want = float(np.interp(t, grid[: len(rows)], rows[:, j]))
             assert np.float64(fns[col](t)).tobytes() == np.float64(want).tobytes()
+
+
+@pytest.mark.parametrize("variant", ["native", "fmi3"])
+def test_reset_instances_give_the_record_of_fresh_ones(variant_fmus, variant, monkeypatch):
+    from helicosim.harness import instances, unpacked
+
+    system = default_system(variant)
+    kw = dict(system=system, stop_time=20.0, window=(0.0, 20.0))
+    instances.free_all()
+    unpacked._remove_all()
+    made = []
+    real = master.FMU3Slave if variant == "fmi3" else master.FMU2Slave
+    monkeypatch.setattr(master, real.__name__, lambda *a, **k: made.append(1) or real(*a, **k))
+    first = harness.run("tracking_gust", **kw)
+    assert len(made) == 2 and len(instances._KEPT) == 2
+    # a different start value, then the shipped ones again: the reset leaves nothing behind
+    other = harness.run("tracking_gust", controller="pid", **kw)
+    again = harness.run("tracking_gust", **kw)
+    assert len(made) == 2  # the later runs reused the reset instances
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
+    fresh = harness.run("tracking_gust", **kw)
+    fresh_pid = harness.run("tracking_gust", controller="pid", **kw)
+    assert len(made) == 6 and not instances._KEPT
+    assert _digest(first) == _digest(again) == _digest(fresh)
+    assert _digest(other) == _digest(fresh_pid) != _digest(fresh)
+
+
+def test_a_failed_reset_frees_the_instance(variant_fmus, monkeypatch):
+    from helicosim.harness import instances
+
+    instances.free_all()
+    kw = dict(system=default_system("native"), stop_time=2.0, window=(0.0, 2.0))
+    real_c = master.Instance.__dict__["_c"]
+    monkeypatch.setattr(
+        master.Instance, "_c", lambda self, f: (lambda c: 3) if f.endswith("Reset") else real_c(self, f)
+    )
+    res = harness.run("tracking_gust", **kw)
+    assert res.ok and not instances._KEPT
