@@ -21,6 +21,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from .errors import ContractError, SystemFileError
+from .fmitypes import integer_problem
 from .system import System
 
 
@@ -521,7 +522,8 @@ def start_value_problems(plan: Plan, system: System, values, role: str = "start 
                 "only parameters and inputs take start values"
             )
         elif not _fits(v.type, values[(comp, var)]):
-            problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} is not a valid {v.type}")
+            why = integer_problem(v.type, values[(comp, var)]) or f"is not a valid {v.type}"
+            problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} {why}")
         else:
             problem = _range_problem(v, values[(comp, var)])
             if problem:
@@ -540,7 +542,10 @@ def _range_problem(v, value) -> str | None:
     """Why a number does not fit a variable's declared range (None if it does)."""
     if v.type not in ("Real", "Integer", "Enumeration") or isinstance(value, bool):
         return None
-    x = float(value)
+    problem = integer_problem(v.type, value)
+    if problem:
+        return problem
+    x = value if isinstance(value, int) else float(value)  # an int compares exactly
     if not math.isfinite(x):
         return "is not finite"
     lo, hi = declared_range(v)

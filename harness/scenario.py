@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
+from .numbers import is_decimal, parse_decimal
 
 
 @dataclass
@@ -191,7 +192,7 @@ def _cell_value(path: Path, line: int, column: str, cell: str, types, units_row:
     if kind == "Boolean" and cell.lower() in ("true", "false"):
         return 1.0 if cell.lower() == "true" else 0.0
     try:
-        value = float(cell)
+        value = parse_decimal(cell)  # not 1_000
     except ValueError:
         if units_row:
             _fail(
@@ -329,11 +330,7 @@ def _finish(path: Path, digest: str, header, data, n_lines: int, t_start, t_stop
 
 
 def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-        return True
-    except ValueError:
-        return False
+    return is_decimal(cell)
 
 
 def write_scenario(path: str | Path, columns: dict[str, np.ndarray]) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import os
 import signal
 import sys
@@ -35,9 +36,10 @@ from pathlib import Path
 from helicosim.paths import default_system, package_dir
 
 from . import baseline as baselines_
-from . import criteria
+from . import criteria, lifeline
 from .api import parse_assignment, run, strict_json
 from .errors import HelicosimError, SystemFileError
+from .pathrule import check_name, holds_out_lock, inside
 from .system import read_toml
 
 _ENTRY_KEYS = {
@@ -140,6 +142,7 @@ def load_manifest(path: str | Path | None = None, fmus: str | None = None) -> Ma
             raise SystemFileError(
                 f"{path}: entry[{i}]: give either 'scenario' (a shipped scenario's name) or 'csv' (a path)"
             )
+        check_name(merged["id"], f"{path}: entry[{i}].id")  # it names the entry's folder
         if merged["id"] in seen:
             raise SystemFileError(f"{path}: entry[{i}]: id {merged['id']!r} appears twice")
         seen.add(merged["id"])
@@ -323,7 +326,7 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
             controller=entry.controller,
             params=entry.params,
             set_values=overrides,
-            out=(out / entry.id) if out else None,
+            out=inside(out, entry.id, "suite entry id") if out else None,
             stop_time=entry.stop_time,
             window=entry.window,
             raise_on_failure=False,
@@ -387,6 +390,8 @@ def _worker_init(stop, preload: tuple[str, ...] = ()):
 
     _STOP = master.EXTERNAL_STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    lifeline.die_with_parent(parent.pid if parent is not None else None)
     # what an entry needs after its run (Parquet for baselines) is imported now, so that an
     # entry whose results are written returns them at once
     for name in preload:
@@ -401,12 +406,15 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
         raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
     if jobs <= 1 or len(entries) == 1:
         results = []
-        for e in entries:
-            results.append(run_entry(e, out))
-            if progress:
-                progress(results[-1])
-            if results[-1]["status"] == "interrupted":
-                raise Interrupted(results)
+        try:
+            for e in entries:
+                results.append(run_entry(e, out))
+                if progress:
+                    progress(results[-1])
+                if results[-1]["status"] == "interrupted":
+                    raise Interrupted(results)
+        except KeyboardInterrupt:  # between two runs
+            raise Interrupted(results) from None
         return results
     by_id: dict[str, dict] = {}
     ctx = get_context("spawn")
@@ -419,6 +427,7 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
         initargs=(stop, preload),
     )
     restore = _sigterm_as_interrupt()
+    finished = False
     try:
         futures = {pool.submit(_run_entry_job, (e, out)): e.id for e in entries}
         for fut in as_completed(futures):
@@ -428,12 +437,15 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
                 progress(r)
             if r["status"] == "interrupted":
                 raise KeyboardInterrupt
+        finished = True
     except KeyboardInterrupt:
         stop.set()
         raise Interrupted(_stop(pool, futures, by_id)) from None
     finally:
         restore()
-        pool.shutdown(wait=False, cancel_futures=True)
+        # done: wait for the idle workers to exit (one still starting up would otherwise
+        # find the pool's semaphores gone with its parent and print a traceback)
+        pool.shutdown(wait=finished, cancel_futures=True)
     return [by_id[e.id] for e in entries]
 
 
@@ -468,6 +480,7 @@ def _sigterm_as_interrupt():
     previous = signal.getsignal(signal.SIGTERM)
 
     def handler(signum, frame):
+        lifeline.note(signum)
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, handler)
@@ -545,6 +558,7 @@ def check_units(entries: list[Entry]) -> None:
         criteria.check_units(e.checks, tables[e.system], f"entry {e.id}")
 
 
+@holds_out_lock  # one suite at a time writes into a folder
 def run_suite(
     manifest: str | Path | None = None,
     jobs: int | None = None,
@@ -564,8 +578,9 @@ def run_suite(
     against its baseline; ``junit``: write JUnit XML there; ``html``: the dashboard into
     that folder (needs ``out``); ``baselines``: another baseline folder than the
     manifest's; ``set_values``: start values for every entry; ``only``: run these entries."""
-    if jobs is not None and jobs < 1:
-        raise HelicosimError(f"--jobs {jobs}: needs at least 1 process")
+    from .sweep_checks import check_jobs
+
+    check_jobs(jobs)
     if html is not None and out is None:
         raise HelicosimError("--html needs the runs' records: give --out")
     man = load_manifest(manifest, fmus)
@@ -578,6 +593,7 @@ def run_suite(
     check_units(entries)
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False
+    restore = _sigterm_as_interrupt()  # between runs too (a run catches signals itself)
     try:
         results = run_entries(
             entries,
@@ -589,6 +605,8 @@ def run_suite(
         )
     except Interrupted as exc:
         results, interrupted = exc.results, True
+    finally:
+        restore()
     for r in results:
         if r.get("diff") is not None:
             print(f"changes of {r['id']} against its baseline:")
@@ -615,9 +633,9 @@ def run_suite(
         print(f"dashboard in {write_dashboard(results, entries, man, Path(html))}")
     if interrupted:
         print(
-            f"helicosim: suite interrupted: {len(results)} of {len(entries)} entries recorded"
-            + (f" in {out / 'suite.json'}" if out else ""),
+            f"helicosim: suite interrupted by {lifeline.signal_name()}: {len(results)} of "
+            f"{len(entries)} entries recorded" + (f" in {out / 'suite.json'}" if out else ""),
             file=sys.stderr,
         )
-        return 130
+        return lifeline.exit_code()
     return 1 if any(r["failures"] for r in results) else 0

@@ -65,6 +65,9 @@ TWO_PI = 2.0 * math.pi
 DEG = math.pi / 180.0
 #: the most voltage commands a transport delay holds in flight (T_delay / step size)
 MAX_PENDING = 64
+#: the most RK4 substeps one communication step may take (100 s at the default h_int =
+#: 1 ms); a longer step is refused instead of running for hours
+MAX_SUBSTEPS = 100_000
 
 
 @dataclass(frozen=True)
@@ -353,6 +356,11 @@ class HeliPlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size {h!r} must be > 0")
+        if not h / self.p.h_int - 1e-9 <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"step size {h!r} s needs more than {MAX_SUBSTEPS} RK4 substeps of at most "
+                f"h_int = {self.p.h_int!r} s: take shorter communication steps"
+            )
         if self.p.T_delay > 0.0:
             for length, Vf, Vb in self.delayed_segments(h):
                 self._integrate(length, Vf, Vb)

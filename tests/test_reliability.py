@@ -1,0 +1,737 @@
+"""CLI and harness tier, reliability: nothing outside --out is touched, exports replace
+only on request, run folders are locked, values are what the FMU gets, absurd inputs are
+refused, processes end with their parent. Each test is named after its case.
+
+The signal tests wait for evidence of progress (a lock file, the child's CPU time, a
+record) instead of a fixed sleep, and none asserts a wall-clock bound."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import stat
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+from waiting import PATIENCE, wait_for
+
+from conftest import ROOT
+from helicosim import harness
+from helicosim.harness.cli import main
+from helicosim.harness.errors import HelicosimError
+
+SYSTEM = ROOT / "systems" / "closed_loop.toml"
+
+
+def _short(tmp_path, t_end=2.0, name="s.csv"):
+    p = tmp_path / name
+    p.write_text(f"time,eps_ref,psi_ref\n0,0,0\n{t_end},0,0\n")
+    return p
+
+
+def _cli(*args, **kwargs):
+    return subprocess.Popen(
+        [sys.executable, "-m", "helicosim", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
+
+
+def _suite(tmp_path, *entries: str) -> Path:
+    p = tmp_path / "suite.toml"
+    p.write_text("".join(f"[[entry]]\n{e}\nstop_time = 1.0\nwindow = [0.0, 1.0]\n\n" for e in entries))
+    return p
+
+
+# -- 1. paths: nothing outside --out -----------------------------------------------------------
+@pytest.mark.parametrize("bad_id", ["../victim/precious", "..", ".", "", "a/b", "/abs", ".hidden"])
+def test_suite_id_that_is_not_a_name_is_refused_and_nothing_outside_out_is_touched(
+    fmus, tmp_path, capsys, bad_id
+):
+    victim = tmp_path / "victim" / "precious"
+    victim.mkdir(parents=True)
+    (victim / "keep.txt").write_text("mine")
+    out = tmp_path / "work" / "out"
+    manifest = _suite(tmp_path, f'id = {json.dumps(bad_id)}\nscenario = "stabilization"')
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    assert main(["suite", str(manifest), "--jobs", "1", "--out", str(out)]) == 2
+    assert "not a valid name" in capsys.readouterr().err
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before, "nothing was created or removed"
+    assert (victim / "keep.txt").read_text() == "mine"
+
+
+def test_path_rule_refuses_every_escape(tmp_path):
+    from helicosim.harness.pathrule import inside
+
+    (tmp_path / "root").mkdir()
+    (tmp_path / "root" / "link").symlink_to(tmp_path)
+    for name in ["../x", "/etc/passwd", "link/x", "a/../../x", ".", ""]:
+        with pytest.raises(HelicosimError):
+            inside(tmp_path / "root", name, "name")
+    assert inside(tmp_path / "root", "a/b.json", "name") == (tmp_path / "root" / "a" / "b.json").resolve()
+
+
+@pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
+def test_export_target_dev_null_is_refused(fmus, command, capsys):
+    before = os.stat("/dev/null")
+    assert main([command, "--out", "/dev/null", "--force"]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    after = os.stat("/dev/null")
+    assert stat.S_ISCHR(after.st_mode) and after.st_ino == before.st_ino
+
+
+@pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
+def test_export_target_directory_is_refused(fmus, tmp_path, command, capsys):
+    target = tmp_path / "dir"
+    target.mkdir()
+    assert main([command, "--out", str(target)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert list(target.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["dir"]
+
+
+def test_export_target_existing_file_needs_force(fmus, tmp_path, capsys):
+    target = tmp_path / "loop.ssp"
+    target.write_text("a user's file")
+    assert main(["export-ssp", "--out", str(target)]) == 2
+    assert "exists; pass --force to replace it" in capsys.readouterr().err
+    assert target.read_text() == "a user's file"
+    assert main(["export-ssp", "--out", str(target), "--force"]) == 0
+    assert "SystemStructure.ssd" in zipfile.ZipFile(target).namelist()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["loop.ssp"], "no temporary file is left"
+
+
+def test_export_target_in_proc_is_an_input_error(fmus, capsys):
+    assert main(["export-ssp", "--out", "/proc/helicosim-nope/x.ssp"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write it" in err and "Traceback" not in err
+
+
+def test_two_concurrent_runs_into_one_out_one_refused_other_complete(fmus, tmp_path):
+    out = tmp_path / "same"
+    first = _cli("run", str(_short(tmp_path, 20.0)), "--window", "0", "10", "--out", str(out))
+    lock = tmp_path / ".same.lock"
+    wait_for("the first run's lock", lambda: lock.is_file() and lock.read_text().strip(), first)
+    os.kill(first.pid, signal.SIGSTOP)  # the first writer holds the folder for as long as needed
+    try:
+        second = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "helicosim",
+                "run",
+                str(_short(tmp_path, 1.0, "t.csv")),
+                "--window",
+                "0",
+                "1",
+            ]
+            + ["--out", str(out)],
+            capture_output=True,
+            text=True,
+        )
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
+    assert second.returncode == 2, second.stderr
+    assert f"another process (pid {first.pid}" in second.stderr and "Traceback" not in second.stderr
+    _, err = first.communicate(timeout=PATIENCE)
+    assert first.returncode == 0, err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["stop_time"] == 20.0
+    assert not lock.exists() and not list(tmp_path.glob(".same.*"))
+
+
+def test_failed_run_folder_with_a_users_file_is_not_replaced(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"status": "failed"}))
+    (out / "results.csv").write_text("time\n0\n")
+    (out / "notes.txt").write_text("my notes")
+    csv = _short(tmp_path)
+    for extra in ([], ["--force"]):
+        assert main(["run", str(csv), "--window", "0", "2", "--out", str(out), *extra]) == 2
+        assert "notes.txt" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "my notes"
+    assert (out / "results.csv").read_text() == "time\n0\n"
+    (out / "notes.txt").unlink()
+    assert main(["run", str(csv), "--window", "0", "2", "--out", str(out)]) == 0  # a failed run alone
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "metrics.json", "results.csv"]
+
+
+def test_result_folder_mode_follows_the_umask_not_0700(fmus, tmp_path):
+    old = os.umask(0o022)
+    try:
+        harness.run(_short(tmp_path), out=tmp_path / "o", window=(0, 2))
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "o").stat().st_mode) == 0o755
+
+
+def test_ssp_component_source_outside_the_archive_is_refused(fmus, tmp_path):
+    from helicosim.harness.ssp import export_ssp
+    from helicosim.harness.system import load_system
+
+    good = export_ssp(SYSTEM, tmp_path / "good.ssp")
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                first = text.index('source="resources/', text.index("<ssd:Component"))
+                end = text.index('"', first + len('source="'))
+                data = (text[:first] + 'source="../../../../../etc/passwd' + text[end:]).encode()
+            zout.writestr(item, data)
+    with pytest.raises(HelicosimError, match="leaves the SSP"):
+        load_system(bad)
+
+
+# -- 2. values are what the FMU gets -------------------------------------------------------------
+@pytest.mark.parametrize(
+    "value", ["4294968296", "2147483648", "-2147483649"], ids=["2^32+1000", "2^31", "-2^31-1"]
+)
+def test_integer_2_32_and_beyond_int32_is_refused_before_running(fmus, tmp_path, capsys, value):
+    out = tmp_path / "o"
+    args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]
+    assert main([*args, "--set", f"plant.encoder_counts_eps={value}"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"plant.encoder_counts_eps = {value} does not fit an FMI Integer ([-2147483648, 2147483647], 32-bit"
+        in err
+    )
+    assert not out.exists() and not list(tmp_path.glob(".o*"))
+
+
+def test_integer_in_int32_but_outside_declared_range_is_refused(fmus, tmp_path, capsys):
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(tmp_path / "o"),
+                 "--set", "plant.encoder_counts_eps=-5"]) == 2  # fmt: skip
+    assert "outside its declared range" in capsys.readouterr().err
+
+
+def test_controller_pid_with_set_controller_mode_1_is_refused_naming_both(fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out), "--controller", "pid"]
+    assert main([*args, "--set", "controller.mode=1"]) == 2
+    err = capsys.readouterr().err
+    assert "--set controller.mode=1 contradicts --controller pid" in err and "controller.mode = 2" in err
+    assert not out.exists()
+    assert main([*args, "--set", "controller.mode=2"]) == 0, "agreeing with the choice is fine"
+
+
+def test_manifest_records_the_start_values_the_fmu_reports(fmus, tmp_path, monkeypatch):
+    from helicosim.harness import master
+
+    res = harness.run(_short(tmp_path), controller="pid", out=tmp_path / "o", window=(0, 2))
+    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert man["start_values"]["controller.mode"] == 2 and res.warnings == []
+    real = master.read_back
+
+    def fmu_that_clamps(inst, names):
+        got = real(inst, names)
+        return {**got, "encoder_counts_eps": 1000} if "encoder_counts_eps" in got else got
+
+    monkeypatch.setattr(master, "read_back", fmu_that_clamps)
+    res = harness.run(
+        _short(tmp_path), out=tmp_path / "p", window=(0, 2), set_values=["plant.encoder_counts_eps=4096"]
+    )
+    man = json.loads((tmp_path / "p" / "manifest.json").read_text())
+    assert man["start_values"]["plant.encoder_counts_eps"] == 1000
+    assert any("plant.encoder_counts_eps = 4096: the FMU reports 1000" in w for w in res.warnings)
+
+
+# -- 5. finite but absurd inputs ----------------------------------------------------------------
+@pytest.mark.parametrize("where", ["set", "csv"])
+def test_number_with_underscore_1_000_is_refused(fmus, tmp_path, capsys, where):
+    if where == "set":
+        args = [str(_short(tmp_path)), "--set", "plant.J_eps=1_000"]
+        expected = "'1_000' is not a decimal number"
+    else:
+        csv = tmp_path / "u.csv"
+        csv.write_text("time,eps_ref,psi_ref\n0,0,0\n2,1_000,0\n")
+        args, expected = [str(csv)], "row 3, column 'eps_ref'"
+    assert main(["run", *args, "--window", "0", "2", "--out", str(tmp_path / "o")]) == 2
+    assert expected in capsys.readouterr().err
+
+
+# -- 3. sweeps refuse what cannot work ----------------------------------------------------------
+SWEEP = """
+fmus = "native"
+scenarios = ["tracking_gust"]
+controllers = {controllers}
+params = "paper"
+samples = {samples}
+stop_time = 2.0
+window = [0.0, 2.0]
+
+[vary]
+{vary}
+"""
+
+
+def _sweep_spec(tmp_path, vary: str, controllers='["astw", "pid"]', samples=4, name="spec.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(SWEEP.format(vary=vary, controllers=controllers, samples=samples))
+    return p
+
+
+@pytest.mark.parametrize(
+    "mean,sd,lo,hi", [(0.0, 1.0, 5.0, 6.0), (0.0, 0.01, 0.05, 0.06), (0.0, 1.0, -31.0, -30.0), (2.0, 0.5, -1e9, 0.0),
+                      (0.01, 0.02, 0.0, 1e9), (0.0, 1.0, -1.0, 2.0)],
+)  # fmt: skip
+def test_truncated_normal_samples_inside_its_bounds_as_scipy_truncnorm(tmp_path, mean, sd, lo, hi):
+    from scipy.stats import truncnorm
+
+    from helicosim.harness.sweep import load_spec
+
+    spec = load_spec(
+        _sweep_spec(tmp_path, f'"plant.r_psi" = {{ normal = [{mean}, {sd}], min = {lo}, max = {hi} }}')
+    )
+    (v,) = spec.varied
+    a, b = (lo - mean) / sd, (hi - mean) / sd
+    for u in [1e-6, 0.01, 0.25, 0.5, 0.75, 0.99, 0.999999]:
+        x = v.value(u, None)
+        assert lo <= x <= hi
+        assert x == pytest.approx(truncnorm.ppf(u, a, b, loc=mean, scale=sd), rel=1e-9, abs=1e-12 * sd)
+    assert len({v.value(u, None) for u in (0.1, 0.5, 0.9)}) == 3, "samples differ"
+
+
+@pytest.mark.parametrize(
+    "bounds,expected",
+    [("min = 6.0, max = 5.0", "empty or inverted"), ("min = 5.0, max = 5.0", "empty or inverted"),
+     ("min = 50.0, max = 60.0", "no representable probability")],
+    ids=["inverted", "empty", "beyond-the-tail"],
+)  # fmt: skip
+def test_truncated_normal_empty_or_inverted_truncation_is_refused(tmp_path, bounds, expected):
+    from helicosim.harness.errors import SystemFileError
+    from helicosim.harness.sweep import load_spec
+
+    with pytest.raises(SystemFileError, match=expected):
+        load_spec(_sweep_spec(tmp_path, f'"plant.r_psi" = {{ normal = [0.0, 0.01], {bounds} }}'))
+
+
+def test_sweep_varying_controller_mode_with_controller_choices_is_refused_naming_both(fmus, tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"controller.mode" = { choice = [1, 2] }')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "vary.controller.mode contradicts controllers" in err and "'astw' sets controller.mode = 1" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("variant", ["", "_native", "_fmi3"], ids=["python", "native", "fmi3"])
+def test_plant_do_step_1e6_s_needs_too_many_substeps_and_fails_with_the_reason(
+    variant_fmus, tmp_path, variant
+):
+    from helicosim.core.plant import MAX_SUBSTEPS
+
+    system = tmp_path / "long_step.toml"
+    system.write_text(f'extends = "{ROOT / "systems" / f"closed_loop{variant}.toml"}"\nstep = 1000000.0\n')
+    res = harness.run(
+        _short(tmp_path, 1e6), system=system, window=(0, 1e6), raise_on_failure=False, out=tmp_path / "o"
+    )
+    assert res.status == "incomplete" and "plant" in res.message
+    assert f"needs more than {MAX_SUBSTEPS} RK4 substeps of at most h_int = 0.001 s" in res.message
+
+
+def test_plant_substep_limit_leaves_the_shipped_steps_alone():
+    from helicosim.core.plant import MAX_SUBSTEPS, HeliPlant, PlantParams
+
+    plant = HeliPlant(PlantParams(h_int=1e-6))
+    plant.advance(0.01)  # 10^4 substeps: inside the limit
+    with pytest.raises(ValueError, match="needs more than"):
+        plant.advance(1e-6 * (MAX_SUBSTEPS + 1))
+    with pytest.raises(ValueError, match="needs more than"):
+        HeliPlant(PlantParams()).advance(1e308)
+
+
+def test_run_of_1e6_s_is_refused_before_allocating_with_peak_rss_under_budget(fmus, tmp_path):
+    """The record of 10^8 steps would exceed MAX_RECORD_BYTES: refused before anything is
+    allocated; the whole process stays under a budget of 1 GiB of resident memory."""
+    budget_kib = 2**20
+    probe = (
+        "import resource, subprocess, sys\n"
+        "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+        "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+        "sys.stderr.write(p.stderr)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe, sys.executable, "-m", "helicosim", "run", str(_short(tmp_path, 1e6)),
+         "--window", "0", "10", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    code, rss_kib = map(int, proc.stdout.split())
+    assert code == 2 and "more than the 8 GiB a run may hold" in proc.stderr, proc.stderr
+    assert rss_kib < budget_kib, f"peak RSS {rss_kib} KiB"
+    assert "Traceback" not in proc.stderr
+
+
+def test_eps_ref_1e308_gives_status_error_naming_component_and_variable(fmus, tmp_path, capsys):
+    csv = tmp_path / "big.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,1e308,0\n2,1e308,0\n")
+    out = tmp_path / "o"
+    assert main(["run", str(csv), "--window", "0", "2", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "run error: controller.u1 is inf at t = 0 s, from finite inputs" in err and "Warning" not in err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "error" and "controller.u1" in man["message"]
+    with pytest.raises(harness.SimulationError, match="controller.u1 is inf"):
+        harness.run(csv, window=(0, 2))
+
+
+# -- 4. processes ---------------------------------------------------------------------------------
+def _sweep_cli(spec, out, jobs="2"):
+    return _cli("sweep", str(spec), "--out", str(out), "--jobs", jobs)
+
+
+def _long_sweep(tmp_path) -> Path:
+    return _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', samples=64).parent / "spec.toml"
+
+
+@pytest.mark.parametrize("what", ["sweep", "suite"])
+def test_workers_gone_within_5_s_of_the_parents_sigkill(variant_fmus, tmp_path, what):
+    from waiting import alive, children
+
+    out = tmp_path / "o"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}  # no pipe a worker could hold
+    if what == "sweep":
+        args = ["sweep", str(_long_sweep(tmp_path)), "--out", str(out), "--jobs", "2"]
+    else:
+        args = ["suite", "--jobs", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "helicosim", *args], **quiet)
+    wait_for("two workers", lambda: len(children(proc.pid)) >= 2, proc)
+    if what == "sweep":
+        wait_for("a finished sweep run", lambda: len(list((out / "runs").glob("*.json"))) >= 1, proc)
+    workers = children(proc.pid)
+    assert len(workers) >= 2, workers
+    proc.kill()
+    proc.wait()
+    # the kernel sends each worker SIGKILL when the parent dies (PR_SET_PDEATHSIG)
+    deadline = time.monotonic() + 5.0
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    survivors = [w for w in workers if alive(w)]
+    for w in survivors:  # a failed test leaves no process behind
+        os.kill(w, signal.SIGKILL)
+    assert not survivors, "workers outlived their parent"
+
+
+def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(variant_fmus, tmp_path):
+    out = tmp_path / "o"
+    proc = _sweep_cli(_long_sweep(tmp_path), out)
+    wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 143, err
+    assert "sweep interrupted by SIGTERM" in err and "rerun the same command to resume" in err
+    assert "Traceback" not in err
+    records = list((out / "runs").glob("*.json"))
+    assert len(records) >= 2 and all(json.loads(p.read_text())["status"] == "complete" for p in records)
+    assert (out / "sweep.parquet").is_file()
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_sigterm_suite_exits_143_with_a_message_and_keeps_finished_entries(fmus, tmp_path, jobs):
+    out = tmp_path / "suite"
+    proc = _cli("suite", "--jobs", jobs, "--out", str(out))
+    # a worker writes its next entry's run only after it returned the previous entry: with
+    # one more run folder than workers, at least one entry is finished in the parent
+    n = int(jobs) + 1
+    wait_for(f"{n} suite runs written", lambda: len(list(out.glob("*/manifest.json"))) >= n, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 143, err
+    assert "suite interrupted by SIGTERM" in err and "Traceback" not in err
+    doc = json.loads((out / "suite.json").read_text())
+    assert doc["interrupted"] is True and len(doc["entries"]) >= 1
+
+
+def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus, tmp_path):
+    from waiting import cpu_seconds
+
+    out = tmp_path / "o"
+    proc = _cli("run", str(_short(tmp_path, 2000.0)), "--window", "0", "10", "--out", str(out))
+    wait_for("the run's temporary folder", lambda: list(tmp_path.glob(".o.partial-*")), proc)
+    cpu0 = cpu_seconds(proc.pid)
+    wait_for("the run's loop", lambda: cpu_seconds(proc.pid) > cpu0 + 0.5, proc)
+    proc.kill()
+    proc.communicate()
+    assert list(tmp_path.glob(".o.partial-*")), "the killed run left its temporary folder"
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 0
+    assert not list(tmp_path.glob(".o.*")), "the next run into the same place removed it"
+
+
+@pytest.mark.parametrize(
+    "vary,expected",
+    [
+        ('"plant.eps" = { uniform = [0.0, 0.1] }', "plant.eps is an output"),
+        ('"plant.Vf" = { uniform = [0.0, 1.0] }', "driven by the connection controller.Vf"),
+        ('"plant.F_psi" = { uniform = [0.0, 1.0] }', "driven by the scenario column 'F_psi'"),
+        ('gust = { scale = ["F_nope"], uniform = [0.5, 2.0] }', "scale column 'F_nope' is not a column"),
+    ],
+    ids=["varied-output", "varied-connected-input", "varied-driven-input", "absent-column"],
+)
+def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
+    variant_fmus, tmp_path, capsys, vary, expected
+):
+    spec = _sweep_spec(tmp_path, vary)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
+
+
+def test_sweep_criterion_on_an_unknown_metric_is_refused(variant_fmus, tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }')
+    spec.write_text(spec.read_text() + "\n[criteria]\nmax = { max_abs_e_nope_deg = 5.0 }\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "criteria.max.max_abs_e_nope_deg: the system computes no metric" in err
+    assert "max_abs_e_eps_deg" in err, "the known metrics are listed"
+
+
+def test_sweep_samples_or_jobs_beyond_the_stated_limits_are_refused(variant_fmus, tmp_path, capsys):
+    from helicosim.harness.sweep_checks import MAX_SAMPLES, max_jobs
+
+    vary = '"plant.tau_m" = { uniform = [0.0, 0.05] }'
+    spec = _sweep_spec(tmp_path, vary, samples=MAX_SAMPLES + 1)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert f"more than the {MAX_SAMPLES} a sweep may draw" in capsys.readouterr().err
+    spec = _sweep_spec(tmp_path, vary, samples=100_000_000_000, name="huge.toml")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert "a sweep may draw" in capsys.readouterr().err
+    spec = _sweep_spec(tmp_path, vary, name="ok.toml")
+    for command in (["sweep", str(spec)], ["suite"]):
+        assert main([*command, "--out", str(tmp_path / "o"), "--jobs", str(max_jobs() + 1)]) == 2
+        assert f"more than {max_jobs()} processes" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_choice_of_mixed_types_1_5_and_x_is_refused(tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { choice = [1.5, "x"] }')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "mixes number and string values" in err and "Traceback" not in err
+
+
+def test_sweep_resume_after_a_scenario_edit_is_refused_and_keeps_the_records(variant_fmus, tmp_path, capsys):
+    csv = _short(tmp_path, 2.0, "mine.csv")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        SWEEP.format(vary='"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw"]', samples=2)
+        .replace('scenarios = ["tracking_gust"]', 'scenarios = ["mine.csv"]')
+    )  # fmt: skip
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 0
+    records = {p: p.read_bytes() for p in (out / "runs").glob("*.json")}
+    assert len(records) == 2
+    csv.write_text("time,eps_ref,psi_ref\n0,0.1,0\n2,0.1,0\n")  # the same spec text, another scenario
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "its finished runs were made from other inputs" in err and "mine.csv" in err
+    assert {p: p.read_bytes() for p in (out / "runs").glob("*.json")} == records
+
+
+# -- 7. smaller items and tracebacks --------------------------------------------------------------
+def test_scenario_time_1e308_is_an_input_error_not_an_overflow(fmus, tmp_path, capsys):
+    csv = tmp_path / "t.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1e308,0,0\n")
+    assert main(["run", str(csv), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "more steps of 0.01 s than can be counted" in err and "Traceback" not in err
+
+
+def test_binary_file_as_system_toml_is_an_input_error(tmp_path, capsys):
+    binary = tmp_path / "system.toml"
+    binary.write_bytes(bytes(range(256)))
+    assert main(["check", str(binary)]) == 2
+    assert "not a text file (UTF-8 TOML expected)" in capsys.readouterr().err
+
+
+def test_scheduler_foo_is_an_input_error(tmp_path, capsys):
+    assert main(["sweep", "--scheduler", "foo", "--out", str(tmp_path / "o")]) == 2
+    assert "--scheduler 'foo': expected 'local' or a Dask scheduler's address" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_scenarios_out_existing_file_is_an_input_error(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("mine")
+    assert main(["scenarios", "--out", str(target)]) == 2
+    assert "is an existing file, not a folder" in capsys.readouterr().err
+    assert target.read_text() == "mine"
+
+
+def test_window_that_starts_before_the_run_is_refused(fmus, tmp_path, capsys):
+    assert main(["run", str(_short(tmp_path)), "--window", "-5", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "metric window [-5, 2] s starts before the run [0, 2] s" in capsys.readouterr().err
+
+
+def test_study_help_says_what_no_robustness_does_without_default_true(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--no-robustness leave out the robustness sweep" in text and "(default: True)" not in text
+
+
+def test_compare_masters_libcosim_alone_has_no_key_error(fmus, tmp_path, capsys):
+    pytest.importorskip("libcosimpy")
+    code = main(
+        [
+            "compare",
+            str(_short(tmp_path)),
+            "--masters",
+            "libcosim",
+            "--stop-time",
+            "2",
+            "--out",
+            str(tmp_path / "c"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code in (0, 1) and "Traceback" not in err and "KeyError" not in err
+    assert (tmp_path / "c" / "compare.png").is_file()
+
+
+def test_suite_with_a_missing_csv_and_two_workers_prints_no_traceback(fmus, tmp_path):
+    manifest = _suite(tmp_path, 'id = "a"\ncsv = "missing.csv"', 'id = "b"\nscenario = "stabilization"')
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "helicosim",
+            "suite",
+            str(manifest),
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 1, proc.stderr  # entry a fails: its CSV is missing
+    assert "missing.csv: no such scenario file" in proc.stdout
+    assert "Traceback" not in proc.stderr and "FileNotFoundError" not in proc.stderr, proc.stderr
+
+
+def test_sweep_piped_prints_progress_lines(variant_fmus, tmp_path):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', samples=2)
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "sweep: 4 of 4 runs done" in proc.stderr
+
+
+def _edited_ssp(tmp_path, old: str, new: str) -> Path:
+    from helicosim.harness.ssp import export_ssp
+
+    good = export_ssp(SYSTEM, tmp_path / "good.ssp")
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                assert text.count(old) == 1
+                data = text.replace(old, new).encode()
+            zout.writestr(item, data)
+    return bad
+
+
+@pytest.mark.parametrize(
+    "new,expected",
+    [
+        ('<ssd:Connector name="Vf" kind="input">\n            <ssc:Integer />',
+         "connector 'Vf' is declared Integer, the FMU's variable is Real"),
+        ('<ssd:Connector name="Vf" kind="input">\n            <ssc:Real unit="rad" />',
+         "connector 'Vf' is declared in rad, the FMU's variable is in V"),
+        ('<ssd:Connector name="Vf" kind="output">\n            <ssc:Real unit="V" />',
+         "connector 'Vf' is declared output, the FMU's variable is input"),
+    ],
+    ids=["declared-integer", "rad-for-a-V-port", "wrong-kind"],
+)  # fmt: skip
+def test_ssp_connector_that_contradicts_the_fmu_fails_the_contract_check(
+    fmus, tmp_path, capsys, new, expected
+):
+    old = '<ssd:Connector name="Vf" kind="input">\n            <ssc:Real unit="V" />'
+    bad = _edited_ssp(tmp_path, old, new)
+    assert main(["check", str(bad)]) == 2
+    assert expected in capsys.readouterr().out
+
+
+def test_pythonfmu_controller_refuses_the_plants_fmu_state(fmus, slave_factory):
+    from fmpy.fmi1 import FMICallException
+
+    plant = slave_factory(fmus["plant"], name="plant")
+    controller = slave_factory(fmus["controller"], name="controller")
+    blob = plant.fmu.serializeFMUstate(plant.fmu.getFMUstate())
+    with pytest.raises(FMICallException):
+        controller.fmu.setFMUstate(controller.fmu.deSerializeFMUstate(blob))
+    assert any(
+        "the FMU state is one of Heli3Dof, not of Heli3DofController" in m for _, m in controller.messages
+    )
+    own = controller.fmu.getFMUstate()  # its own state is still taken
+    controller.fmu.setFMUstate(controller.fmu.deSerializeFMUstate(controller.fmu.serializeFMUstate(own)))
+    assert controller.step() == 0
+
+
+@pytest.mark.parametrize("command", ["sweep", "suite"])
+def test_two_concurrent_sweeps_or_suites_into_one_out_one_refused(fmus, tmp_path, capsys, command):
+    from helicosim.harness.pathrule import FolderLock
+
+    out = tmp_path / "o"
+    with FolderLock(out):  # another process writing there
+        args = [command, *([str(_sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }'))]
+                          if command == "sweep" else []), "--out", str(out), "--jobs", "1"]  # fmt: skip
+        assert main(args) == 2
+        assert f"another process (pid {os.getpid()}" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_dask_sweep_ctrl_c_to_the_process_group_shuts_down_quietly(variant_fmus, tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "o"
+    spec = _long_sweep(tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "helicosim", "sweep", str(spec), "--scheduler", "local", "--jobs", "2"]
+        + ["--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a command
+    )
+    wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
+    os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches every process of the group
+    _, err = proc.communicate(timeout=PATIENCE)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "INFO" not in err, err
+    assert "sweep interrupted by SIGINT" in err
+
+
+@pytest.mark.slow
+def test_compare_readme_example_on_tracking_is_not_flagged_for_last_bit_voltage_differences(fmus, tmp_path):
+    pytest.importorskip("libcosimpy")
+    from helicosim.harness.compare import compare
+
+    result = compare("tracking", ["helicosim", "helicosim-jacobi", "libcosim"], out=None)
+    label = result["masters"]["libcosim"]["label"]
+    assert label.startswith("explained: same semantics as helicosim-jacobi"), label
+
+
+def test_run_files_are_the_files_write_results_writes(tmp_path):
+    """The files a replaced run may lose are exactly those a run writes (strings.csv too)."""
+    import inspect
+
+    from helicosim.harness import api
+    from helicosim.harness.outputs import RUN_FILES
+
+    written = set(re.findall(r'out / "([^"]+)"', inspect.getsource(api.write_results)))
+    assert written == set(RUN_FILES)
