@@ -11,14 +11,13 @@ them); the system defaults to the shipped closed loop.
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
+import functools
 import json
 import logging
 import math
 import platform
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -69,14 +68,20 @@ class RunResult:
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    from .filehash import sha256_file
+
+    return sha256_file(path)
 
 
 def _versions() -> dict:
+    """Versions of Python, helicosim and the packages a run depends on (read once a process)."""
+    return dict(_versions_once())
+
+
+@functools.cache
+def _versions_once() -> dict:
+    from importlib import metadata
+
     out = {"python": platform.python_version()}
     from helicosim import __version__
 
@@ -479,6 +484,10 @@ def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:
     )
 
 
+#: rows formatted and written at a time to results.csv
+CSV_BLOCK_ROWS = 4096
+
+
 def format_csv_rows(data: np.ndarray) -> str:
     """The rows of ``data`` as CSV text, each double in its shortest form that reads back
     bit for bit (``repr``). Finite data goes through orjson's C float formatter (the same
@@ -520,7 +529,9 @@ def write_results(result: RunResult, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as f:
         f.write(",".join(result.columns) + "\n")
-        f.write(format_csv_rows(result.data))
+        # in blocks of rows: the text of one block exists at a time, not the whole file's
+        for i in range(0, len(result.data), CSV_BLOCK_ROWS):
+            f.write(format_csv_rows(result.data[i : i + CSV_BLOCK_ROWS]))
     if result.text:
         import csv
 

@@ -32,7 +32,6 @@ import gc
 import logging
 import math
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -41,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -57,7 +56,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 from fmpy.logging import addLoggerProxy
 
-from . import fastloop, lifeline, pythonfmu_exit
+from . import fastloop, instances, libinfo, lifeline, pythonfmu_exit, unpacked
 from .contract import Plan
 from .errors import HelicosimError, SimulationError
 from .readback import read_back
@@ -200,9 +199,18 @@ class PortGroup:
         # the arguments of the get/set call after the instance
         self.args = (self.vr, len(names), self.val) + ((len(names),) if api.counted else ())
         self.n_scen = 0
-        self.scen_rows: list[list] = []
+        #: the scenario's values for these inputs, one row a step (NumPy, as read); the C
+        #: loop reads it as it is, the Python loop as lists (made on its first step past 0)
+        self.scen_block: np.ndarray | None = None
+        self._scen_rows: list[list] | None = None
         self.copies: list[tuple] = []
         self.scaled: list[tuple] = []
+
+    @property
+    def scen_rows(self) -> list[list]:
+        if self._scen_rows is None:
+            self._scen_rows = self.scen_block.tolist() if self.scen_block is not None else []
+        return self._scen_rows
 
     def __len__(self) -> int:
         return len(self.names)
@@ -211,7 +219,10 @@ class PortGroup:
         """Set the values of step k from the scenario and the sources' latest outputs."""
         val = self.val
         if self.n_scen:
-            val[0 : self.n_scen] = self.scen_rows[k]
+            if self._scen_rows is None and k == 0:  # initialization: no lists for one row
+                val[0 : self.n_scen] = self.scen_block[0].tolist()
+            else:
+                val[0 : self.n_scen] = self.scen_rows[k]
         for i, src, j in self.copies:
             val[i] = src[j]
         for i, src, j, gain, offset in self.scaled:
@@ -302,7 +313,10 @@ class Instance:
         self.api = api_of(md)
         self.messages: list[tuple[int, str]] = []
         self.fmu = None
-        self.unzipdir = extract(str(fmu_path))
+        self.library: str | None = None
+        self._reuse_key = (unpacked.key_of(fmu_path), name, bool(logging_on), md.guid)
+        kept = instances.take(self._reuse_key) if self._reuse_key[0] is not None else None
+        self.unzipdir = kept.unzipdir if kept is not None else unpacked.take(fmu_path)
         self.initialized = False
         self.fatal = False
         self._vars = {v.name: v for v in md.modelVariables}
@@ -323,6 +337,11 @@ class Instance:
             and (v.type == "String" or (v.type == "Binary" and self.api.version == 3))
         ]
         self.in_groups: list[PortGroup] = []
+        if kept is not None:  # a reset instance of an earlier run of this process
+            self.fmu, self._callbacks, self.library = kept.fmu, kept.callbacks, kept.library
+            self.runs_python = False
+            _LIVE[name] = self
+            return
         try:
             cwd = os.getcwd()
             try:
@@ -341,6 +360,8 @@ class Instance:
                 ) from None
             # a pythonfmu binary without helicosim's C front: release its state at exit
             pythonfmu_exit.watch(Path(self.fmu.dll._name), self.fmu.dll)
+            self.library = self.fmu.dll._name
+            self.runs_python = libinfo.may_run_python(Path(self.fmu.dll._name))
             _LIVE[name] = self
             if self.api.version == 3:
                 # FMI 3.0's logger has no instance name: one callback per instance
@@ -471,7 +492,7 @@ class Instance:
                 )
                 if g.ctype not in FLOAT_GROUPS:
                     block = block.astype(np.uint64 if g.ctype == "UInt64" else np.int64)
-                g.scen_rows = block.tolist()
+                g.scen_block = block
             for i, n in enumerate(g.names[g.n_scen :], start=g.n_scen):
                 b = by_var[n]
                 src_group, j = instances[b.source].output_source(b.source_var)
@@ -601,6 +622,44 @@ class Instance:
                     self.fmu.terminate()
                 except Exception as exc:  # noqa: BLE001 - cleanup must go on
                     log.warning("%s: fmi2Terminate failed during cleanup: %s", self.name, exc)
+                    terminate = False
+            if terminate and self.initialized and self._keep_for_reuse():
+                return
+            self._free()
+        self._release()
+
+    def _keep_for_reuse(self) -> bool:
+        """Reset the instance and keep it for this process's next run (see
+        :mod:`helicosim.harness.instances`); False when it cannot be kept."""
+        if not instances.ENABLED or getattr(self, "runs_python", True) or self._reuse_key[0] is None:
+            return False
+        if self._reuse_key in instances._KEPT:
+            return False
+        try:
+            status = self._c(f"fmi{self.api.version}Reset")(self.fmu.component)
+        except Exception:  # noqa: BLE001 - no reset: freed instead
+            return False
+        if status != 0:
+            return False
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
+        fmu, unzipdir, library = self.fmu, self.unzipdir, self.library
+        inst = self
+
+        def free() -> None:
+            inst.fmu, inst.unzipdir = fmu, unzipdir
+            inst._free()
+            inst._release()
+
+        instances.keep(
+            self._reuse_key, instances.Kept(fmu, getattr(self, "_callbacks", None), unzipdir, library, free)
+        )
+        self.fmu, self.unzipdir = None, None
+        return True
+
+    def _free(self) -> None:
+        """Free the instance and unload its library."""
+        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
             try:
                 # not fmpy's freeInstance(): it also unloads the library, before the collection below
                 getattr(self.fmu, f"fmi{self.api.version}FreeInstance")(self.fmu.component)
@@ -610,8 +669,13 @@ class Instance:
             # An FMU that embeds Python (pythonfmu) leaves its freed model objects in
             # reference cycles; collect them while its library is still loaded; a later
             # collection would run code of the unloaded library and crash the process.
-            gc.collect()
+            # A binary that cannot reach this interpreter leaves nothing to collect.
+            if getattr(self, "runs_python", True):
+                gc.collect()
             self.fmu.freeLibrary()
+
+    def _release(self) -> None:
+        """Leave the live instances and return the unpacked folder."""
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
         if self.unzipdir:
@@ -619,7 +683,10 @@ class Instance:
             # sys.path at every instantiation and never removes it
             folder = str(Path(self.unzipdir).resolve())
             sys.path[:] = [p for p in sys.path if not str(p).startswith(folder)]
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            # kept for this process's next run when no Python lives in the FMU (the folder
+            # of a Fatal instance, whose library stays loaded, is removed)
+            reusable = not self.fatal and not getattr(self, "runs_python", True)
+            unpacked.give_back(self.unzipdir, self.library, reusable)
             self.unzipdir = None
 
     def __enter__(self):

@@ -1,0 +1,174 @@
+"""The per-run savings keep every record: garbage is collected at an instance's close only
+where the FMU can hold Python objects, and the records are the same either way."""
+
+from __future__ import annotations
+
+import gc
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helicosim import harness
+from helicosim.harness import libinfo, master
+from helicosim.paths import default_system
+
+
+def _binary(fmu: Path, tmp_path: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path)
+    return next(p for p in tmp_path.glob("binaries/*linux*/*.so") if "_pythonfmu" not in p.name)
+
+
+@pytest.mark.parametrize("variant, expected", [("native", False), ("fmi3", False), ("python", True)])
+def test_which_binaries_may_run_python(variant_fmus, variant, expected, tmp_path):
+    for fmu in variant_fmus[variant].values():
+        assert libinfo.may_run_python(_binary(fmu, tmp_path / fmu.stem)) is expected
+
+
+def test_not_elf_counts_as_running_python(tmp_path):
+    lib = tmp_path / "lib.dylib"
+    lib.write_bytes(b"\xcf\xfa\xed\xfe" + bytes(64))
+    assert libinfo.may_run_python(lib) is True
+    assert libinfo.may_run_python(tmp_path / "absent.so") is True
+
+
+@pytest.mark.parametrize("variant, collects", [("native", False), ("python", True)])
+def test_close_collects_only_where_python_lives(variant_fmus, variant, collects, monkeypatch):
+    from helicosim.harness import instances
+
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
+    calls = []
+    real = gc.collect
+    monkeypatch.setattr(master.gc, "collect", lambda *a: calls.append(1) or real(*a))
+    res = harness.run("tracking_gust", system=default_system(variant), stop_time=2.0, window=(0.0, 2.0))
+    assert res.ok
+    assert bool(calls) is collects
+
+
+def test_native_record_same_with_and_without_the_collection(variant_fmus, monkeypatch):
+    from helicosim.harness import instances
+
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
+    system = default_system("native")
+    plain = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    monkeypatch.setattr(libinfo, "may_run_python", lambda library: True)
+    collected = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert plain.columns == collected.columns
+    assert np.array_equal(plain.data.view(np.int64), collected.data.view(np.int64))
+
+
+def _digest(res) -> bytes:
+    return np.ascontiguousarray(res.data).tobytes()
+
+
+def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkeypatch):
+    from helicosim.harness import instances, unpacked
+
+    monkeypatch.setattr(instances, "ENABLED", False)  # folders alone (no instance kept)
+    instances.free_all()
+    system = default_system("native")
+    unpacked._remove_all()
+    extracted = []
+    real = unpacked.extract
+    monkeypatch.setattr(unpacked, "extract", lambda p: extracted.append(p) or real(p))
+    first = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 2 and sum(len(v) for v in unpacked._FREE.values()) == 2
+    again = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 2  # the second run unpacked nothing
+    unpacked._remove_all()
+    fresh = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
+    assert len(extracted) == 4
+    assert _digest(first) == _digest(again) == _digest(fresh)
+
+
+def test_pythonfmu_folders_are_not_kept(variant_fmus):
+    from helicosim.harness import unpacked
+
+    unpacked._remove_all()
+    res = harness.run("tracking_gust", system=default_system("python"), stop_time=1.0, window=(0.0, 1.0))
+    assert res.ok and not any(unpacked._FREE.values()) and not unpacked._TAKEN
+
+
+def test_a_loaded_library_is_seen_as_loaded(variant_fmus, tmp_path):
+    import ctypes
+
+    from helicosim.harness import unpacked
+
+    lib = _binary(variant_fmus["native"]["plant"], tmp_path)
+    assert not unpacked.still_loaded(str(lib))
+    handle = ctypes.CDLL(str(lib))
+    assert unpacked.still_loaded(str(lib))
+    del handle
+
+
+def test_results_csv_in_blocks_is_the_whole_text(tmp_path, monkeypatch):
+    from helicosim.harness import api
+
+    rng = np.random.default_rng(7)
+    data = rng.normal(size=(1000, 5)) * 10.0 ** rng.integers(-300, 300, size=(1000, 5))
+    data[17, 2], data[500, 0], data[999, 4] = np.nan, np.inf, -0.0
+    res = api.RunResult(columns=list("abcde"), data=data, metrics={}, manifest={}, status="complete")
+    whole = "a,b,c,d,e\n" + api.format_csv_rows(data)
+    for block in (1, 7, 64, 4096):
+        monkeypatch.setattr(api, "CSV_BLOCK_ROWS", block)
+        api.write_results(res, tmp_path / str(block))
+        assert (tmp_path / str(block) / "results.csv").read_text() == whole
+
+
+def test_fmpy_ssp_inputs_are_the_interpolation_of_the_rows():
+    from helicosim.harness.masters import input_functions
+
+    rng = np.random.default_rng(3)
+    h, n = 0.01, 5000
+    grid = h * np.arange(n + 1)
+    rows = rng.normal(size=(n + 1, 3))
+    fns = input_functions(grid, rows, ["a", "b", "a"])
+    assert sorted(fns) == ["a", "b"]
+    times = np.concatenate([grid[::37], rng.uniform(-1.0, n * h + 1.0, size=500)])
+    for t in times:
+        for j, col in ((0, "a"), (1, "b")):
+            want = float(np.interp(t, grid[: len(rows)], rows[:, j]))
+            assert np.float64(fns[col](t)).tobytes() == np.float64(want).tobytes()
+
+
+@pytest.mark.parametrize("variant", ["native", "fmi3"])
+def test_reset_instances_give_the_record_of_fresh_ones(variant_fmus, variant, monkeypatch):
+    from helicosim.harness import instances, unpacked
+
+    system = default_system(variant)
+    kw = dict(system=system, stop_time=20.0, window=(0.0, 20.0))
+    instances.free_all()
+    unpacked._remove_all()
+    made = []
+    real = master.FMU3Slave if variant == "fmi3" else master.FMU2Slave
+    monkeypatch.setattr(master, real.__name__, lambda *a, **k: made.append(1) or real(*a, **k))
+    first = harness.run("tracking_gust", **kw)
+    assert len(made) == 2 and len(instances._KEPT) == 2
+    # a different start value, then the shipped ones again: the reset leaves nothing behind
+    other = harness.run("tracking_gust", controller="pid", **kw)
+    again = harness.run("tracking_gust", **kw)
+    assert len(made) == 2  # the later runs reused the reset instances
+    monkeypatch.setattr(instances, "ENABLED", False)
+    instances.free_all()
+    fresh = harness.run("tracking_gust", **kw)
+    fresh_pid = harness.run("tracking_gust", controller="pid", **kw)
+    assert len(made) == 6 and not instances._KEPT
+    assert _digest(first) == _digest(again) == _digest(fresh)
+    assert _digest(other) == _digest(fresh_pid) != _digest(fresh)
+
+
+def test_a_failed_reset_frees_the_instance(variant_fmus, monkeypatch):
+    from helicosim.harness import instances
+
+    instances.free_all()
+    kw = dict(system=default_system("native"), stop_time=2.0, window=(0.0, 2.0))
+    real_c = master.Instance.__dict__["_c"]
+    monkeypatch.setattr(
+        master.Instance, "_c", lambda self, f: (lambda c: 3) if f.endswith("Reset") else real_c(self, f)
+    )
+    res = harness.run("tracking_gust", **kw)
+    assert res.ok and not instances._KEPT
