@@ -35,7 +35,7 @@ $(FMUS) &: $(BIN)/.installed $(FMU_SOURCES)
 fmus: $(FMUS)
 
 run: fmus
-	@echo "[run] the paper study (8 runs of 200 s) and its robustness sweep (128 runs, native FMUs) -> out/study/report.html"
+	@echo "[run] the paper study (12 runs of 200 s: paper, rig and calibrated sets) and its robustness sweep (256 runs, native FMUs) -> out/study/report.html"
 	$(BIN)/helicosim study --out out/study
 
 test: venv-test fmus
