@@ -21,7 +21,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from .errors import ContractError, SystemFileError
-from .fmitypes import integer_problem
+from .fmitypes import INT_RANGES, integer_problem
 from .system import System
 
 
@@ -144,17 +144,6 @@ FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "Stri
 FMI3_NUMERIC = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
 #: variable types the master records and drives
 SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
-#: the value range of each integer type
-INT_RANGES = {
-    "Integer": (-(2**31), 2**31 - 1),
-    "Int8": (-(2**7), 2**7 - 1),
-    "UInt8": (0, 2**8 - 1),
-    "Int16": (-(2**15), 2**15 - 1),
-    "UInt16": (0, 2**16 - 1),
-    "UInt32": (0, 2**32 - 1),
-    "Int64": (-(2**63), 2**63 - 1),
-    "UInt64": (0, 2**64 - 1),
-}
 
 
 def _shown(md, fmi_type: str) -> str:

@@ -13,13 +13,23 @@ import math
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 #: the integer types of the harness's model descriptions and their range
 INTEGER_RANGES = {"Integer": (INT32_MIN, INT32_MAX), "Enumeration": (INT32_MIN, INT32_MAX)}
+#: FMI 3.0's integer types beside Int32 (which model descriptions name Integer)
+FMI3_INT_RANGES = {
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+#: the value range of each integer type a port can have
+INT_RANGES = {"Integer": (INT32_MIN, INT32_MAX), **FMI3_INT_RANGES}
 
 
 def integer_problem(fmi_type: str, value) -> str | None:
     """Why ``value`` does not fit the integer type ``fmi_type`` (None if it does, or if the
     type is not an integer type)."""
-    from .contract import INT_RANGES  # FMI 3.0's integer types too
-
     limits = INTEGER_RANGES.get(fmi_type) or INT_RANGES.get(fmi_type)
     if limits is None or isinstance(value, bool) or not isinstance(value, (int, float)):
         return None

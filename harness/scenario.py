@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
+from .fmitypes import FMI3_INT_RANGES
 from .numbers import is_decimal, parse_decimal
 
 
@@ -115,17 +116,6 @@ def read_scenario(
 _PARSED: dict[tuple, Scenario] = {}
 
 
-_INT_RANGES = {
-    "Int8": (-(2**7), 2**7 - 1),
-    "UInt8": (0, 2**8 - 1),
-    "Int16": (-(2**15), 2**15 - 1),
-    "UInt16": (0, 2**16 - 1),
-    "UInt32": (0, 2**32 - 1),
-    "Int64": (-(2**63), 2**63 - 1),
-    "UInt64": (0, 2**64 - 1),
-}
-
-
 def _parse(path: Path, raw: bytes, digest: str, required, optional, t_start, t_stop, types) -> Scenario:
     try:
         text = raw.decode("utf-8-sig")
@@ -210,10 +200,10 @@ def _cell_value(path: Path, line: int, column: str, cell: str, types, units_row:
         _fail(path, line, column, f"value {cell!r} is not an integer ({kind} input)")
     if kind in ("Integer", "Enumeration") and abs(value) > 2**31 - 1:
         _fail(path, line, column, f"value {cell!r} does not fit a 32-bit {kind}")
-    if kind in _INT_RANGES:  # FMI 3.0's other integer types
+    if kind in FMI3_INT_RANGES:  # FMI 3.0's other integer types
         if not value.is_integer():
             _fail(path, line, column, f"value {cell!r} is not an integer ({kind} input)")
-        lo, hi = _INT_RANGES[kind]
+        lo, hi = FMI3_INT_RANGES[kind]
         if not lo <= value <= hi:
             _fail(path, line, column, f"value {cell!r} does not fit an {kind} [{lo}, {hi}]")
     return value
@@ -287,8 +277,8 @@ def _values_valid(data: np.ndarray, header: list[str], types) -> bool:
             return False
         if kind in ("Integer", "Enumeration") and not ((v == np.floor(v)) & (np.abs(v) <= 2**31 - 1)).all():
             return False
-        if kind in _INT_RANGES:
-            lo, hi = _INT_RANGES[kind]  # compared as Python numbers: 2**64 - 1 is no float
+        if kind in FMI3_INT_RANGES:
+            lo, hi = FMI3_INT_RANGES[kind]  # compared as Python numbers: 2**64 - 1 is no float
             if not all(x.is_integer() and lo <= x <= hi for x in v.tolist()):
                 return False
     return True
