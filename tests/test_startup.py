@@ -50,3 +50,13 @@ def test_package_names_still_resolve():
     assert str(harness.DEFAULT_SYSTEM).endswith("closed_loop.toml")
     with pytest.raises(AttributeError):
         harness.no_such_name  # noqa: B018
+
+
+def test_submodules_are_reached_as_attributes_of_the_lazy_package():
+    code = "from helicosim import harness; print(harness.api.__name__, harness.sweep.__name__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["helicosim.harness.api", "helicosim.harness.sweep"]
+    import helicosim.harness as h
+
+    with pytest.raises(AttributeError):
+        h.no_such_thing  # noqa: B018
