@@ -6,6 +6,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install -qq --disable-pip-version-check
 FMUS   := $(foreach d,. native fmi3,build/fmus/$(d)/Heli3Dof.fmu build/fmus/$(d)/Heli3DofController.fmu)
+#: the project's Python packages (editable install: imported from these folders)
+PY_PACKAGES := helicosim harness fmu_src plant_fmu controller_fmu scenarios systems
+PY_SOURCES  := $(shell find $(PY_PACKAGES) -name '*.py' -not -path '*/__pycache__/*')
 FMU_SOURCES := $(wildcard fmu_src/*/*.py fmu_src/native/*.[ch] plant_fmu/*.py controller_fmu/*.py helicosim/*.py)
 
 .PHONY: run test test-fast lint format fmus venv venv-test clean bench scenarios references
@@ -25,8 +28,14 @@ $(BIN)/.installed-test: pyproject.toml $(BIN)/.installed
 	@$(PIP) -e '.[test]'
 	@touch $@
 
-venv: $(BIN)/.installed
-venv-test: $(BIN)/.installed-test
+# the bytecode of the project's modules, written once here: with PYTHONDONTWRITEBYTECODE set
+# (as on many CI machines) every command would otherwise compile them again at start-up
+$(VENV)/.bytecode: $(PY_SOURCES) | $(BIN)/.installed
+	@$(BIN)/python -m compileall -q -j 0 $(PY_PACKAGES) >/dev/null
+	@touch $@
+
+venv: $(BIN)/.installed $(VENV)/.bytecode
+venv-test: $(BIN)/.installed-test $(VENV)/.bytecode
 
 $(FMUS) &: $(BIN)/.installed $(FMU_SOURCES)
 	@echo "[build] building the FMUs into build/fmus (pythonfmu; native FMI 2.0 and 3.0 with zig cc)"
@@ -34,7 +43,7 @@ $(FMUS) &: $(BIN)/.installed $(FMU_SOURCES)
 
 fmus: $(FMUS)
 
-run: fmus
+run: venv fmus
 	@echo "[run] the paper study (12 runs of 200 s: paper, rig and calibrated sets) and its robustness sweep (256 runs, native FMUs) -> out/study/report.html"
 	$(BIN)/helicosim study --out out/study
 

@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+import helicosim
 from conftest import ROOT
 from helicosim.app import main
 
@@ -276,7 +277,21 @@ def test_console_script_and_module_enter_through_the_application():
     import tomllib
 
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-    assert scripts == {"helicosim": "helicosim.app:main"}
+    assert scripts == {"helicosim": "helicosim.__main__:main"}
     proc = subprocess.run([sys.executable, "-m", "helicosim", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0
     assert all(f"    {c}" in proc.stdout for c in ("build", "study", "scenarios", "run", "sweep"))
+
+
+def test_the_quick_version_line_is_the_one_argparse_prints(capsys):
+    from helicosim.__main__ import main as entry
+    from helicosim.app import main as app_main
+
+    assert entry(["--version"]) == 0
+    quick = capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        app_main(["--version"])
+    assert stop.value.code == 0
+    assert quick == capsys.readouterr().out == f"helicosim {helicosim.__version__}\n"
+    proc = subprocess.run([sys.executable, "-m", "helicosim", "--version"], capture_output=True, text=True)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (0, quick, "")
