@@ -269,15 +269,23 @@ def _scenario_range_problems(plan, scen) -> list[str]:
             lo, hi = value_range(v.type, declared_range(v))  # an Integer: 32 bits
             if not (math.isfinite(lo) or math.isfinite(hi)):
                 continue
-            values = scen.values[:, j] * ln.gain + ln.offset
-            bad = np.nonzero((values < lo) | (values > hi))[0]
-            if len(bad):
-                i = int(bad[0])
+            i = _first_out_of_range(scen, j, ln.gain, ln.offset, lo, hi)
+            if i is not None:
                 problems.append(
                     f"{scen.path}, row {i + 2}, column '{col}': value {scen.values[i, j]:g} "
                     f"drives {ln.dst}.{ln.dst_var} outside its declared range [{lo:g}, {hi:g}]"
                 )
     return problems
+
+
+def _first_out_of_range(scen, j: int, gain: float, offset: float, lo: float, hi: float) -> int | None:
+    """The first row whose column ``j`` through the link leaves [lo, hi] (a block at a time)."""
+    for a, b in scen.row_blocks():
+        values = scen.values[a:b, j] * gain + offset
+        bad = np.nonzero((values < lo) | (values > hi))[0]
+        if len(bad):
+            return a + int(bad[0])
+    return None
 
 
 @dataclass
@@ -305,6 +313,8 @@ def _scenario(plan, sys_: System, scenario, t0: float, stop_time, scenario_scale
         t_stop=stop_time,
         types=plan.scenario_types,
     )
+    if scenario_scale:
+        scen = scen.in_memory()  # scaled in place
     for col, factor in (scenario_scale or {}).items():
         if col not in scen.columns:
             raise ScenarioError(

@@ -118,3 +118,58 @@ def test_bad_error_reference_names_the_key(pair, what):
         parse_metrics(Path("sys.toml"), {"errors": {"pitch": pair}})
     assert "sys.toml" in str(exc.value) and "metrics.errors.pitch" in str(exc.value)
     assert what in str(exc.value)
+
+
+def _whole_array_metrics(t, y, r, f, o, factor, sel, limit, threshold):
+    """The figures as whole-array NumPy computes them (the reference of the chunked measure)."""
+    signed = ((y * f + o) - (r * f + o)) * factor
+    e_all = np.abs(signed)
+    outside = np.nonzero(~(e_all <= threshold))[0]
+    settled = float(t[outside[-1] + 1]) if len(outside) and outside[-1] + 1 < len(t) else None
+    err, v = e_all[sel], y[sel]
+    return {
+        "settling_time_y_s": settled if len(outside) else float(t[0]),
+        "mean_abs_e_y": float(err.mean()),
+        "std_abs_e_y": float(err.std()),
+        "std_e_y": float(signed[sel].std()),
+        "max_abs_e_y": float(err.max()),
+        "mean_y": float(v.mean()),
+        "std_y": float(v.std()),
+        "tv_y_per_s": float(np.abs(np.diff(v)).sum() / (t[sel][-1] - t[sel][0])),
+        "saturation_time_y_s": float((np.abs(v) >= limit * (1 - 1e-9)).sum() * 0.01),
+        "y_min": float(v.min()),
+        "y_max": float(v.max()),
+    }
+
+
+@pytest.mark.parametrize("chunk", [128, 1000, 4099])
+def test_a_long_record_is_measured_chunk_by_chunk_with_the_whole_arrays_bits(monkeypatch, chunk):
+    """Metrics read a record a chunk of rows at a time (memory constant in run length); NumPy's
+    pairwise summation is followed across the chunks, so every figure has the same bits as
+    the whole-array computation (compared as the doubles' bytes, not approximately)."""
+    from helicosim.harness.engine import metrics
+
+    rng = np.random.default_rng(11)
+    n = 23_457
+    t = np.arange(n) * 0.01
+    y = rng.standard_normal(n) * 10.0 ** rng.integers(-6, 4, n)
+    r = rng.standard_normal(n) * 1e-3
+    spec = MetricSpec(
+        window=(3.0, 200.0),
+        errors=[ErrorMetric("y", "a.y", "a.r")],
+        settle_threshold=0.5,
+        signals=["a.y"],
+        limit=2.0,
+        ranges=["a.y"],
+    )
+    to_base = {"a.y": (0.3, 0.1), "a.r": (0.3, 0.1)}
+    data = np.column_stack([t, y, r])
+    monkeypatch.setattr(metrics, "CHUNK_ROWS", chunk)
+    got = compute_metrics(["time", "a.y", "a.r"], data, spec, to_base, error_factor=DEG)
+    sel = (t >= 3.0 - 1e-9) & (t <= 200.0 + 1e-9)
+    want = _whole_array_metrics(t, y, r, 0.3, 0.1, DEG, sel, 2.0, 0.5)
+    assert got["samples"] == int(sel.sum())
+    for key, value in want.items():
+        assert np.float64(got[key]).tobytes() == np.float64(value).tobytes(), key
+    monkeypatch.setattr(metrics, "CHUNK_ROWS", 1 << 30)  # one chunk: the same dict
+    assert compute_metrics(["time", "a.y", "a.r"], data, spec, to_base, error_factor=DEG) == got

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -320,3 +321,62 @@ def test_a_cache_that_cannot_be_written_leaves_the_read_alone(tmp_path, monkeypa
     _fresh_process_state()
     scen = sc.read_scenario(path, optional=["a", "k"])
     assert scen.values.shape == (6000, 2) and blocker.is_file()
+
+
+def _mapping_rss_kb(path: Path) -> int:
+    """The resident kB of this process's mappings of ``path`` (Linux smaps)."""
+    total, inside = 0, False
+    for line in Path("/proc/self/smaps").read_text().splitlines():
+        if "-" in line.split(" ", 1)[0] and len(line.split()) >= 5:
+            inside = line.split()[-1] == str(path)
+        elif inside and line.startswith("Rss:"):
+            total += int(line.split()[1])
+    return total
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/smaps")
+def test_a_long_table_is_read_where_it_lies_in_the_cache_and_its_pages_given_back(tmp_path, monkeypatch):
+    """A scenario file of STREAM_PARSE_BYTES or more is parsed into the cache and used there
+    (mapped, read-only): the same bits as a table parsed into memory, sampled a window at a
+    time with the same bits as sampled whole, and the pages a scan or a window read are given
+    back (the table holds no resident memory that grows with its length)."""
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(sc, "STREAM_PARSE_BYTES", 1024)
+    rng = np.random.default_rng(5)
+    n = 60_000
+    values = rng.standard_normal((n, 2)) * 10.0 ** rng.integers(-6, 6, (n, 2))
+    lines = [f"{0.01 * i!r},{float(a)!r},{float(b)!r}" for i, (a, b) in enumerate(values)]
+    path = tmp_path / "long.csv"
+    path.write_text("\n".join(["time,a,b", *lines]) + "\n")
+    expected = sc._parse_fast(path.read_bytes())
+    assert expected is not None
+    _fresh_process_state()
+    first = sc.read_scenario(path, optional=["a", "b"])
+    kept = sc._table_path(first.sha256)
+    assert _mapping_rss_kb(kept) <= 128  # the scans gave their pages back (the ends' are read)
+    assert first.pages is not None and not first.values.flags.writeable
+    assert first.values.tobytes() == expected[1][:, 1:].tobytes()
+    assert first.time.tobytes() == expected[1][:, 0].tobytes()
+    first.pages.release(0, n)  # what the comparisons read
+    monkeypatch.setattr(sc, "_arrow_rows", lambda *a, **k: pytest.fail("parsed again"))
+    _fresh_process_state()
+    again = sc.read_scenario(path, optional=["a", "b"])
+    assert again.pages is not None
+    grid = np.arange(int((n - 1) * 0.01 / 0.003)) * 0.003
+    windows = [again.sample(grid[i : i + 1000], keep=False) for i in range(0, len(grid), 1000)]
+    assert _mapping_rss_kb(kept) <= 128  # each window gave back what it read
+    whole = sc.Scenario(path, ["a", "b"], expected[1][:, 0].copy(), expected[1][:, 1:].copy(), first.sha256)
+    assert np.concatenate(windows).tobytes() == whole.sample(grid, keep=False).tobytes()
+    assert again.values.tobytes() == first.values.tobytes()
+    scaled = again.in_memory()
+    assert scaled.pages is None and scaled.values.flags.writeable
+    assert scaled.values.tobytes() == again.values.tobytes()
+
+
+def test_a_window_is_looked_up_from_the_last_one_with_the_indices_of_a_whole_search():
+    rng = np.random.default_rng(9)
+    for _ in range(2000):
+        t = np.sort(rng.integers(0, 40, int(rng.integers(1, 200))).astype(float))
+        x = float(rng.integers(-3, 44)) + float(rng.choice([0.0, 0.5]))
+        hint = int(rng.integers(-2, len(t) + 3))
+        assert sc._right_of(t, x, hint) == int(np.searchsorted(t, x, side="right"))

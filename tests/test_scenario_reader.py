@@ -24,7 +24,7 @@ def _outcome(path, monkeypatch, fast: bool, **kw):
     with monkeypatch.context() as m:
         if not fast:
             m.setattr(sc, "_parse_fast", lambda raw: None)
-            m.setattr(sc, "_kept_table", lambda digest: None)
+            m.setattr(sc, "_kept_table", lambda digest, mapped=False: None)
         try:
             s = sc.read_scenario(path, **kw)
         except ScenarioError as exc:

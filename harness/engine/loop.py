@@ -321,23 +321,26 @@ def _prepare_run(
     plan: Plan,
     run: _Run,
     scenario: Scenario | None,
-    grid: np.ndarray,
+    n: int,
     sem: Semantics = HARNESS,
     sink: RecordFile | None = None,
 ):
-    """Instances, record and input bindings of a run; the algebraic block (or None). The
-    record streams into ``sink`` unless an output is text (those runs keep it whole)."""
+    """Instances, record and input bindings of a run of n steps; the algebraic block (or
+    None). The record streams into ``sink`` unless an output is text (those runs keep it
+    whole); a streamed run makes its grid a window at a time, never whole."""
     scen_cols = scenario.columns if scenario is not None else []
     _instantiate(system, plan, run)
     algebraic = bool(plan.loops and system.algebraic_loops)
-    span = (system.start_time, system.step, len(grid) - 1)
+    span = (system.start_time, system.step, n)
     if sink is not None and not any(inst.text_outputs for inst in run.instances.values()):
         sample = functools.partial(scenario.sample, keep=False) if scenario is not None else None
         run.recorder = Recorder(None, run.instances, scen_cols, None, sink=sink, span=span, sample=sample)
         if scenario is not None and not algebraic and fastloop.library() is not None:
             run.inputs = _InputWindow(scenario, sem, span, len(run.recorder.data))
     scen = None
+    grid = _grid(system.start_time, system.step, n) if run.inputs is None or run.recorder is None else None
     if run.inputs is None:
+        assert grid is not None
         scen = scenario.sample(grid) if scenario is not None else np.zeros((len(grid), 0))
     if run.recorder is None:
         run.recorder = Recorder(grid, run.instances, scen_cols, scen)
@@ -354,6 +357,12 @@ def _prepare_run(
         run.inputs.bind(run.instances, driven)
     del seen
     return LoopBlock(system, plan, run.instances) if plan.loops and system.algebraic_loops else None
+
+
+def _grid(t0: float, h: float, n: int, first: int = 0) -> np.ndarray:
+    """The communication points t_k = t0 + k h for k = first .. n (the same doubles for any
+    ``first``)."""
+    return t0 + np.arange(first, n + 1) * h
 
 
 def simulate(
@@ -377,14 +386,12 @@ def simulate(
         system = copy.copy(system)
         system.coupling = semantics.coupling
     h, t0 = system.step, system.start_time
-    grid = t0 + np.arange(n + 1) * h
     run = _Run()
     restore = _catch_signals(run)
     block = None
     try:
-        block = _prepare_run(system, plan, run, scenario, grid, semantics, sink)
-        t_end = float(grid[-1])
-        del grid  # a streamed record makes its times chunk by chunk
+        block = _prepare_run(system, plan, run, scenario, n, semantics, sink)
+        t_end = float(_grid(t0, h, n, first=n)[0])
         _initialize(system, run, t0, t_end, start_values, block, semantics.inputs_at_initialization)
         if semantics.connections_start_at_zero:
             for inst in run.instances.values():  # what the first step's connections carry

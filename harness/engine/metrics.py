@@ -45,12 +45,73 @@ def columns_read(spec: MetricSpec) -> list[str]:
     return list(dict.fromkeys(column for _, column in spec.columns()))
 
 
-def _column_source(data) -> Callable[[int], np.ndarray]:
-    """Column j of a record: a view of a 2-D array, or read whole from a streamed record
-    (an object with ``column(j)``)."""
-    if isinstance(data, np.ndarray):
-        return lambda j: data[:, j]
-    return data.column
+#: rows of a column measured at a time: a longer record is measured a chunk at a time (the
+#: same figures, bit for bit: see :func:`_sum`), so that measuring it holds no array that
+#: grows with its length
+CHUNK_ROWS = 1 << 17
+
+
+#: rows [a, b) of a record column (or of a figure computed from columns), as an array
+Part = Callable[[int, int], np.ndarray]
+
+
+class _Rows:
+    """Row ranges of a record's columns: ``get(j, a, b)`` is column j's rows [a, b), from a
+    2-D array, or from a streamed record (an object with ``column(j, a, b)``)."""
+
+    def __init__(self, data):
+        if isinstance(data, np.ndarray):
+            self.n = len(data)
+            self.get: Callable[[int, int, int], np.ndarray] = lambda j, a, b: data[a:b, j]
+        else:
+            self.n = len(data)
+            self.get = data.column
+
+    def column(self, j: int) -> Part:
+        return lambda a, b: self.get(j, a, b)
+
+    def chunks(self, a: int, b: int) -> list[tuple[int, int]]:
+        return [(x, min(x + CHUNK_ROWS, b)) for x in range(a, b, CHUNK_ROWS)]
+
+
+def _sum(part: Part, a: int, n: int) -> np.float64:
+    """``np.add.reduce`` of the n values ``part(a, a + n)`` (contiguous float64), a chunk at a
+    time, with NumPy's own pairwise summation: a range longer than a chunk is split where
+    NumPy splits it (half, rounded down to a multiple of 8) and the halves' sums added, so
+    the result has the same bits as one reduction over the whole range."""
+    if n <= CHUNK_ROWS:
+        return np.add.reduce(np.ascontiguousarray(part(a, a + n)))
+    half = n // 2
+    half -= half % 8
+    return _sum(part, a, half) + _sum(part, a + half, n - half)
+
+
+def _mean_std(part: Part, a: int, n: int) -> tuple[np.float64, np.float64]:
+    """``x.mean()`` and ``x.std()`` of the n values ``part(a, a + n)``, as NumPy computes
+    them (the mean, then the mean square of the deviations from it), a chunk at a time."""
+    mean = _sum(part, a, n) / n
+
+    def squares(x0: int, x1: int) -> np.ndarray:
+        d = part(x0, x1) - mean
+        return np.multiply(d, d, out=d)
+
+    return mean, np.sqrt(_sum(squares, a, n) / n)
+
+
+def _extreme(rows: _Rows, part: Part, a: int, b: int, ufunc) -> float:
+    """``ufunc.reduce`` (maximum or minimum: exact, NaN-propagating) of ``part`` over [a, b)."""
+    return float(ufunc.reduce(np.array([ufunc.reduce(part(x0, x1)) for x0, x1 in rows.chunks(a, b)])))
+
+
+def _window_rows(rows: _Rows, lo: float, hi: float) -> tuple[int, int]:
+    """The rows [i0, i1) whose time lies in [lo, hi] (a record's times increase: they are one
+    run of rows)."""
+    i0 = i1 = 0
+    for a, b in rows.chunks(0, rows.n):
+        t = rows.get(0, a, b)
+        i0 += int(np.count_nonzero(t < lo))
+        i1 += int(np.count_nonzero(t <= hi))
+    return i0, max(i0, i1)
 
 
 def compute_metrics(
@@ -70,66 +131,104 @@ def compute_metrics(
     """
     to_base = to_base or {}
     idx = {c: i for i, c in enumerate(columns)}
-    col = _column_source(data)
-    t = col(0)
-    win = tuple(window or spec.window or (float(t[0]), float(t[-1])))
-    sel = (t >= win[0] - 1e-9) & (t <= win[1] + 1e-9)
-    out: dict = {"window": [float(win[0]), float(win[1])], "samples": int(sel.sum())}
-    if not sel.any():
+    rows = _Rows(data)
+    n = rows.n
+    win = tuple(window or spec.window or (float(rows.get(0, 0, 1)[0]), float(rows.get(0, n - 1, n)[0])))
+    i0, i1 = _window_rows(rows, win[0] - 1e-9, win[1] + 1e-9)
+    m = i1 - i0
+    out: dict = {"window": [float(win[0]), float(win[1])], "samples": m}
+    if not m:
         out["note"] = "no recorded sample inside the window"
         return out
 
-    def base(name: str) -> np.ndarray:
+    def base(name: str) -> Part:
         f, o = to_base.get(name, (1.0, 0.0))
-        return col(idx[name]) * f + o
+        j = idx[name]
+        return lambda a, b: rows.get(j, a, b) * f + o
 
     unit = _suffix(spec.error_unit)
     for e in spec.errors:
-        constant = not isinstance(e.reference, str)
-        if e.signal not in idx or not (constant or e.reference in idx):
+        reference = e.reference
+        if e.signal not in idx or (isinstance(reference, str) and reference not in idx):
             continue
-        ref = base(e.reference) if isinstance(e.reference, str) else e.reference
-        signed = (base(e.signal) - ref) * error_factor
-        del ref
-        e_all = np.abs(signed)
-        if spec.settle_threshold is not None:
-            outside = np.nonzero(~(e_all <= spec.settle_threshold))[0]
-            if len(outside) == 0:
-                settled = float(t[0])
-            elif outside[-1] + 1 < len(t):
-                settled = float(t[outside[-1] + 1])
-            else:
-                settled = None  # never settled within the run
-            out[f"settling_time_{e.name}_s"] = settled
-            del outside
-        signed = signed[sel]
-        err = e_all[sel]
-        del e_all
-        out[f"mean_abs_e_{e.name}{unit}"] = _finite(err.mean())
-        out[f"std_abs_e_{e.name}{unit}"] = _finite(err.std())
-        out[f"std_e_{e.name}{unit}"] = _finite(signed.std())
-        out[f"max_abs_e_{e.name}{unit}"] = _finite(err.max())
-        del signed, err
-    sat_any = np.zeros(int(sel.sum()), dtype=bool)
+        ref = base(reference) if isinstance(reference, str) else _constant(reference)
+        if spec.settle_threshold is not None:  # over the whole run
+            err = _absolute(_signed(base(e.signal), ref, error_factor))
+            out[f"settling_time_{e.name}_s"] = _settled(rows, err, spec.settle_threshold)
+        _error_metrics(out, rows, e.name + unit, base(e.signal), ref, error_factor, (i0, i1))
     measured = [c for c in spec.signals if c in idx]
-    t_sel = t[sel]
+    span = float(rows.get(0, i1 - 1, i1)[0] - rows.get(0, i0, i0 + 1)[0])
     for name in measured:
-        v = col(idx[name])[sel]
+        v = rows.column(idx[name])
         short = name.split(".", 1)[-1]
-        out[f"mean_{short}"] = _finite(v.mean())
-        out[f"std_{short}"] = _finite(v.std())
-        span = float(t_sel[-1] - t_sel[0])
-        out[f"tv_{short}_per_s"] = _finite(np.abs(np.diff(v)).sum() / span) if span > 0 else None
+        mean, std = _mean_std(v, i0, m)
+        out[f"mean_{short}"] = _finite(mean)
+        out[f"std_{short}"] = _finite(std)
+
+        def steps(a: int, b: int, v=v) -> np.ndarray:
+            return np.abs(np.diff(v(a, b + 1)))
+
+        out[f"tv_{short}_per_s"] = _finite(_sum(steps, i0, m - 1) / span) if span > 0 else None
         if spec.limit is not None:
-            at = np.abs(v) >= spec.limit * (1 - 1e-9)
-            out[f"saturation_time_{short}_s"] = float(at.sum() * step)
-            sat_any |= at
+            at = _count_at_limit(rows, [idx[name]], spec.limit, i0, i1)
+            out[f"saturation_time_{short}_s"] = float(at * step)
     if measured and spec.limit is not None:
-        out["saturation_time_s"] = float(sat_any.sum() * step)
+        at_any = _count_at_limit(rows, [idx[c] for c in measured], spec.limit, i0, i1)
+        out["saturation_time_s"] = float(at_any * step)
     for name in spec.ranges:
         if name in idx:
-            g = col(idx[name])[sel]
+            g = rows.column(idx[name])
             short = name.split(".", 1)[-1]
-            out[f"{short}_min"] = _finite(g.min())
-            out[f"{short}_max"] = _finite(g.max())
+            out[f"{short}_min"] = _finite(_extreme(rows, g, i0, i1, np.minimum))
+            out[f"{short}_max"] = _finite(_extreme(rows, g, i0, i1, np.maximum))
     return out
+
+
+def _constant(value: float) -> Part:
+    c = np.asarray(value)  # 0-d: broadcast as the scalar was
+    return lambda a, b: c
+
+
+def _signed(signal: Part, ref: Part, factor: float) -> Part:
+    """The error e = (signal - reference) * factor, rows [a, b)."""
+    return lambda a, b: (signal(a, b) - ref(a, b)) * factor
+
+
+def _absolute(part: Part) -> Part:
+    return lambda a, b: np.abs(part(a, b))
+
+
+def _error_metrics(out: dict, rows: _Rows, key: str, signal: Part, ref: Part, factor: float, window) -> None:
+    """mean, std and max of |e| and std of e over the window's rows [i0, i1)."""
+    i0, i1 = window
+    signed = _signed(signal, ref, factor)
+    err = _absolute(signed)
+    mean_abs, std_abs = _mean_std(err, i0, i1 - i0)
+    out[f"mean_abs_e_{key}"] = _finite(mean_abs)
+    out[f"std_abs_e_{key}"] = _finite(std_abs)
+    out[f"std_e_{key}"] = _finite(_mean_std(signed, i0, i1 - i0)[1])
+    out[f"max_abs_e_{key}"] = _finite(_extreme(rows, err, i0, i1, np.maximum))
+
+
+def _settled(rows: _Rows, err: Part, threshold: float) -> float | None:
+    """The time after which ``err`` stays within ``threshold`` over the whole record (the
+    first row's time when it always does; None when it never settles)."""
+    last_out = -1
+    for a, b in rows.chunks(0, rows.n):
+        outside = np.flatnonzero(~(err(a, b) <= threshold))
+        if len(outside):
+            last_out = a + int(outside[-1])
+    if last_out + 1 < rows.n:
+        return float(rows.get(0, last_out + 1, last_out + 2)[0])
+    return None  # never settled within the run
+
+
+def _count_at_limit(rows: _Rows, cols: list[int], limit: float, i0: int, i1: int) -> int:
+    """Rows in [i0, i1) where any of ``cols`` is at ``|v| >= limit`` (to 1e-9 relative)."""
+    count = 0
+    for a, b in rows.chunks(i0, i1):
+        at = np.zeros(b - a, dtype=bool)
+        for j in cols:
+            at |= np.abs(rows.get(j, a, b)) >= limit * (1 - 1e-9)
+        count += int(at.sum())
+    return count

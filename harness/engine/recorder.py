@@ -137,24 +137,30 @@ class RecordFile:
         self.rows += len(block)
         self.last_time = float(block[-1, 0])
 
-    def column(self, j: int) -> np.ndarray:
-        """Record column ``j`` (one the spool holds), every row kept, as one array."""
+    def column(self, j: int, a: int = 0, b: int | None = None) -> np.ndarray:
+        """Rows [a, b) (default: every row kept) of record column ``j`` (one the spool
+        holds), as one array."""
         assert self._spool is not None, "open() comes first"
         try:
             self._spool.flush()
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
+        b = self.rows if b is None else b
         at = self.spooled.index(j)
-        out = np.empty(self.rows)
+        out = np.empty(max(b - a, 0))
         pos = row = 0
         width = len(self.spooled)
         for n in self.blocks:
-            self._spool.seek(pos + at * n * 8)
-            got = self._spool.readinto(out[row : row + n].data.cast("B"))
-            if got != n * 8:
-                raise RecordWriteError(f"{self.folder / SPOOL}: the spool ended early")
+            lo, hi = max(a, row), min(b, row + n)  # the block's rows that are asked for
+            if lo < hi:
+                self._spool.seek(pos + (at * n + lo - row) * 8)
+                got = self._spool.readinto(out[lo - a : hi - a].data.cast("B"))
+                if got != (hi - lo) * 8:
+                    raise RecordWriteError(f"{self.folder / SPOOL}: the spool ended early")
             pos += width * n * 8
             row += n
+            if row >= b:
+                break
         return out
 
     @property
@@ -176,7 +182,7 @@ class RecordFile:
 
 class Columns:
     """A streamed record's columns for the metrics: ``columns`` (every column's name),
-    ``column(j)`` one whole column read back from the spool, ``len()`` the rows."""
+    ``column(j, a, b)`` rows [a, b) of a column read back from the spool, ``len()`` the rows."""
 
     def __init__(self, sink: RecordFile):
         self.sink = sink
@@ -185,8 +191,8 @@ class Columns:
     def __len__(self) -> int:
         return self.sink.rows
 
-    def column(self, j: int) -> np.ndarray:
-        return self.sink.column(j)
+    def column(self, j: int, a: int = 0, b: int | None = None) -> np.ndarray:
+        return self.sink.column(j, a, b)
 
 
 @dataclass

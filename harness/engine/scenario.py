@@ -16,10 +16,12 @@ from __future__ import annotations
 import csv
 import json
 import math
+import mmap
 import os
 import tempfile
 import zlib
-from dataclasses import dataclass, replace
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,12 +41,34 @@ class Scenario:
     values: np.ndarray  # shape (n_rows, n_columns)
     sha256: str
     held: frozenset[str] = frozenset()  # columns sampled and held, not interpolated
+    #: a long table used where it lies in the cache (``time`` and ``values`` are read-only
+    #: views of the mapped file): None for a table in memory
+    pages: _Pages | None = field(default=None, repr=False, compare=False)
+    #: where the last window sampled began (a row): the next window is looked up from there
+    _hint: int = field(default=0, init=False, repr=False, compare=False)
+
+    def row_blocks(self) -> Iterator[tuple[int, int]]:
+        """Row ranges [a, b) covering the table in order, a block at a time; a mapped table's
+        pages of a block are given back when the next is asked for (a scan of the whole table
+        holds one block)."""
+        return _row_blocks(len(self.time), self.pages)
+
+    def in_memory(self) -> Scenario:
+        """This table with its rows in (writable) memory."""
+        if self.pages is None:
+            return self
+        return replace(self, time=np.array(self.time), values=np.array(self.values), pages=None)
 
     def sample(self, grid: np.ndarray, keep: bool = True) -> np.ndarray:
         """Values at each grid time, shape (len(grid), n_columns); jumps take the later row.
         ``keep=False`` neither looks up nor keeps the grid's weights (a streamed run samples a
-        window of its grid at a time: no window comes twice)."""
-        wt = _weights(self.time, grid) if keep else _weights_of(self.time, grid)
+        window of its grid at a time: no window comes twice; a mapped table's rows before the
+        window are given back after it reads them)."""
+        if keep:
+            wt = _weights(self.time, grid)
+        else:
+            wt = _weights_of(self.time, grid, self._hint)
+            self._hint = int(wt.lo[0]) if len(wt.lo) else 0
         v = self.values
         if wt.run is not None:
             # rows a, a + 1, ... for the first m grid times: slices of the table, no gathers;
@@ -63,6 +87,11 @@ class Scenario:
         for j, name in enumerate(self.columns):
             if name in self.held:
                 out[:, j] = v[wt.last, j]
+        if not keep and self.pages is not None:
+            # all it read: its rows, and the rows its look-ups touched on the way (binary
+            # searches, and the pages the kernel maps around each); a page read again comes
+            # from the page cache
+            self.pages.release(0, len(self.time))
         return out
 
 
@@ -93,10 +122,17 @@ def _weights(time: np.ndarray, grid: np.ndarray) -> _Weights:
     return found
 
 
-def _weights_of(time: np.ndarray, grid: np.ndarray) -> _Weights:
+def _weights_of(time: np.ndarray, grid: np.ndarray, hint: int = 0) -> _Weights:
     t = time
-    # index of the last row with time <= g (right side: at a jump, the later row)
-    right = np.searchsorted(t, grid, side="right")
+    # index of the last row with time <= g (right side: at a jump, the later row); the grid
+    # is non-decreasing, so its times are looked up among the rows its ends bound, found
+    # from ``hint`` (the same indices; a long mapped table is touched only near the window)
+    if len(grid) > 1 and bool((grid[1:] >= grid[:-1]).all()):
+        r0 = _right_of(t, float(grid[0]), hint)
+        r1 = _right_of(t, float(grid[-1]), r0)
+        right = np.searchsorted(t[r0:r1], grid, side="right") + r0
+    else:
+        right = np.searchsorted(t, grid, side="right")
     hi = np.clip(right, 1, len(t) - 1)
     lo = hi - 1
     t0, t1 = t[lo], t[hi]
@@ -110,6 +146,23 @@ def _weights_of(time: np.ndarray, grid: np.ndarray) -> _Weights:
     for x in (lo, hi, w, exact_hi, last):
         x.flags.writeable = False
     return found
+
+
+def _right_of(t: np.ndarray, x: float, hint: int) -> int:
+    """``np.searchsorted(t, x, side="right")`` (t non-decreasing), found by galloping from
+    row ``hint``: the rows it reads lie near the answer and the hint."""
+    n = len(t)
+    lo = min(max(hint, 0), n)  # invariant below: every t[:lo] <= x
+    step = 1
+    while lo > 0 and t[lo - 1] > x:  # the hint is past the answer: back
+        lo = max(lo - step, 0)
+        step *= 2
+    hi, step = lo, 1
+    while hi < n and t[hi] <= x:  # forward until a row above x (or the end)
+        lo = hi + 1
+        hi = min(lo + step, n)
+        step *= 2
+    return lo + int(np.searchsorted(t[lo:hi], x, side="right"))
 
 
 def _run(lo: np.ndarray, exact_hi: np.ndarray) -> tuple[int, int] | None:
@@ -126,6 +179,36 @@ def _run(lo: np.ndarray, exact_hi: np.ndarray) -> tuple[int, int] | None:
 
 #: (table times, grid, weights) of the last samplings, newest first
 _WEIGHTS: list[tuple[np.ndarray, np.ndarray, _Weights]] = []
+
+
+class _Pages:
+    """A kept table's file mapped read-only (rows of ``row_bytes`` from byte ``data_at``):
+    the pages of rows a run or a scan has passed are given back to the kernel (madvise
+    DONTNEED; a page touched again is read again from the page cache), so that a long table
+    holds no resident memory that grows with its length."""
+
+    def __init__(self, mm: mmap.mmap, data_at: int, row_bytes: int):
+        self.mm, self.data_at, self.row_bytes = mm, data_at, row_bytes
+
+    def release(self, a: int, b: int) -> None:
+        """Give back the whole pages that rows [a, b) lie on."""
+        page = mmap.PAGESIZE
+        start = -(-(self.data_at + a * self.row_bytes) // page) * page
+        end = (self.data_at + b * self.row_bytes) // page * page
+        if end > start:
+            self.mm.madvise(mmap.MADV_DONTNEED, start, end - start)
+
+
+#: rows of one block of a scan over a table (see :meth:`Scenario.row_blocks`)
+SCAN_ROWS = 1 << 14
+
+
+def _row_blocks(n: int, pages: _Pages | None, rows: int = SCAN_ROWS) -> Iterator[tuple[int, int]]:
+    for a in range(0, n, rows):
+        b = min(a + rows, n)
+        yield a, b
+        if pages is not None:  # from the start: a scan may have read rows before its block
+            pages.release(0, b)
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -177,18 +260,22 @@ def read_scenario(
     size = path.stat().st_size
     if size >= KEEP_TABLE_BYTES:  # a table kept in the cache needs no bytes held
         digest = sha256_file(path)
-        kept = _kept_table(digest)
-        if kept is None and size >= STREAM_PARSE_BYTES:
-            kept = _parse_fast_file(path)
-            if kept is not None:
-                _keep_table(digest, *kept)
+        long = size >= STREAM_PARSE_BYTES  # used where it lies in the cache, never whole in memory
+        kept = _kept_table(digest, mapped=long)
+        if kept is None and long:
+            kept = _parse_into_cache(path, digest)
+        if kept is None and long:  # a cache that cannot be written: parsed into memory
+            parsed = _parse_fast_file(path)
+            if parsed is not None:
+                _keep_table(digest, *parsed)
+                kept = (*parsed, None)
     raw = None
     if kept is None:
         raw, digest = sha256_bytes(path)
     key = (digest, *expects)
     scen = _parse(path, raw, digest, required, optional, t_start, t_stop, types, kept)
     del raw  # the file's bytes go before the copy below is made
-    if scen.values.nbytes > KEEP_IN_PROCESS_BYTES:  # one long run's table: not kept twice
+    if scen.values.nbytes > KEEP_IN_PROCESS_BYTES or scen.pages is not None:  # one long run's table
         return scen
     _PARSED[key] = scen
     while len(_PARSED) > 8:
@@ -206,18 +293,20 @@ _PARSED: dict[tuple, Scenario] = {}
 def _parse(
     path: Path, raw: bytes | None, digest: str, required, optional, t_start, t_stop, types, kept=None
 ) -> Scenario:
-    """``raw`` is the file's bytes, or None when ``kept`` (the table kept for ``digest``) is given."""
+    """``raw`` is the file's bytes, or None when ``kept`` (the table kept for ``digest``:
+    header cells, array, its pages when mapped) is given."""
     fast = kept  # these bytes parsed before: no parser
     if fast is None:
         assert raw is not None, "a scenario without a kept table is parsed from its bytes"
-        fast = _parse_fast(raw)  # a plain table is UTF-8 (an ASCII body): no text copy of the file
-        if fast is not None and len(raw) >= KEEP_TABLE_BYTES:
-            _keep_table(digest, *fast)
+        parsed = _parse_fast(raw)  # a plain table is UTF-8 (an ASCII body): no text copy of the file
+        if parsed is not None and len(raw) >= KEEP_TABLE_BYTES:
+            _keep_table(digest, *parsed)
+        fast = None if parsed is None else (*parsed, None)
     if fast is not None:
-        header_cells, data = fast
+        header_cells, data, pages = fast
         header = _check_header(path, header_cells, required, optional)
-        if _values_valid(data, header, types):
-            return _finish(path, digest, header, data, data.shape[0] + 1, t_start, t_stop, types)
+        if _values_valid(data, header, types, pages):
+            return _finish(path, digest, header, data, data.shape[0] + 1, t_start, t_stop, types, pages)
         # some cell is rejected: the cell walk below words the first error, row and column
     if raw is None:  # a kept table these expectations refuse: the cell walk words why
         raw = path.read_bytes()
@@ -353,20 +442,29 @@ def _parse_fast(raw: bytes) -> tuple[list[str], np.ndarray] | None:
     return None if data is None else (header_cells, data)
 
 
-def _arrow_rows(source, n_cols: int, n_rows: int, skip_rows: int = 0) -> np.ndarray | None:
+#: bytes of CSV text Arrow parses into one batch (its buffers and read-ahead are a few of these)
+_ARROW_BLOCK = 1 << 18
+
+
+def _arrow_rows(
+    source, n_cols: int, n_rows: int, skip_rows: int = 0, out: np.ndarray | None = None, written=None
+) -> np.ndarray | None:
     """The ``n_rows`` x ``n_cols`` doubles of a plain CSV body (after ``skip_rows`` lines)
-    read by Arrow batch by batch into one array; None if a cell does not parse, a row is
-    short or the count differs."""
+    read by Arrow batch by batch into one array (``out`` when given; ``written(a, b)`` is
+    called when rows [a, b) are filled); None if a cell does not parse, a row is short or
+    the count differs."""
     import pyarrow as pa  # noqa: PLC0415 (lazy: pyarrow only for a large plain CSV)
     import pyarrow.csv as pcsv  # noqa: PLC0415 (lazy: as above)
 
     names = [f"c{j}" for j in range(n_cols)]
-    data = np.empty((n_rows, n_cols))
+    data = np.empty((n_rows, n_cols)) if out is None else out
     row = 0
     try:  # batch by batch into the array: the parsed table never exists whole beside it
         reader = pcsv.open_csv(
             source,
-            read_options=pcsv.ReadOptions(column_names=names, use_threads=False, skip_rows=skip_rows),
+            read_options=pcsv.ReadOptions(
+                column_names=names, use_threads=False, skip_rows=skip_rows, block_size=_ARROW_BLOCK
+            ),
             parse_options=pcsv.ParseOptions(ignore_empty_lines=False),
             convert_options=pcsv.ConvertOptions(
                 column_types={n: pa.float64() for n in names},
@@ -384,6 +482,8 @@ def _arrow_rows(source, n_cols: int, n_rows: int, skip_rows: int = 0) -> np.ndar
                     return None
                 # the batch's value buffers as they are (no pandas in between)
                 data[row : row + m, j] = np.frombuffer(column.buffers()[1], np.float64, m, 8 * column.offset)
+            if written is not None:
+                written(row, row + m)
             row += m
     except pa.ArrowException:
         return None
@@ -400,6 +500,24 @@ def _parse_fast_file(path: Path) -> tuple[list[str], np.ndarray] | None:
     """:func:`_parse_fast` on a file, reading it a block at a time: the same header and body
     checks, the same array; None (the caller then reads the bytes) for what that path
     refuses and also for carriage returns or blank lines at the end."""
+    checked = _plain_file(path)
+    if checked is None:
+        return None
+    header_cells, n_rows, st = checked
+    data = _arrow_rows(str(path), len(header_cells), n_rows, skip_rows=1)
+    if not _unchanged(path, st):  # rewritten meanwhile
+        return None
+    return None if data is None else (header_cells, data)
+
+
+def _unchanged(path: Path, st: os.stat_result) -> bool:
+    after = path.stat()
+    return (after.st_size, after.st_mtime_ns) == (st.st_size, st.st_mtime_ns)
+
+
+def _plain_file(path: Path) -> tuple[list[str], int, os.stat_result] | None:
+    """The header cells and the number of data rows of a file :func:`_parse_fast_file` can
+    parse, and its status before it was read; None for one it cannot."""
     st = path.stat()
     with open(path, "rb") as f:
         first = f.readline()
@@ -421,12 +539,7 @@ def _parse_fast_file(path: Path) -> tuple[list[str], np.ndarray] | None:
             content = content or bool(kept)
     if not content or trailing > 1:
         return None
-    header_cells = next(csv.reader([head]))
-    data = _arrow_rows(str(path), len(header_cells), newlines - trailing + 1, skip_rows=1)
-    after = path.stat()
-    if (after.st_size, after.st_mtime_ns) != (st.st_size, st.st_mtime_ns):  # rewritten meanwhile
-        return None
-    return None if data is None else (header_cells, data)
+    return next(csv.reader([head])), newlines - trailing + 1, st
 
 
 def _only(body: bytes | memoryview, allowed: bytes, block: int = 1 << 24) -> bool:
@@ -439,29 +552,52 @@ def _only(body: bytes | memoryview, allowed: bytes, block: int = 1 << 24) -> boo
 #: bytes loads the array instead of loading pyarrow and parsing; the most recent are kept
 KEEP_TABLE_BYTES = 1 << 16
 _KEPT_TABLES = 32
-_TABLE_MAGIC = b"helicosim-table 1\n"
+#: a kept table: this line, a JSON line (header, rows, cols, crc32 of the data, data_at) padded
+#: to ``data_at`` (a multiple of the page size), then the rows as little-endian doubles
+_TABLE_MAGIC = b"helicosim-table 2\n"
+_TABLE_HEAD = 1 << 12
 
 
 def _table_path(digest: str) -> Path:
     return cache_dir() / "tables" / f"{digest}.bin"
 
 
-def _kept_table(digest: str) -> tuple[list[str], np.ndarray] | None:
+def _table_meta(f) -> tuple[list[str], int, int, int, int] | None:
+    """(header cells, rows, cols, crc32, data_at) of a kept table's file, or None."""
+    if f.read(len(_TABLE_MAGIC)) != _TABLE_MAGIC:
+        return None
+    meta = json.loads(f.readline())
+    rows, cols, crc, at = (int(meta[k]) for k in ("rows", "cols", "crc32", "data_at"))
+    cells = list(meta["header"])
+    if rows < 0 or cols < 1 or len(cells) != cols or at < f.tell() or at % _TABLE_HEAD:
+        return None
+    return [str(c) for c in cells], rows, cols, crc, at
+
+
+def _kept_table(digest: str, mapped: bool = False) -> tuple[list[str], np.ndarray, _Pages | None] | None:
     """The header cells and the array :func:`_parse_fast` gave for the bytes of SHA-256
-    ``digest``, as kept by :func:`_keep_table`; None when none is kept, or it is damaged."""
+    ``digest``, as kept by :func:`_keep_table`; None when none is kept, or it is damaged.
+    ``mapped``: the array is a read-only view of the file mapped, with its :class:`_Pages`
+    (its check sum read a block at a time, the pages given back behind)."""
     try:
         with open(_table_path(digest), "rb") as f:
-            if f.read(len(_TABLE_MAGIC)) != _TABLE_MAGIC:
+            found = _table_meta(f)
+            if found is None:
                 return None
-            meta = json.loads(f.readline())
-            rows, cols, crc, cells = (
-                int(meta["rows"]),
-                int(meta["cols"]),
-                int(meta["crc32"]),
-                list(meta["header"]),
-            )
-            if rows < 0 or cols < 1 or len(cells) != cols:
+            cells, rows, cols, crc, at = found
+            if os.fstat(f.fileno()).st_size != at + rows * cols * 8:
                 return None
+            if mapped and rows:
+                mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+                data = np.frombuffer(mm, dtype="<f8", count=rows * cols, offset=at).reshape(rows, cols)
+                pages = _Pages(mm, at, cols * 8)
+                got = 0
+                for a, b in _row_blocks(rows, pages):
+                    got = zlib.crc32(data[a:b].data.cast("B"), got)
+                if got != crc:
+                    return None
+                return cells, data, pages
+            f.seek(at)
             data = np.empty((rows, cols), dtype="<f8")  # read into the array: no copy of the file
             if f.readinto(data.data.cast("B")) != data.nbytes or f.read(1):
                 return None
@@ -469,40 +605,94 @@ def _kept_table(digest: str) -> tuple[list[str], np.ndarray] | None:
         return None
     if zlib.crc32(data.data.cast("B")) != crc:
         return None
-    return [str(c) for c in cells], data.astype(np.float64, copy=False)
+    return cells, data.astype(np.float64, copy=False), None
 
 
-def _keep_table(digest: str, header_cells: list[str], data: np.ndarray) -> None:
-    """Keep a parsed table in the cache (written whole or not at all; the oldest beyond
-    the most recent few removed); a cache that cannot be written is left alone."""
-    body = np.ascontiguousarray(data, dtype="<f8")  # written as it lies (no copy on little-endian)
-    meta = {
-        "header": header_cells,
-        "rows": data.shape[0],
-        "cols": data.shape[1],
-        "crc32": zlib.crc32(body.data.cast("B")),
-    }
+def _table_head(header_cells: list[str], rows: int, cols: int, crc: int) -> bytes:
+    """A kept table's magic and JSON line, padded with spaces to its ``data_at``."""
+    meta = {"header": header_cells, "rows": rows, "cols": cols, "crc32": crc, "data_at": 0}
+    size = len(_TABLE_MAGIC) + len(json.dumps(meta)) + 16
+    meta["data_at"] = at = -(-size // _TABLE_HEAD) * _TABLE_HEAD
+    line = _TABLE_MAGIC + json.dumps(meta).encode()
+    return line + b" " * (at - len(line) - 1) + b"\n"
+
+
+def _into_cache(digest: str, write) -> bool:
+    """Write a kept table through ``write(file)`` into a temporary file beside its place, then
+    move it there (whole or not at all); the oldest beyond the most recent few removed. False
+    (and nothing left behind) when the cache cannot be written."""
     try:
         path = _table_path(digest)
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".tmp_", delete=False) as tmp:
             try:
-                tmp.write(_TABLE_MAGIC + json.dumps(meta).encode() + b"\n")
-                tmp.write(body.data.cast("B"))
+                if not write(tmp):
+                    raise OSError("not kept")
                 tmp.close()
                 os.replace(tmp.name, path)
-            except OSError:
+            except BaseException:
                 Path(tmp.name).unlink(missing_ok=True)
                 raise
         kept = sorted(path.parent.glob("*.bin"), key=lambda p: p.stat().st_mtime_ns, reverse=True)
         for old in kept[_KEPT_TABLES:]:
             old.unlink(missing_ok=True)
     except (OSError, RuntimeError):
-        return
+        return False
+    return True
 
 
-def _values_valid(data: np.ndarray, header: list[str], types) -> bool:
-    """Whether every cell passes :func:`_cell_value`'s checks (the whole array at once)."""
+def _keep_table(digest: str, header_cells: list[str], data: np.ndarray) -> None:
+    """Keep a parsed table in the cache; a cache that cannot be written is left alone."""
+    body = np.ascontiguousarray(data, dtype="<f8")  # written as it lies (no copy on little-endian)
+
+    def write(f) -> bool:
+        f.write(_table_head(header_cells, data.shape[0], data.shape[1], zlib.crc32(body.data.cast("B"))))
+        f.write(body.data.cast("B"))
+        return True
+
+    _into_cache(digest, write)
+
+
+def _parse_into_cache(path: Path, digest: str) -> tuple[list[str], np.ndarray, _Pages | None] | None:
+    """:func:`_parse_fast_file` with the array written where it is kept in the cache (the
+    file mapped while Arrow's batches fill it, the rows' pages given back as they are
+    written), then that table mapped (:func:`_kept_table`): a long table is never whole in
+    memory. None when the file is not a plain table or the cache cannot be written."""
+    checked = _plain_file(path)
+    if checked is None:
+        return None
+    header_cells, n_rows, checked_stat = checked
+    cols = len(header_cells)
+    head = _table_head(header_cells, n_rows, cols, 0)
+
+    def write(f) -> bool:
+        f.truncate(len(head) + n_rows * cols * 8)
+        mm = mmap.mmap(f.fileno(), 0)  # closed when the last view of it goes
+        out = np.frombuffer(mm, dtype="<f8", count=n_rows * cols, offset=len(head)).reshape(n_rows, cols)
+        pages = _Pages(mm, len(head), cols * 8)
+        crc = 0
+
+        def written(a: int, b: int) -> None:
+            nonlocal crc
+            crc = zlib.crc32(out[a:b].data.cast("B"), crc)
+            pages.release(a, b)
+
+        ok = _arrow_rows(str(path), cols, n_rows, skip_rows=1, out=out, written=written) is not None
+        mm[: len(head)] = _table_head(header_cells, n_rows, cols, crc)
+        mm.flush()
+        return ok and _unchanged(path, checked_stat)
+
+    if n_rows == 0 or not _into_cache(digest, write):
+        return None
+    return _kept_table(digest, mapped=True)
+
+
+def _values_valid(data: np.ndarray, header: list[str], types, pages: _Pages | None = None) -> bool:
+    """Whether every cell passes :func:`_cell_value`'s checks (a block of rows at a time)."""
+    return all(_block_valid(data[a:b], header, types) for a, b in _row_blocks(len(data), pages))
+
+
+def _block_valid(data: np.ndarray, header: list[str], types) -> bool:
     if not np.isfinite(data).all():
         return False
     for j, name in enumerate(header):
@@ -519,20 +709,31 @@ def _values_valid(data: np.ndarray, header: list[str], types) -> bool:
     return True
 
 
-def _finish(path: Path, digest: str, header, data, n_lines: int, t_start, t_stop, types) -> Scenario:
+def _first_bad_time(time: np.ndarray, pages: _Pages | None) -> int | None:
+    """The first row index whose time decreases or appears a third time, a block at a time."""
+    for a, b in _row_blocks(len(time), pages):
+        lo = max(a - 2, 0)  # the two rows before the block: its first rows' predecessors
+        t = time[lo:b]
+        firsts = [np.flatnonzero(t[1:] < t[:-1]) + 1 + lo]
+        if len(t) > 2:
+            firsts.append(np.flatnonzero((t[2:] == t[1:-1]) & (t[1:-1] == t[:-2])) + 2 + lo)
+        bad = [int(x[0]) for x in (f[f >= a] for f in firsts) if len(x)]
+        if bad:
+            return min(bad)  # the first bad row (numpy.ma, which union1d loads, is not needed)
+    return None
+
+
+def _finish(
+    path: Path, digest: str, header, data, n_lines: int, t_start, t_stop, types, pages: _Pages | None = None
+) -> Scenario:
     """Check the time column of a parsed table (``n_lines``: its last row's line number)."""
     columns = header[1:]
     time = data[:, 0]
-    if len(time) > 1:
-        firsts = [np.flatnonzero(time[1:] < time[:-1])[:1] + 1]
-        if len(time) > 2:
-            firsts.append(np.flatnonzero((time[2:] == time[1:-1]) & (time[1:-1] == time[:-2]))[:1] + 2)
-        bad = [int(x[0]) for x in firsts if len(x)]
-        if bad:
-            i = min(bad)  # the first bad row (numpy.ma, which union1d loads, is not needed)
-            if time[i] < time[i - 1]:
-                _fail(path, i + 2, "time", f"time decreases ({time[i]:.10g} after {time[i - 1]:.10g})")
-            _fail(path, i + 2, "time", f"time {time[i]:.10g} appears three times (a jump is two rows)")
+    i = _first_bad_time(time, pages) if len(time) > 1 else None
+    if i is not None:
+        if time[i] < time[i - 1]:
+            _fail(path, i + 2, "time", f"time decreases ({time[i]:.10g} after {time[i - 1]:.10g})")
+        _fail(path, i + 2, "time", f"time {time[i]:.10g} appears three times (a jump is two rows)")
     if t_start is not None and time[0] > t_start + 1e-12:
         _fail(path, 2, "time", f"the table starts at {time[0]:.10g} s, after the run start {t_start:.10g} s")
     if t_stop is not None and time[-1] < t_stop - 1e-12:
@@ -551,6 +752,7 @@ def _finish(path: Path, digest: str, header, data, n_lines: int, t_start, t_stop
         values=data[:, 1:],
         sha256=digest,
         held=frozenset(c for c in columns if types.get(c, "Real") not in ("Real", "Float32")),
+        pages=pages,
     )
 
 
