@@ -484,6 +484,7 @@ def run(
     scenario_scale: dict[str, float] | None = None,
     measure: bool = True,
     stream: bool = False,
+    output_interval: float | None = None,
 ) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
@@ -502,18 +503,25 @@ def run(
     goes and keeps none of it in memory (``helicosim run`` does): results.csv and
     metrics.json are the same bytes, the result's ``data`` is empty (``rows`` counts the
     rows, ``df`` reads results.csv), and the run needs disk space, not memory, for its
-    record.
+    record. ``output_interval`` [s] (a whole multiple of the system's step; streamed runs)
+    writes results.csv at that interval, and its last row: the metrics are still computed
+    from every step.
     """
     wall0 = time.perf_counter()
     if stream and out is None:
         raise HelicosimError("stream=True writes the record into an output folder: pass out=")
+    if output_interval is not None and not stream:
+        raise HelicosimError("output_interval thins the results.csv of a streamed run: pass stream=True and out=")
     prep = prepare(
         system, scenario, choices, params, set_values, stop_time, window, scenario_scale, stream=stream
     )
+    every = _output_every(output_interval, prep.system.step)
     target = outputs.prepare(Path(out), force) if out is not None else None
-    rec, metrics = _simulate(prep, target, stream, progress, window, measure)
+    rec, metrics = _simulate(prep, target, stream, progress, window, measure, every)
     warnings = _run_warnings(prep, rec)
     manifest = _manifest(prep, rec, choices, params, warnings)
+    if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
+        manifest["output_interval"] = output_interval
     result = RunResult(
         columns=rec.columns,
         data=rec.data,
@@ -534,8 +542,21 @@ def run(
     return result
 
 
+def _output_every(interval: float | None, step: float) -> int:
+    """The rows between two rows of results.csv for an output interval [s] (None: 1)."""
+    if interval is None:
+        return 1
+    every = round(interval / step) if math.isfinite(interval) and interval > 0 else 0
+    if every < 1 or abs(every * step - interval) > 1e-9 * max(interval, step):
+        raise HelicosimError(
+            f"--output-interval {interval!r}: must be a positive whole multiple of the system's "
+            f"step ({step:g} s)"
+        )
+    return every
+
+
 def _simulate(
-    prep: Prepared, target, stream: bool, progress: bool, window, measure: bool = True
+    prep: Prepared, target, stream: bool, progress: bool, window, measure: bool = True, every: int = 1
 ) -> tuple[RunRecord, dict]:
     """The run's record and metrics; a streamed record goes into ``target``'s temporary
     folder as it is made (after the disk-space check). ``target`` is discarded on any error."""
@@ -544,8 +565,8 @@ def _simulate(
     try:
         if stream and target is not None:
             span = f"the run [{prep.t0:g}, {prep.t_stop:g}] s needs {prep.n:.4g} steps of {sys_.step:g} s: its record"
-            outputs.check_space(target, _stream_bytes(prep), span)
-            sink = RecordFile(target.temporary, columns_read(sys_.metrics))
+            outputs.check_space(target, _stream_bytes(prep, every), span)
+            sink = RecordFile(target.temporary, columns_read(sys_.metrics), every)
         rec: RunRecord = simulate(sys_, plan, scen, prep.n, prep.values, progress=progress, sink=sink)
         if rec.sink is None:
             _end_at_non_finite(rec, len(scen.columns) if scen else 0)
@@ -582,13 +603,15 @@ def _metrics(prep: Prepared, rec: RunRecord, window) -> dict:
         )
 
 
-def _stream_bytes(prep: Prepared) -> int:
+def _stream_bytes(prep: Prepared, every: int = 1) -> int:
     """An upper bound of the bytes a streamed record takes on disk while the run goes:
-    results.csv (every value at its longest) and the spool of the metrics' columns."""
+    results.csv (every value at its longest; every ``every``-th row and the last) and the
+    spool of the metrics' columns."""
     n_cols = _record_columns(prep.plan, prep.scenario)
     spooled = 1 + len(columns_read(prep.system.metrics))
     rows = prep.n + 1
-    return rows * (n_cols * recorder.CSV_VALUE_BYTES + spooled * 8) + 64 * n_cols
+    csv_rows = rows if every == 1 else rows // every + 2
+    return csv_rows * n_cols * recorder.CSV_VALUE_BYTES + rows * spooled * 8 + 64 * n_cols
 
 
 def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:

@@ -184,3 +184,48 @@ def test_a_run_with_text_outputs_keeps_its_record_whole_when_asked_to_stream(cou
     for name in ("results.csv", "strings.csv", "metrics.json"):
         assert _digest(tmp_path / "stream" / name) == _digest(tmp_path / "memory" / name), name
     assert not (tmp_path / "stream" / recorder.SPOOL).exists()
+
+
+@pytest.mark.parametrize(("interval", "chunk"), [(0.07, "97"), (0.5, "13"), (0.01, "97")])
+def test_an_output_interval_writes_every_nth_row_and_the_last_and_measures_every_step(
+    fmus, tmp_path, monkeypatch, interval, chunk
+):
+    """``--output-interval``: results.csv holds rows 0, n, 2n, ... and the last row, each the
+    bytes of that row of the full record; metrics.json is the full run's (every step)."""
+    stop = 20.0
+    whole = harness.run("tracking_gust", out=tmp_path / "memory", stop_time=stop, window=(1.0, stop))
+    monkeypatch.setenv("HELICOSIM_RECORD_CHUNK_ROWS", chunk)
+    thin = harness.run(
+        "tracking_gust",
+        out=tmp_path / "thin",
+        stop_time=stop,
+        window=(1.0, stop),
+        stream=True,
+        output_interval=interval,
+    )
+    every = round(interval / 0.01)
+    lines = (tmp_path / "memory" / "results.csv").read_text().splitlines()
+    rows = list(range(0, len(lines) - 1, every))
+    if rows[-1] != len(lines) - 2:
+        rows.append(len(lines) - 2)  # the last row, also when the interval does not end there
+    assert (tmp_path / "thin" / "results.csv").read_text().splitlines() == [lines[0]] + [
+        lines[1 + r] for r in rows
+    ]
+    assert _digest(tmp_path / "thin" / "metrics.json") == _digest(tmp_path / "memory" / "metrics.json")
+    assert thin.rows == whole.rows and thin.manifest["output_interval"] == interval
+    assert "output_interval" not in whole.manifest
+
+
+@pytest.mark.parametrize("value", ["0", "-0.5", "0.015", "nan", "1e400"])
+def test_a_bad_output_interval_is_refused_before_the_run(fmus, tmp_path, capsys, value):
+    from helicosim.app import main
+
+    assert main(["run", "tracking_gust", "--out", str(tmp_path / "o"), "--output-interval", value]) == 2
+    err = capsys.readouterr().err
+    assert "--output-interval" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_output_interval_needs_a_streamed_run(fmus, tmp_path):
+    with pytest.raises(harness.HelicosimError, match="output_interval .* stream=True"):
+        harness.run("tracking_gust", out=tmp_path / "o", stop_time=1.0, output_interval=0.1)

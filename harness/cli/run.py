@@ -64,6 +64,14 @@ def add_arguments(p, app: Composition) -> None:
         "--stop-time", type=decimal, default=None, help="end of the run [s] (default: last CSV time)"
     )
     p.add_argument(
+        "--output-interval",
+        type=decimal,
+        default=None,
+        metavar="DT",
+        help="write results.csv every DT seconds (a whole multiple of the system's step) and at the "
+        "end; the metrics still use every step (default: every step)",
+    )
+    p.add_argument(
         "--window",
         type=decimal,
         nargs=2,
@@ -89,6 +97,7 @@ def run(args, app: Composition) -> int:
         raise_on_failure=False,
         force=args.force,
         stream=True,
+        output_interval=args.output_interval,
     )
     for w in result.warnings[:5]:
         print(f"warning: {w}", file=sys.stderr)

@@ -83,10 +83,15 @@ class RecordFile:
 
     Rows from the first one with a non-finite output on are not kept (:attr:`cut`): a run
     that produces one ends with status ``error`` and the rows before it.
+
+    With ``every`` > 1, ``results.csv`` holds the rows k = 0, every, 2 every, ... and the last
+    row kept (the spool, and so the metrics, every row).
     """
 
-    def __init__(self, folder: Path, spooled: list[str]):
+    def __init__(self, folder: Path, spooled: list[str], every: int = 1):
         self.folder = Path(folder)
+        self.every = every
+        self._last: np.ndarray | None = None  # the last row kept, when results.csv does not hold it
         self.wanted = list(spooled)
         self.columns: list[str] = []
         self.outputs = slice(1, 1)  # the record's output columns (not time, not the scenario's)
@@ -129,7 +134,12 @@ class RecordFile:
                 return
         assert self._csv is not None and self._spool is not None, "open() comes first"
         try:
-            write_csv_rows(self._csv, block)
+            if self.every == 1:
+                write_csv_rows(self._csv, block)
+            else:  # the rows whose index is a multiple of every
+                write_csv_rows(self._csv, block[(-self.rows) % self.every :: self.every])
+                last = self.rows + len(block) - 1
+                self._last = None if last % self.every == 0 else block[-1].copy()
             np.ascontiguousarray(block[:, self.spooled].T).tofile(self._spool)
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
@@ -168,8 +178,12 @@ class RecordFile:
         return self._csv is not None or self._spool is not None
 
     def close(self) -> None:
-        """Close results.csv and remove the spool."""
+        """Write the last row kept into results.csv if it holds only every n-th row and not
+        that one; close results.csv and remove the spool."""
         try:
+            if self._csv is not None and self._last is not None:
+                self._csv.write(format_csv_rows(self._last[None, :]))
+                self._last = None
             for f in (self._csv, self._spool):
                 if f is not None:
                     f.close()
