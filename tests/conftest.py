@@ -7,11 +7,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import reap
 
 from helicosim.paths import fmu_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = fmu_dir()
+
+
+@pytest.fixture(autouse=True)
+def _no_child_outlives_its_test():
+    """A child a test started with waiting.popen and left running is killed (with whatever it
+    started) when the test ends, whether it passed or failed."""
+    yield
+    reap()
 
 
 #: FMU variant -> its folder under the FMU folder (pythonfmu; native C FMI 2.0 and 3.0)

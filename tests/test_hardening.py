@@ -10,7 +10,7 @@ import sys
 import zipfile
 
 import pytest
-from waiting import PATIENCE, cpu_seconds, wait_for
+from waiting import cpu_seconds, finish, popen, wait_for
 
 from conftest import ROOT
 from helicosim import harness
@@ -46,7 +46,7 @@ def _run_system(tmp_path, system):
 
 
 def _cli(*args, **kwargs):
-    return subprocess.Popen(
+    return popen(
         [sys.executable, "-m", "helicosim", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -66,7 +66,7 @@ def test_interrupted_run_keeps_partial_results_and_exits_130(fmus, tmp_path, sig
     cpu0 = cpu_seconds(proc.pid)
     wait_for("CPU time spent in the loop", lambda: cpu_seconds(proc.pid) > cpu0 + 2.0, proc)
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "Fatal" not in err, err
     man = json.loads((out / "manifest.json").read_text())
@@ -83,7 +83,7 @@ def test_interrupted_suite_writes_finished_entries_and_exits_130(fmus, tmp_path)
     # folders of 2 workers, at least one entry is finished in the parent
     wait_for("3 suite runs written", lambda: len(list(out.glob("*/manifest.json"))) >= 3, proc)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 130, err
     doc = json.loads((out / "suite.json").read_text())
     assert doc["interrupted"] is True and 1 <= len(doc["entries"]) < 9

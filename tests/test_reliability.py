@@ -19,7 +19,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from waiting import PATIENCE, alive, children, wait_for
+from waiting import alive, children, finish, popen, wait_for
 
 from conftest import ROOT
 from helicosim import harness
@@ -38,7 +38,7 @@ def _short(tmp_path, t_end=2.0, name="s.csv"):
 
 
 def _cli(*args, **kwargs):
-    return subprocess.Popen(
+    return popen(
         [sys.executable, "-m", "helicosim", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -142,7 +142,7 @@ def test_two_concurrent_runs_into_one_out_one_refused_other_complete(fmus, tmp_p
         os.kill(first.pid, signal.SIGCONT)
     assert second.returncode == 2, second.stderr
     assert f"another process (pid {first.pid}" in second.stderr and "Traceback" not in second.stderr
-    _, err = first.communicate(timeout=PATIENCE)
+    _, err = finish(first)
     assert first.returncode == 0, err
     man = json.loads((out / "manifest.json").read_text())
     assert man["status"] == "complete" and man["stop_time"] == 20.0
@@ -413,7 +413,7 @@ def test_workers_gone_within_5_s_of_the_parents_sigkill(variant_fmus, tmp_path, 
             args += ["--scheduler", "local"]
     else:
         args = ["suite", "--jobs", "2", "--out", str(out)]
-    proc = subprocess.Popen([sys.executable, "-m", "helicosim", *args], **quiet)
+    proc = popen([sys.executable, "-m", "helicosim", *args], **quiet)
     wait_for("two workers", lambda: len(children(proc.pid)) >= 2, proc)
     if what.startswith("sweep"):
         wait_for("a finished sweep run", lambda: len(list((out / "runs").glob("*.json"))) >= 1, proc)
@@ -437,7 +437,7 @@ def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(varia
     wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
     workers = children(proc.pid)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 143, err
     wait_for("the workers to end", lambda: not any(alive(w) for w in workers))  # none outlives the sweep
     assert "sweep interrupted by SIGTERM" in err and "rerun the same command to resume" in err
@@ -457,7 +457,7 @@ def test_sigterm_suite_exits_143_with_a_message_and_keeps_finished_entries(fmus,
     wait_for(f"{n} suite runs written", lambda: len(list(out.glob("*/manifest.json"))) >= n, proc)
     workers = children(proc.pid)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 143, err
     wait_for("the workers to end", lambda: not any(alive(w) for w in workers))  # none outlives the suite
     assert "suite interrupted by SIGTERM" in err and "Traceback" not in err
@@ -796,7 +796,7 @@ def test_dask_sweep_ctrl_c_to_the_process_group_shuts_down_quietly(variant_fmus,
     pytest.importorskip("distributed")
     out = tmp_path / "o"
     spec = _long_sweep(tmp_path)
-    proc = subprocess.Popen(
+    proc = popen(
         [sys.executable, "-m", "helicosim", "sweep", str(spec), "--scheduler", "local", "--jobs", "2"]
         + ["--out", str(out)],
         stdout=subprocess.PIPE,
@@ -806,7 +806,7 @@ def test_dask_sweep_ctrl_c_to_the_process_group_shuts_down_quietly(variant_fmus,
     )
     wait_for("2 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 2, proc)
     os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches every process of the group
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err and "INFO" not in err, err
     assert "sweep interrupted by SIGINT" in err

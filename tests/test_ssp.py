@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from fmpy.ssp.ssd import read_ssd
 from test_harness import SWAP
+from waiting import finish, popen
 
 from conftest import ROOT
 from helicosim import harness
@@ -282,10 +283,10 @@ def test_processes_that_open_one_new_ssp_at_once_all_read_it(fmus, tmp_path):
     code = "import sys; from helicosim.harness.system.load import load_system; load_system(sys.argv[1])"
     env = {**os.environ, "HELICOSIM_CACHE_DIR": str(tmp_path / "cache")}
     procs = [
-        subprocess.Popen([sys.executable, "-c", code, str(ssp)], env=env, stderr=subprocess.PIPE, text=True)
+        popen([sys.executable, "-c", code, str(ssp)], env=env, stderr=subprocess.PIPE, text=True)
         for _ in range(6)
     ]
-    errors = [p.communicate()[1] for p in procs]
+    errors = [finish(p)[1] for p in procs]
     assert [p.returncode for p in procs] == [0] * 6, errors
     folders = sorted(p.name for p in (tmp_path / "cache" / "ssp").iterdir())
     assert len(folders) == 1 and not folders[0].startswith("."), folders  # no half-extracted leftovers

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from waiting import PATIENCE, wait_for
+from waiting import finish, popen, wait_for
 
 from helicosim.harness.batch import sweep
 
@@ -156,7 +156,7 @@ def test_only_reruns_one_sample_with_the_same_values(variant_fmus, tmp_path):
 def test_a_killed_sweep_resumes_without_rerunning_finished_samples(variant_fmus, tmp_path):
     spec = write_spec(tmp_path)
     out = tmp_path / "resumed"
-    proc = subprocess.Popen(
+    proc = popen(
         [sys.executable, "-m", "helicosim", "sweep", str(spec), "--out", str(out), "--jobs", "1"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -180,7 +180,7 @@ def test_a_killed_sweep_resumes_without_rerunning_finished_samples(variant_fmus,
 def test_ctrl_c_stops_at_once_and_keeps_the_finished_runs(variant_fmus, tmp_path):
     spec = write_spec(tmp_path, samples=64)
     out = tmp_path / "stopped"
-    proc = subprocess.Popen(
+    proc = popen(
         [sys.executable, "-m", "helicosim", "sweep", str(spec), "--out", str(out), "--jobs", "2"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -188,7 +188,7 @@ def test_ctrl_c_stops_at_once_and_keeps_the_finished_runs(variant_fmus, tmp_path
     )
     wait_for("4 finished runs", lambda: len(list((out / "runs").glob("*.json"))) >= 4, proc)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=PATIENCE)
+    _, err = finish(proc)
     assert proc.returncode == 130, err
     table = pd.read_parquet(out / "sweep.parquet")
     assert 4 <= len(table) < 128 and (table["status"] == "complete").all()
