@@ -447,6 +447,53 @@ def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(varia
     assert (out / "sweep.parquet").is_file()
 
 
+# `helicosim sweep` with the signal sent from inside concurrent.futures.wait(), half-way through
+# taking every future's lock (_AcquireFutures.__enter__ as the library has it, one line added):
+# raised there, its KeyboardInterrupt left locks held, and the pool's manager thread, which
+# the interpreter joins at exit, waited for them forever
+_SIGNAL_INSIDE_WAIT = """
+import multiprocessing, os, sys
+from concurrent.futures import _base
+from helicosim.app import main
+
+calls = 0
+
+def enter(self):
+    global calls
+    calls += 1
+    for i, future in enumerate(self.futures):
+        future._condition.acquire()
+        if calls == 3 and i == len(self.futures) // 2:
+            workers = [p.pid for p in multiprocessing.active_children()]
+            print("workers:", *workers, file=sys.stderr, flush=True)
+            os.kill(os.getpid(), int(sys.argv[1]))
+
+_base._AcquireFutures.__enter__ = enter
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "sigint"])
+def test_sweep_signalled_inside_the_pools_wait_exits_and_leaves_no_process(variant_fmus, tmp_path, sig):
+    from concurrent.futures import _base
+
+    assert hasattr(_base, "_AcquireFutures"), "the library's wait() as this test knows it"
+    out = tmp_path / "o"
+    args = ["sweep", str(_long_sweep(tmp_path)), "--out", str(out), "--jobs", "2"]
+    proc = popen(
+        [sys.executable, "-c", _SIGNAL_INSIDE_WAIT, str(int(sig)), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _, err = finish(proc)  # a hang is killed and fails here
+    assert proc.returncode == (143 if sig == signal.SIGTERM else 130), err
+    assert f"sweep interrupted by {sig.name}" in err and "Traceback" not in err, err
+    workers = [int(w) for w in re.search(r"^workers:(.*)$", err, re.M).group(1).split()]
+    assert len(workers) == 2, err
+    wait_for("the workers to end", lambda: not any(alive(w) for w in workers))
+
+
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_sigterm_suite_exits_143_with_a_message_and_keeps_finished_entries(fmus, tmp_path, jobs):
     out = tmp_path / "suite"

@@ -6,6 +6,13 @@ in the parent, SIGTERM (see :func:`sigterm_as_interrupt`) or a run that reports 
 interrupted, the parent sets the stop event: runs in flight see it within 64 steps and end
 with their partial records, jobs not started are cancelled (or return None at once), and a
 worker still busy after a second (stuck in an FMU) is ended.
+
+While the pool runs, the parent's Python handlers of SIGINT and SIGTERM (Ctrl-C's
+KeyboardInterrupt, :func:`sigterm_as_interrupt`) are deferred to the points between two waits
+(at most :data:`POLL` s apart): raised at any other point, the exception could land inside
+:mod:`concurrent.futures` while it holds a lock (``wait()`` takes every future's lock in turn)
+and leave it held; the pool's manager thread would then wait for it forever, and the
+interpreter, which joins that thread at exit, with it. A signal during the stop is no news.
 """
 
 from __future__ import annotations
@@ -23,6 +30,9 @@ from typing import Any
 from helicosim.harness.engine import lifeline, loop
 
 _STOP = None  # in a worker: the parent's stop event
+
+#: the longest the parent waits for the workers before it looks for a deferred signal [s]
+POLL = 0.1
 
 
 class PoolInterrupted(Exception):
@@ -42,6 +52,9 @@ def _worker_init(stop, preload: tuple[str, ...], setup: Callable | None, setup_a
     global _STOP
     _STOP = loop.EXTERNAL_STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a forked worker would keep the parent's deferring handler: SIGTERM (the pool's
+    # terminate) ends a worker between runs; a run catches it itself
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     # the process that made the pool (not the OS parent: a forkserver starts the workers);
     # Process.ident is its process id
     parent = multiprocessing.parent_process()
@@ -84,32 +97,69 @@ def run_pool(
     carries the results not given to ``done`` of the runs that ended within a second."""
     ctx = get_context("fork" if fork else "spawn")
     stop = ctx.Event()
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=ctx,
-        initializer=_worker_init,
-        initargs=(stop, preload, setup, setup_args),
-    )
-    finished = False
-    left: set[Future] = set()
-    try:
-        left = {pool.submit(_call, fn, item) for item in items}
-        while left:
-            ended, _ = wait(left, return_when=FIRST_COMPLETED)
-            for fut in ended:
-                left.discard(fut)
-                r = fut.result()
-                if r is None:
-                    raise KeyboardInterrupt
-                done(r)
-        finished = True
-    except KeyboardInterrupt:
-        stop.set()
-        raise PoolInterrupted(_stop(pool, left)) from None
-    finally:
-        # done: wait for the idle workers to exit (one still starting up would otherwise
-        # find the pool's semaphores gone with its parent and print a traceback)
-        pool.shutdown(wait=finished, cancel_futures=True)
+    with _Deferred() as signals:
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(stop, preload, setup, setup_args),
+        )
+        finished = False
+        left: set[Future] = set()
+        try:
+            left = {pool.submit(_call, fn, item) for item in items}
+            while left:
+                ended, _ = wait(left, timeout=POLL, return_when=FIRST_COMPLETED)
+                signals.deliver()  # Ctrl-C or SIGTERM meanwhile: KeyboardInterrupt here
+                for fut in ended:
+                    left.discard(fut)
+                    r = fut.result()
+                    if r is None:
+                        raise KeyboardInterrupt
+                    done(r)
+            finished = True
+        except KeyboardInterrupt:
+            stop.set()
+            raise PoolInterrupted(_stop(pool, left)) from None
+        finally:
+            # done: wait for the idle workers to exit (one still starting up would otherwise
+            # find the pool's semaphores gone with its parent and print a traceback)
+            pool.shutdown(wait=finished, cancel_futures=True)
+        try:
+            signals.deliver()  # a signal during that last wait
+        except KeyboardInterrupt:
+            raise PoolInterrupted([]) from None
+
+
+class _Deferred:
+    """The Python handlers of SIGINT and SIGTERM, called only by :meth:`deliver` while the
+    block runs (main thread only; a signal ignored or left to the system stays so)."""
+
+    def __init__(self) -> None:
+        self.previous: dict[int, Callable] = {}
+        self.pending: list[int] = []
+
+    def __enter__(self) -> _Deferred:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    self.previous[sig] = handler
+                    signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.pending.append(signum)
+
+    def deliver(self) -> None:
+        """Call the handlers of the signals received since the last call, in their order."""
+        while self.pending:
+            signum = self.pending.pop(0)
+            self.previous[signum](signum, None)
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
 
 
 def _stop(pool: ProcessPoolExecutor, left: set[Future]) -> list:
