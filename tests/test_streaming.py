@@ -14,7 +14,7 @@ import pytest
 
 from helicosim import harness
 from helicosim.harness import api
-from helicosim.harness.engine import fastloop, outputs, recorder
+from helicosim.harness.engine import fastloop, metrics, outputs, recorder
 from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.engine.recorder import Columns, RecordFile
 
@@ -70,7 +70,7 @@ def test_streamed_run_cut_at_a_non_finite_output(fmus, tmp_path, monkeypatch):
         assert _digest(tmp_path / "stream" / name) == _digest(tmp_path / "memory" / name), name
 
 
-def test_streamed_metrics_read_the_spool_column_by_column(tmp_path):
+def test_streamed_metrics_read_the_spool_column_by_column(tmp_path, monkeypatch):
     """compute_metrics over a spooled record (blocks of unequal rows) gives the bits of the array's."""
     from helicosim.harness.system.model import ErrorMetric, MetricSpec
 
@@ -88,11 +88,16 @@ def test_streamed_metrics_read_the_spool_column_by_column(tmp_path):
         assert sink.spooled == [0, 1, 2, 3, 4] and sink.rows == n
         for j in sink.spooled:
             assert np.array_equal(sink.column(j), data[:, j])
+            for a, b in ((0, 0), (0, 1), (1, 300), (299, 302), (250, 1000), (999, 1000), (5, 4)):
+                assert np.array_equal(sink.column(j, a, b), data[a:b, j]), (j, a, b)
         kept = Columns(sink)
         to_base = {"a.x": (2.0, 0.5)}
         got = compute_metrics(columns, kept, spec, to_base, window=(1.0, 8.0), error_factor=3.0)
         want = compute_metrics(columns, data, spec, to_base, window=(1.0, 8.0), error_factor=3.0)
         assert json.dumps(got) == json.dumps(want) and "mean_abs_e_x" in got and "settling_time_y_s" in got
+        monkeypatch.setattr(metrics, "CHUNK_ROWS", 128)  # read back in chunks across the blocks
+        chunked = compute_metrics(columns, kept, spec, to_base, window=(1.0, 8.0), error_factor=3.0)
+        assert json.dumps(chunked) == json.dumps(want)
     finally:
         sink.close()
     assert not (tmp_path / recorder.SPOOL).exists()

@@ -10,6 +10,7 @@ is reused, so the memory a run holds for its record does not grow with its lengt
 
 from __future__ import annotations
 
+import bisect
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -97,6 +98,7 @@ class RecordFile:
         self.outputs = slice(1, 1)  # the record's output columns (not time, not the scenario's)
         self.spooled: list[int] = []  # record column of each spooled column
         self.blocks: list[int] = []  # rows of each spooled block
+        self._firsts: list[int] = []  # the first row of each spooled block
         self.rows = 0  # rows kept
         self.last_time: float | None = None
         self.cut: Cut | None = None
@@ -144,6 +146,7 @@ class RecordFile:
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
         self.blocks.append(len(block))
+        self._firsts.append(self.rows)
         self.rows += len(block)
         self.last_time = float(block[-1, 0])
 
@@ -158,9 +161,11 @@ class RecordFile:
         b = self.rows if b is None else b
         at = self.spooled.index(j)
         out = np.empty(max(b - a, 0))
-        pos = row = 0
         width = len(self.spooled)
-        for n in self.blocks:
+        first = max(bisect.bisect_right(self._firsts, a) - 1, 0)  # the block that holds row a
+        row = self._firsts[first] if self._firsts else 0
+        pos = width * row * 8
+        for n in self.blocks[first:]:
             lo, hi = max(a, row), min(b, row + n)  # the block's rows that are asked for
             if lo < hi:
                 self._spool.seek(pos + (at * n + lo - row) * 8)
