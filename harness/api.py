@@ -511,7 +511,9 @@ def run(
     if stream and out is None:
         raise HelicosimError("stream=True writes the record into an output folder: pass out=")
     if output_interval is not None and not stream:
-        raise HelicosimError("output_interval thins the results.csv of a streamed run: pass stream=True and out=")
+        raise HelicosimError(
+            "output_interval thins the results.csv of a streamed run: pass stream=True and out="
+        )
     prep = prepare(
         system, scenario, choices, params, set_values, stop_time, window, scenario_scale, stream=stream
     )
