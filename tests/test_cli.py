@@ -295,3 +295,16 @@ def test_the_quick_version_line_is_the_one_argparse_prints(capsys):
     assert quick == capsys.readouterr().out == f"helicosim {helicosim.__version__}\n"
     proc = subprocess.run([sys.executable, "-m", "helicosim", "--version"], capture_output=True, text=True)
     assert (proc.returncode, proc.stdout, proc.stderr) == (0, quick, "")
+
+
+def test_ctrl_c_while_the_program_starts_up_is_one_line_and_exit_130(monkeypatch, capsys):
+    from helicosim import __main__ as entry
+    from helicosim import app
+
+    def interrupted(argv=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(app, "main", interrupted)
+    assert entry.main(["run", "tracking_gust"]) == 130
+    err = capsys.readouterr().err
+    assert err == "helicosim: interrupted\n"
