@@ -152,10 +152,11 @@ def compute_metrics(
         if e.signal not in idx or (isinstance(reference, str) and reference not in idx):
             continue
         ref = base(reference) if isinstance(reference, str) else _constant(reference)
+        signed = _remembered(_signed(base(e.signal), ref, error_factor))
+        err = _remembered(_absolute(signed))
         if spec.settle_threshold is not None:  # over the whole run
-            err = _absolute(_signed(base(e.signal), ref, error_factor))
             out[f"settling_time_{e.name}_s"] = _settled(rows, err, spec.settle_threshold)
-        _error_metrics(out, rows, e.name + unit, base(e.signal), ref, error_factor, (i0, i1))
+        _error_metrics(out, rows, e.name + unit, signed, err, (i0, i1))
     measured = [c for c in spec.signals if c in idx]
     span = float(rows.get(0, i1 - 1, i1)[0] - rows.get(0, i0, i0 + 1)[0])
     for name in measured:
@@ -198,11 +199,23 @@ def _absolute(part: Part) -> Part:
     return lambda a, b: np.abs(part(a, b))
 
 
-def _error_metrics(out: dict, rows: _Rows, key: str, signal: Part, ref: Part, factor: float, window) -> None:
-    """mean, std and max of |e| and std of e over the window's rows [i0, i1)."""
+def _remembered(part: Part) -> Part:
+    """``part``, computed once for the rows asked for twice in a row (the passes over a
+    window that is one chunk: the mean, then the deviations, then the maximum)."""
+    last: list = [None, None]
+
+    def again(a: int, b: int) -> np.ndarray:
+        if last[0] != (a, b):
+            last[0], last[1] = (a, b), part(a, b)
+        return last[1]
+
+    return again
+
+
+def _error_metrics(out: dict, rows: _Rows, key: str, signed: Part, err: Part, window) -> None:
+    """mean, std and max of |e| and std of e over the window's rows [i0, i1) (``signed``:
+    the rows of e, ``err`` those of |e|; neither is written to)."""
     i0, i1 = window
-    signed = _signed(signal, ref, factor)
-    err = _absolute(signed)
     mean_abs, std_abs = _mean_std(err, i0, i1 - i0)
     out[f"mean_abs_e_{key}"] = _finite(mean_abs)
     out[f"std_abs_e_{key}"] = _finite(std_abs)
