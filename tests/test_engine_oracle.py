@@ -30,7 +30,7 @@ def _oracle_pair(variant: str, jacobi: bool, seconds: float = 3.0):
     grid = prep.t0 + np.arange(prep.n + 1) * s.step
     run = loop._Run()
     try:
-        loop._prepare_run(s, prep.plan, run, prep.scenario, grid)
+        loop._prepare_run(s, prep.plan, run, prep.scenario, prep.n)
         loop._initialize(s, run, prep.t0, float(grid[-1]), prep.values)
         order = [run.instances[name] for name in s.order]
         states = [inst.fmu.getFMUState() for inst in order]
