@@ -60,12 +60,10 @@ class _Rows:
     2-D array, or from a streamed record (an object with ``column(j, a, b)``)."""
 
     def __init__(self, data):
-        if isinstance(data, np.ndarray):
-            self.n = len(data)
-            self.get: Callable[[int, int, int], np.ndarray] = lambda j, a, b: data[a:b, j]
-        else:
-            self.n = len(data)
-            self.get = data.column
+        self.n = len(data)
+        self.get: Callable[[int, int, int], np.ndarray] = (
+            (lambda j, a, b: data[a:b, j]) if isinstance(data, np.ndarray) else data.column
+        )
 
     def column(self, j: int) -> Part:
         return lambda a, b: self.get(j, a, b)

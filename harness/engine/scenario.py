@@ -262,13 +262,12 @@ def read_scenario(
         digest = sha256_file(path)
         long = size >= STREAM_PARSE_BYTES  # used where it lies in the cache, never whole in memory
         kept = _kept_table(digest, mapped=long)
-        if kept is None and long:
-            kept = _parse_into_cache(path, digest)
-        if kept is None and long:  # a cache that cannot be written: parsed into memory
-            parsed = _parse_fast_file(path)
-            if parsed is not None:
-                _keep_table(digest, *parsed)
-                kept = (*parsed, None)
+        checked = _plain_file(path) if kept is None and long else None  # None: the bytes path words why
+        if checked is not None:
+            kept = _parse_into_cache(path, digest, checked)
+            if kept is None:  # a cache that cannot be written: parsed into memory
+                parsed = _parse_fast_file(path, checked)
+                kept = None if parsed is None else (*parsed, None)
     raw = None
     if kept is None:
         raw, digest = sha256_bytes(path)
@@ -496,11 +495,12 @@ STREAM_PARSE_BYTES = 1 << 23
 _BLOCK = 1 << 24
 
 
-def _parse_fast_file(path: Path) -> tuple[list[str], np.ndarray] | None:
+def _parse_fast_file(path: Path, checked=None) -> tuple[list[str], np.ndarray] | None:
     """:func:`_parse_fast` on a file, reading it a block at a time: the same header and body
     checks, the same array; None (the caller then reads the bytes) for what that path
-    refuses and also for carriage returns or blank lines at the end."""
-    checked = _plain_file(path)
+    refuses and also for carriage returns or blank lines at the end. ``checked``: what
+    :func:`_plain_file` found for it, when already asked."""
+    checked = checked if checked is not None else _plain_file(path)
     if checked is None:
         return None
     header_cells, n_rows, st = checked
@@ -653,14 +653,12 @@ def _keep_table(digest: str, header_cells: list[str], data: np.ndarray) -> None:
     _into_cache(digest, write)
 
 
-def _parse_into_cache(path: Path, digest: str) -> tuple[list[str], np.ndarray, _Pages | None] | None:
-    """:func:`_parse_fast_file` with the array written where it is kept in the cache (the
-    file mapped while Arrow's batches fill it, the rows' pages given back as they are
-    written), then that table mapped (:func:`_kept_table`): a long table is never whole in
-    memory. None when the file is not a plain table or the cache cannot be written."""
-    checked = _plain_file(path)
-    if checked is None:
-        return None
+def _parse_into_cache(path: Path, digest: str, checked) -> tuple[list[str], np.ndarray, _Pages | None] | None:
+    """:func:`_parse_fast_file` of a plain table (``checked``: what :func:`_plain_file`
+    found) with the array written where it is kept in the cache (the file mapped while
+    Arrow's batches fill it, the rows' pages given back as they are written), then that
+    table mapped (:func:`_kept_table`): a long table is never whole in memory. None when a
+    cell does not parse, the file changed meanwhile or the cache cannot be written."""
     header_cells, n_rows, checked_stat = checked
     cols = len(header_cells)
     head = _table_head(header_cells, n_rows, cols, 0)
