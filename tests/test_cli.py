@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -295,6 +296,33 @@ def test_the_quick_version_line_is_the_one_argparse_prints(capsys):
     assert quick == capsys.readouterr().out == f"helicosim {helicosim.__version__}\n"
     proc = subprocess.run([sys.executable, "-m", "helicosim", "--version"], capture_output=True, text=True)
     assert (proc.returncode, proc.stdout, proc.stderr) == (0, quick, "")
+
+
+_BLAS_PROBE = """
+import os, sys
+from helicosim import __main__ as entry
+from helicosim import app
+seen = {}
+def probe(argv=None):
+    seen["threads"] = os.environ.get("OPENBLAS_NUM_THREADS")
+    seen["numpy_loaded"] = "numpy" in sys.modules
+    return 0
+app.main = probe
+assert entry.main(["check"]) == 0
+print(seen["threads"], seen["numpy_loaded"])
+"""
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "1"), ("3", "3")])
+def test_a_command_runs_openblas_on_one_thread_unless_the_environment_says(given, expected):
+    """The command's OpenBLAS thread count is set before NumPy loads (it takes effect then);
+    a value in the environment is kept."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == [expected, "False"]
 
 
 def test_ctrl_c_while_the_program_starts_up_is_one_line_and_exit_130(monkeypatch, capsys):
