@@ -32,7 +32,13 @@ from helicosim.harness import composition
 from helicosim.harness.engine import outputs, recorder
 from helicosim.harness.engine.loop import RunRecord, simulate, step_count
 from helicosim.harness.engine.metrics import columns_read, compute_metrics
-from helicosim.harness.engine.recorder import Columns, RecordFile, RecordWriteError, write_csv_rows
+from helicosim.harness.engine.recorder import (
+    Columns,
+    RecordFile,
+    RecordWriteError,
+    csv_header,
+    write_csv_rows,
+)
 from helicosim.harness.engine.recorder import format_csv_rows as format_csv_rows  # the API's name
 from helicosim.harness.engine.scenario import Scenario, read_scenario
 from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
@@ -674,8 +680,8 @@ def write_results(result: RunResult, out: Path) -> None:
     """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json, manifest.json."""
     out.mkdir(parents=True, exist_ok=True)
     if result.streamed_rows is None:  # a streamed record's results.csv is written already
-        with open(out / "results.csv", "w", newline="") as f:
-            f.write(",".join(result.columns) + "\n")
+        with open(out / "results.csv", "wb") as f:
+            f.write(csv_header(result.columns))
             # in blocks of rows: the text of one block exists at a time, not the whole file's
             write_csv_rows(f, result.data, CSV_BLOCK_ROWS)
     if result.text:

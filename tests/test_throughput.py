@@ -123,6 +123,31 @@ def test_results_csv_in_blocks_is_the_whole_text(tmp_path, monkeypatch):
         assert (tmp_path / str(block) / "results.csv").read_text() == whole
 
 
+@pytest.mark.parametrize("width", [1, 2, 5, 30])
+def test_csv_rows_are_orjsons_digits_row_by_row_and_reprs_for_a_row_with_non_finite_values(width):
+    """Each finite row is orjson's formatting of that row alone (its digits, no brackets);
+    a row with NaN or an infinity is repr's; the rows in their order, each ended by a newline."""
+    import orjson
+
+    from helicosim.harness.engine.recorder import csv_bytes, format_csv_rows
+
+    rng = np.random.default_rng(width)
+    data = rng.normal(size=(600, width)) * 10.0 ** rng.integers(-300, 300, size=(600, width))
+    data[3, 0], data[4, width - 1] = -0.0, 5e-324
+
+    def row_text(r: np.ndarray) -> str:
+        return orjson.dumps(np.ascontiguousarray(r), option=orjson.OPT_SERIALIZE_NUMPY).decode()[1:-1]
+
+    for rows in (data[:1], data[:2], data, data[::3], data[:, ::-1]):
+        want = "".join(row_text(r) + "\n" for r in rows)
+        assert format_csv_rows(rows) == want == bytes(csv_bytes(rows)).decode()
+    data[10, width // 2], data[11, 0] = np.nan, -np.inf
+    want = "".join(
+        (row_text(r) if np.isfinite(r).all() else ",".join(map(repr, r.tolist()))) + "\n" for r in data
+    )
+    assert format_csv_rows(data) == want
+
+
 def test_fmpy_ssp_inputs_are_the_interpolation_of_the_rows():
     from helicosim.harness.hosts.others import input_functions
 

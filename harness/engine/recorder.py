@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from io import BufferedRandom
 from pathlib import Path
-from typing import TextIO
+from typing import BinaryIO
 
 import numpy as np
 import orjson
@@ -38,28 +38,47 @@ def chunk_rows() -> int:
     return max(2, int(text)) if text.strip().isdigit() else CHUNK_ROWS
 
 
-def format_csv_rows(data: np.ndarray) -> str:
-    """The rows of ``data`` as CSV text, each double in its shortest form that reads back
-    bit for bit (``repr``). Finite data goes through orjson's C float formatter (the same
-    shortest round-trip digits, about 6x faster than ``repr`` per value in Python); rows
-    with NaN or infinities, which JSON cannot hold, are formatted with ``repr``."""
+def csv_bytes(data: np.ndarray) -> bytes | memoryview:
+    """The rows of ``data`` as CSV text (ASCII bytes), each double in the shortest digits that
+    read back bit for bit. Finite rows go through orjson's C float formatter (``repr``'s
+    digits, about 6x faster than ``repr`` per value in Python; its exponent without a
+    leading zero: ``1e-7`` where ``repr`` writes ``1e-07``) as one flat JSON array, whose
+    every n-th comma (n columns) becomes a row's end; rows with NaN or infinities, which JSON
+    cannot hold, are formatted with ``repr``."""
     if len(data) == 0:
-        return ""
+        return b""
     finite = np.isfinite(data).all(axis=1)
     if finite.all():
-        text = orjson.dumps(np.ascontiguousarray(data, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
-        return text[2:-2].decode("ascii").replace("],[", "\n") + "\n"
-    return "".join(
-        format_csv_rows(data[i : i + 1]) if ok else ",".join(map(repr, data[i].tolist())) + "\n"
+        flat = np.ascontiguousarray(data, dtype=np.float64).reshape(-1)
+        text = bytearray(orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY))  # [v,v,...,v]
+        chars = np.frombuffer(text, dtype=np.uint8)
+        chars[np.flatnonzero(chars == _COMMA)[data.shape[1] - 1 :: data.shape[1]]] = _NEWLINE
+        chars[-1] = _NEWLINE  # the closing bracket
+        return memoryview(text)[1:]  # after the opening one
+    return b"".join(
+        csv_bytes(data[i : i + 1]) if ok else (",".join(map(repr, data[i].tolist())) + "\n").encode("ascii")
         for i, ok in enumerate(finite)
     )
 
 
-def write_csv_rows(f, data: np.ndarray, block_rows: int = CSV_BLOCK_ROWS) -> None:
-    """``data`` appended to the open text file ``f`` in blocks of rows (the text of one
-    block exists at a time); the same text as :func:`format_csv_rows` of the whole."""
+_COMMA, _NEWLINE = ord(","), ord("\n")
+
+
+def format_csv_rows(data: np.ndarray) -> str:
+    """:func:`csv_bytes` as text."""
+    return bytes(csv_bytes(data)).decode("ascii")
+
+
+def write_csv_rows(f: BinaryIO, data: np.ndarray, block_rows: int = CSV_BLOCK_ROWS) -> None:
+    """``data`` appended to the open binary file ``f`` in blocks of rows (the text of one
+    block exists at a time); the same bytes as :func:`csv_bytes` of the whole."""
     for i in range(0, len(data), block_rows):
-        f.write(format_csv_rows(data[i : i + block_rows]))
+        f.write(csv_bytes(data[i : i + block_rows]))
+
+
+def csv_header(columns: list[str]) -> bytes:
+    """The header line of results.csv (UTF-8)."""
+    return (",".join(columns) + "\n").encode("utf-8")
 
 
 class RecordWriteError(Exception):
@@ -102,7 +121,7 @@ class RecordFile:
         self.rows = 0  # rows kept
         self.last_time: float | None = None
         self.cut: Cut | None = None
-        self._csv: TextIO | None = None
+        self._csv: BinaryIO | None = None
         self._spool: BufferedRandom | None = None
 
     def open(self, columns: list[str], n_scenario: int) -> None:
@@ -113,8 +132,8 @@ class RecordFile:
         self.spooled = sorted({0, *(idx[c] for c in self.wanted if c in idx)})
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            self._csv = open(self.folder / "results.csv", "w", newline="")  # noqa: SIM115 - closed in close()
-            self._csv.write(",".join(columns) + "\n")
+            self._csv = open(self.folder / "results.csv", "wb")  # noqa: SIM115 - closed in close()
+            self._csv.write(csv_header(columns))
             self._spool = open(self.folder / SPOOL, "w+b")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
@@ -187,7 +206,7 @@ class RecordFile:
         that one; close results.csv and remove the spool."""
         try:
             if self._csv is not None and self._last is not None:
-                self._csv.write(format_csv_rows(self._last[None, :]))
+                self._csv.write(csv_bytes(self._last[None, :]))
                 self._last = None
             for f in (self._csv, self._spool):
                 if f is not None:
