@@ -20,11 +20,15 @@ Stepping (CPU time of the loop alone, per pair, tracking_gust, 10 ms Gauss-Seide
 Runs: :func:`bench_runs.main` (CPU per sweep run of 200 s and 20 s, with the per-process
 savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim run tracking_gust --fmus native --stop-time T``; the CPU time of
-``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``. Each command
-runs in a fresh Python process that runs it as its only child and reports
-``resource.getrusage(RUSAGE_CHILDREN)`` (user + sys CPU, ``ru_maxrss``).
+``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
+of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, once), against its
+floor: its runs' steps at the pure C loop's speed measured here (the issue's 7 s for 128
+runs was 1.38x that floor then); the 20k-row scenario's parse (:mod:`bench_scenario`).
+Each command runs in a fresh Python process that runs it as its only child and reports
+``resource.getrusage(RUSAGE_CHILDREN)`` (user + sys CPU, ``ru_maxrss``: the command's
+workers included).
 
-Every measurement except the peak RSS (one run per stop time) is repeated ``--repeats``
+Every measurement except the peak RSS and the shipped sweep (one run each) is repeated ``--repeats``
 times, interleaved (every measurement once per round), and the medians are reported. The
 JSON line holds the figures, the settings and ``targets``: each of the issue's targets
 with the measured value and whether it is met.
@@ -46,6 +50,7 @@ from pathlib import Path
 
 import bench_loop
 import bench_runs
+import bench_scenario
 import numpy as np
 from fmpy import extract, read_model_description
 
@@ -237,11 +242,37 @@ def peak_rss(stops: list[float], tmp: Path) -> dict[str, dict]:
     return out
 
 
+#: the issue's sweep target: the shipped 128-run sweep in 7 s of CPU, when its stepping floor
+#: (128 runs x 20,000 steps x the pure C loop's 1.98 us/step) was 5.07 s: CPU / floor <= 1.38
+SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
+
+
+def shipped_sweep(tmp: Path) -> dict:
+    """CPU [s] of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``: the
+    parent's and its workers' CPU, summary and figures included), its runs and their steps."""
+    from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
+    from helicosim.paths import package_dir  # noqa: PLC0415
+
+    spec_path = package_dir("helicosim.scenarios") / "robustness.toml"
+    spec = sweep.load_spec(spec_path)
+    jobs, _values, _screens = sweep.jobs_of(spec)
+    system = sweep.make_bundle(spec).system
+    stop = spec.stop_time if spec.stop_time is not None else 200.0
+    steps = int(round((stop - system.start_time) / system.step))
+    cpu, _rss = usage(
+        [str(BIN / "helicosim"), "sweep", str(spec_path), "--jobs", "2", "--out", str(tmp / "sweep")]
+    )
+    shutil.rmtree(tmp / "sweep", ignore_errors=True)
+    return {"runs": len(jobs), "steps_per_run": steps, "cpu_s": round(cpu, 2)}
+
+
 def target(value: float, limit: float) -> dict:
     return {"value": value, "target": f"<= {limit:g}", "met": bool(value <= limit)}
 
 
-def targets(stepping: dict, runs: dict, rss: dict, commands: dict, stops: list[float]) -> dict:
+def targets(
+    stepping: dict, runs: dict, rss: dict, commands: dict, stops: list[float], sweep_cpu: dict, parse: dict
+) -> dict:
     """The issue's targets, each with the value measured in this run."""
     out = {}
     if "native/c_loop" in stepping:
@@ -262,6 +293,15 @@ def targets(stepping: dict, runs: dict, rss: dict, commands: dict, stops: list[f
             "target": "0.9 .. 1.1",
             "met": bool(abs(r - 1.0) <= 0.1),
         }
+    if "native/c_loop" in stepping and sweep_cpu:
+        floor = (
+            sweep_cpu["runs"] * sweep_cpu["steps_per_run"] * stepping["native/c_loop"]["us_per_step"] * 1e-6
+        )
+        sweep_cpu["floor_s"] = round(floor, 2)
+        out["shipped sweep CPU / its pure C loop floor"] = target(
+            round(sweep_cpu["cpu_s"] / floor, 3), SWEEP_FLOOR_RATIO
+        )
+    out["20k-row scenario parse [ms]"] = target(parse["parse_ms"], 25.0)
     out["helicosim --version CPU [s]"] = target(round(commands["version_cpu_s"]["median"], 3), 0.1)
     out["helicosim run tracking_gust --fmus native CPU [s]"] = target(
         round(commands["run_tracking_gust_native_cpu_s"]["median"], 3), 0.4
@@ -292,6 +332,16 @@ def table(result: dict) -> str:
         lines.append(f"helicosim run, {s:>7}: peak RSS {v['peak_rss_mb']} MB, {v['cpu_s']} s CPU")
     for k, v in result["commands_cpu_s"].items():
         lines.append(f"{k}: {v} s CPU (median)")
+    sw = result["shipped_sweep"]
+    if sw:
+        lines.append(
+            f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
+            f" (pure C loop floor {sw.get('floor_s', '-')} s)"
+        )
+    p = result["scenario_parse"]
+    lines.append(
+        f"scenario parse, {p['scenario_rows']} rows: {p['parse_ms']} ms CPU (cell walk {p['cell_walk_ms']} ms)"
+    )
     for k, v in result["targets"].items():
         lines.append(f"target {k}: {v['value']} ({v['target']}) {'met' if v['met'] else 'MISSED'}")
     lines.append(f"wall time {result['wall_s']} s")
@@ -306,6 +356,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-runs", type=int, default=16, help="sweep runs per length (bench_runs)")
     ap.add_argument("--rss-stops", type=float, nargs="+", default=[2000.0, 20000.0])
     ap.add_argument("--no-libcosim", action="store_true")
+    ap.add_argument("--no-sweep", action="store_true", help="leave out the shipped sweep's CPU")
     a = ap.parse_args(argv)
     wall = time.perf_counter()
     pairs = {"native": a.seconds, "pythonfmu": a.pythonfmu_seconds}
@@ -318,6 +369,8 @@ def main(argv=None) -> int:
         measured = interleaved(tasks, a.repeats)
         runs = bench_runs.main(a.sweep_runs)
         rss = peak_rss(a.rss_stops, tmp)
+        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp)
+        parse = bench_scenario.main(a.repeats)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     stepping: dict[str, dict] = {}
@@ -333,7 +386,9 @@ def main(argv=None) -> int:
         "sweep_runs": runs,
         "peak_rss": rss,
         "commands_cpu_s": commands,
-        "targets": targets(flat, runs, rss, measured, a.rss_stops),
+        "shipped_sweep": sweep_cpu,
+        "scenario_parse": parse,
+        "targets": targets(flat, runs, rss, measured, a.rss_stops, sweep_cpu, parse),
         "settings": {
             "scenario": bench_loop.SCENARIO,
             "pair_seconds": pairs,

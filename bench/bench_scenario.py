@@ -1,5 +1,12 @@
-"""Scenario CSV reading: the C-parser path against the cell walk on the 20k-row tracking
-scenario (CPU time, interleaved repeats, medians). Prints one JSON line."""
+"""Scenario CSV reading on the 20k-row tracking scenario (CPU time, interleaved repeats,
+medians), as a new process reads it: its SHA-256 not known yet. Three paths:
+
+- ``parse_ms``: the C-parser path (the table kept in no cache: a first read);
+- ``cell_walk_ms``: the cell walk that words errors, on the same file (no C parser);
+- ``kept_ms``: the table kept in the scenario cache by an earlier read (its check sum
+  verified; no parse).
+
+Prints one JSON line."""
 
 from __future__ import annotations
 
@@ -8,6 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
+from helicosim import filehash
 from helicosim.harness.engine import scenario as sc
 
 PATH = Path(__file__).resolve().parents[1] / "scenarios" / "tracking_gust.csv"
@@ -15,32 +23,31 @@ PATH = Path(__file__).resolve().parents[1] / "scenarios" / "tracking_gust.csv"
 
 def main(repeats: int = 7) -> dict:
     header = PATH.read_text().split("\n", 1)[0].split(",")[1:]
-    sc.read_scenario(PATH, optional=header)  # loads the parser's modules
-    fast, slow = [], []
+    sc.read_scenario(PATH, optional=header)  # loads the parser's modules, keeps the table
+    got: dict[str, list[float]] = {"parse": [], "cell_walk": [], "kept": []}
     for _ in range(repeats):
-        sc._PARSED.clear()
-        fast.append(_timed(True, header))
-        slow.append(_timed(False, header))
-    out = {
-        "scenario_rows": sum(1 for _ in PATH.open()) - 1,
-        "parse_ms": round(1e3 * statistics.median(fast), 2),
-        "cell_walk_ms": round(1e3 * statistics.median(slow), 2),
-    }
-    out["ratio"] = round(out["cell_walk_ms"] / out["parse_ms"], 2)
+        for path in got:
+            got[path].append(_timed(path, header))
+    out = {"scenario_rows": sum(1 for _ in PATH.open()) - 1}
+    out |= {f"{k}_ms": round(1e3 * statistics.median(v), 2) for k, v in got.items()}
+    out["cell_walk_over_parse"] = round(out["cell_walk_ms"] / out["parse_ms"], 2)
     return out
 
 
-def _timed(fast: bool, header) -> float:
+def _timed(path: str, header) -> float:
     sc._PARSED.clear()
-    saved = sc._parse_fast
-    if not fast:
+    filehash._DIGESTS.clear()
+    saved = sc._parse_fast, sc._kept_table
+    if path != "kept":
+        sc._kept_table = lambda digest, mapped=False: None
+    if path == "cell_walk":
         sc._parse_fast = lambda raw: None
     try:
         t0 = time.process_time()
         sc.read_scenario(PATH, optional=header)
         return time.process_time() - t0
     finally:
-        sc._parse_fast = saved
+        sc._parse_fast, sc._kept_table = saved
 
 
 if __name__ == "__main__":

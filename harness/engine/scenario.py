@@ -256,20 +256,24 @@ def read_scenario(
     hit = _PARSED.get((known, *expects)) if known is not None else None
     if hit is not None:
         return replace(hit, path=path, time=hit.time.copy(), values=hit.values.copy())
-    kept = None
+    kept = raw = None
     size = path.stat().st_size
     if size >= KEEP_TABLE_BYTES:  # a table kept in the cache needs no bytes held
-        digest = sha256_file(path)
         long = size >= STREAM_PARSE_BYTES  # used where it lies in the cache, never whole in memory
+        if long or known is not None:
+            digest = sha256_file(path)
+        else:  # read once and hashed once, whether the cache holds the table or not
+            raw, digest = sha256_bytes(path)
         kept = _kept_table(digest, mapped=long)
+        if kept is not None:
+            raw = None
         checked = _plain_file(path) if kept is None and long else None  # None: the bytes path words why
         if checked is not None:
             kept = _parse_into_cache(path, digest, checked)
             if kept is None:  # a cache that cannot be written: parsed into memory
                 parsed = _parse_fast_file(path, checked)
                 kept = None if parsed is None else (*parsed, None)
-    raw = None
-    if kept is None:
+    if kept is None and raw is None:
         raw, digest = sha256_bytes(path)
     key = (digest, *expects)
     scen = _parse(path, raw, digest, required, optional, t_start, t_stop, types, kept)
