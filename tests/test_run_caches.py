@@ -178,14 +178,20 @@ def test_the_checks_copy_is_a_deep_copy_sharing_the_descriptions():
     assert len(rep.plan.scenario_links["r"]) == 1 and rep.plan.loops == [["a.y", "b.u"]]
 
 
-def test_settling_inside_a_window_from_the_errors_columns_alone():
-    from helicosim.harness.batch import sweep
+def test_windows_read_the_errors_rows_computed_once_and_give_the_same_figures():
+    """compute_metrics given the record's error rows and settling times (error_rows,
+    settling_times) gives the figures it computes alone, bit for bit, for every window; the
+    settling inside a window from rows of them is compute_metrics' of the window's rows alone."""
+    import json
+
+    from helicosim.harness.engine.metrics import error_rows, settling_times
 
     rng = np.random.default_rng(5)
     n = 3001
     t = 0.01 * np.arange(n)
     cols = ["time", "p.x", "p.y", "p.z", "scenario.r"]
     data = np.column_stack([t, *(rng.normal(size=(4, n)) * np.exp(-t / 2.0))])
+    data[1500, 2] = np.nan
     spec = MetricSpec(
         errors=[
             ErrorMetric("x", "p.x", "scenario.r"),
@@ -199,16 +205,23 @@ def test_settling_inside_a_window_from_the_errors_columns_alone():
         ranges=["p.y"],
     )
     plan = contract.Plan(to_base={"p.x": (2.0, 1e-4)}, error_factor=57.29577951308232)
-    settled = []
-    for w0, w1 in ((0.0, 30.0), (5.0, 12.5), (29.0, 30.0)):
+    errors = error_rows(cols, data, spec, plan.to_base, plan.error_factor)
+    assert list(errors) == ["x", "y"]
+    settled_all = settling_times(t, errors, 1.0)
+    inside = []
+    for w0, w1 in ((0.0, 30.0), (5.0, 12.5), (29.0, 30.0), (14.0, 16.0)):
+        alone = compute_metrics(cols, data, spec, plan.to_base, (w0, w1), 0.01, plan.error_factor)
+        given = compute_metrics(
+            cols, data, spec, plan.to_base, (w0, w1), 0.01, plan.error_factor, errors, settled_all
+        )
+        assert json.dumps(given) == json.dumps(alone)
         rows = (t >= w0 - 1e-9) & (t <= w1 + 1e-9)
         full = compute_metrics(cols, data[rows], spec, plan.to_base, (w0, w1), 0.01, plan.error_factor)
-        part = sweep._settling_inside(cols, data, rows, spec, plan, 0.01, (w0, w1))
-        for e in ("x", "y"):
-            assert part[f"settling_time_{e}_s"] == full[f"settling_time_{e}_s"]
-            settled.append(part[f"settling_time_{e}_s"])
-        assert "settling_time_q_s" not in part and "settling_time_q_s" not in full
-    assert any(x is not None and x > w for x, w in zip(settled, [0.0, 0.0, 5.0, 5.0, 29.0, 29.0]))
+        part = settling_times(t[rows], {k: (e[rows], a[rows]) for k, (e, a) in errors.items()}, 1.0)
+        assert part == {e: full[f"settling_time_{e}_s"] for e in ("x", "y")}
+        inside += part.values()
+    assert any(x is not None and x > w for x, w in zip(inside, [0.0, 0.0, 5.0, 5.0, 29.0, 29.0]))
+    assert inside[-1] >= 15.01 - 1e-9  # y's NaN at 15 s counts as outside the threshold
 
 
 def test_versions_from_the_dist_info_folders_are_importlib_metadatas(tmp_path, monkeypatch):

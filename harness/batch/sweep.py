@@ -93,7 +93,7 @@ from helicosim.harness.batch import pool, sweep_checks
 from helicosim.harness.batch.criteria import metric_bounds
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline
-from helicosim.harness.engine.metrics import compute_metrics
+from helicosim.harness.engine.metrics import compute_metrics, error_rows, settling_times
 from helicosim.harness.engine.scenario import read_scenario
 from helicosim.harness.system.contract import Plan, check
 from helicosim.harness.system.load import load_system
@@ -626,47 +626,45 @@ def _sample_trace(res, trace: tuple) -> dict[str, list[float]] | None:
 
 def window_metrics(system: System, columns: list[str], data: np.ndarray, windows) -> dict[str, dict]:
     """{window: metrics} of one recorded run: the system's metrics over each span (as a run
-    with that window gives them) plus ``settling_in_window_<error>_s`` (see the module)."""
+    with that window gives them) plus ``settling_in_window_<error>_s`` (see the module). The
+    errors' rows are computed once for every window (:func:`~.metrics.error_rows`)."""
     plan = check(system).plan
     spec = system.metrics
-    # the columns the metrics read, each column contiguous (one copy): the same values as
-    # the whole record gives (every metric is computed from copies of its own columns)
     idx = {c: i for i, c in enumerate(columns)}
     keep = [0, *sorted({idx[c] for _, c in spec.columns() if c in idx} - {0})]
     cols = [columns[i] for i in keep]
-    part = data.T[keep].T
+    part = _columns_apart(data, keep)
     out = {}
     t = part[:, 0]
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: inf/null
+        errors = error_rows(cols, part, spec, plan.to_base, plan.error_factor)
+        threshold = spec.settle_threshold
+        settled = settling_times(t, errors, threshold) if threshold is not None else None
     for name, span in windows:
-        with np.errstate(over="ignore", invalid="ignore"):  # absurd scenario values: inf/null
-            m = compute_metrics(cols, part, spec, plan.to_base, span, system.step, plan.error_factor)
-            w0, w1 = m["window"]
-            rows = (t >= w0 - 1e-9) & (t <= w1 + 1e-9)
-            inside = (
-                _settling_inside(cols, part, rows, spec, plan, system.step, (w0, w1))
-                if spec.settle_threshold is not None and rows.any()
-                else {}
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = compute_metrics(
+                cols, part, spec, plan.to_base, span, system.step, plan.error_factor, errors, settled
             )
-        for e in spec.errors:
-            if f"settling_time_{e.name}_s" in inside:
-                settled = inside[f"settling_time_{e.name}_s"]
-                m[f"settling_in_window_{e.name}_s"] = None if settled is None else settled - w0
+        w0, w1 = m["window"]
+        rows = np.flatnonzero((t >= w0 - 1e-9) & (t <= w1 + 1e-9))
+        if threshold is not None and len(rows):
+            # the settling times measured on the window's rows alone (a run of rows)
+            a, b = int(rows[0]), int(rows[-1]) + 1
+            sub = slice(a, b) if b - a == len(rows) else rows
+            inside = settling_times(t[sub], {k: (e[sub], x[sub]) for k, (e, x) in errors.items()}, threshold)
+            for e, settled_at in inside.items():
+                m[f"settling_in_window_{e}_s"] = None if settled_at is None else settled_at - w0
         out[name] = m
     return out
 
 
-def _settling_inside(columns: list[str], data: np.ndarray, rows: np.ndarray, spec, plan, step, span) -> dict:
-    """The settling times of the errors measured on the window's rows alone. A settling
-    time is measured over every row the metrics are given, whatever their window (see
-    :mod:`helicosim.harness.engine.metrics`): they are given the window's rows (a view, a
-    window being a run of rows) and, as their window, its first row, so that the windowed
-    figures, which are not read, cost nothing."""
-    errors_only = replace(spec, signals=[], ranges=[])
-    where = np.flatnonzero(rows)
-    first, last = int(where[0]), int(where[-1])
-    part = data[first : last + 1] if last - first + 1 == len(where) else data[rows]
-    t0 = float(part[0, 0])
-    return compute_metrics(columns, part, errors_only, plan.to_base, (t0, t0), step, plan.error_factor)
+def _columns_apart(data: np.ndarray, keep: list[int], block: int = 2048) -> np.ndarray:
+    """``data[:, keep]`` with each column contiguous (one copy, made a block of rows at a
+    time: each block's rows are read once, in order)."""
+    apart = np.empty((len(keep), len(data)))
+    for a in range(0, len(data), block):
+        apart[:, a : a + block] = data[a : a + block, keep].T
+    return apart.T
 
 
 # -- the sweep -----------------------------------------------------------------------

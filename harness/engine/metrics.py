@@ -112,6 +112,60 @@ def _window_rows(rows: _Rows, lo: float, hi: float) -> tuple[int, int]:
     return i0, max(i0, i1)
 
 
+#: {error name: (e, |e|)}: an error's rows, signed and absolute (see :func:`error_rows`)
+Errors = dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def _base(rows: _Rows, idx: dict[str, int], to_base: dict, name: str) -> Part:
+    """Rows of column ``name`` in SI base units."""
+    f, o = to_base.get(name, (1.0, 0.0))
+    j = idx[name]
+    return lambda a, b: rows.get(j, a, b) * f + o
+
+
+def _error_parts(rows: _Rows, idx: dict[str, int], spec: MetricSpec, to_base: dict, error_factor: float):
+    """(error, e, |e|) of every error whose columns the record has; e and |e| as parts."""
+    for e in spec.errors:
+        reference = e.reference
+        if e.signal not in idx or (isinstance(reference, str) and reference not in idx):
+            continue
+        ref = _base(rows, idx, to_base, reference) if isinstance(reference, str) else _constant(reference)
+        signed = _remembered(_signed(_base(rows, idx, to_base, e.signal), ref, error_factor))
+        yield e, signed, _remembered(_absolute(signed))
+
+
+def error_rows(
+    columns: list[str],
+    data: np.ndarray,
+    spec: MetricSpec,
+    to_base: dict[str, tuple[float, float]] | None = None,
+    error_factor: float = 1.0,
+) -> Errors:
+    """{error name: (e, |e|)} over every row of an in-memory record, computed as
+    :func:`compute_metrics` computes them. The operations are element-wise, so any rows of
+    these arrays have the bits of those rows computed alone: the metrics of several windows
+    of one record (:func:`compute_metrics` with ``errors``) and the settling inside each
+    (:func:`settling_times`) read them instead of computing them again per window."""
+    rows = _Rows(data)
+    idx = {c: i for i, c in enumerate(columns)}
+    return {
+        e.name: (signed(0, rows.n), err(0, rows.n))
+        for e, signed, err in _error_parts(rows, idx, spec, to_base or {}, error_factor)
+    }
+
+
+def settling_times(time: np.ndarray, errors: Errors, threshold: float) -> dict[str, float | None]:
+    """{error name: the time after which |e| stays within ``threshold``} over the rows of
+    ``time`` and of each error's rows (:func:`error_rows`, or rows of them), as
+    :func:`compute_metrics` measures ``settling_time_<name>_s``."""
+    rows = _Rows(time[:, None])
+    return {name: _settled(rows, _rows_of(err), threshold) for name, (_signed_e, err) in errors.items()}
+
+
+def _rows_of(x: np.ndarray) -> Part:
+    return lambda a, b: x[a:b]
+
+
 def compute_metrics(
     columns: list[str],
     data,
@@ -120,12 +174,17 @@ def compute_metrics(
     window: tuple[float, float] | None = None,
     step: float = 0.01,
     error_factor: float = 1.0,
+    errors: Errors | None = None,
+    settled: dict[str, float | None] | None = None,
 ) -> dict:
     """Metrics dict (JSON-ready) for a record ``data`` with ``columns``: a 2-D array, or a
     streamed record's :class:`~.recorder.Columns` (read one whole column at a time; the
     same operations on the same values, so the same bits).
 
     ``error_factor`` converts an error in SI base units into ``spec.error_unit``.
+    ``errors`` (:func:`error_rows` of the same record, spec, ``to_base`` and factor) and
+    ``settled`` (:func:`settling_times` of them over the whole record) are read instead of
+    computed: the same figures.
     """
     to_base = to_base or {}
     idx = {c: i for i, c in enumerate(columns)}
@@ -139,21 +198,14 @@ def compute_metrics(
         out["note"] = "no recorded sample inside the window"
         return out
 
-    def base(name: str) -> Part:
-        f, o = to_base.get(name, (1.0, 0.0))
-        j = idx[name]
-        return lambda a, b: rows.get(j, a, b) * f + o
-
     unit = _suffix(spec.error_unit)
-    for e in spec.errors:
-        reference = e.reference
-        if e.signal not in idx or (isinstance(reference, str) and reference not in idx):
-            continue
-        ref = base(reference) if isinstance(reference, str) else _constant(reference)
-        signed = _remembered(_signed(base(e.signal), ref, error_factor))
-        err = _remembered(_absolute(signed))
+    for e, signed, err in _error_parts(rows, idx, spec, to_base, error_factor):
+        if errors is not None:
+            signed, err = (_rows_of(x) for x in errors[e.name])
         if spec.settle_threshold is not None:  # over the whole run
-            out[f"settling_time_{e.name}_s"] = _settled(rows, err, spec.settle_threshold)
+            out[f"settling_time_{e.name}_s"] = (
+                settled[e.name] if settled is not None else _settled(rows, err, spec.settle_threshold)
+            )
         _error_metrics(out, rows, e.name + unit, signed, err, (i0, i1))
     measured = [c for c in spec.signals if c in idx]
     span = float(rows.get(0, i1 - 1, i1)[0] - rows.get(0, i0, i0 + 1)[0])
