@@ -1,11 +1,13 @@
 """Per-run cost of a sweep run on the native pair, with the per-process savings and without
-them, interleaved in one process (CPU time, medians). Without them, as before: a fresh
+them, interleaved in blocks of :data:`BLOCK` runs in one process (CPU time, medians). Without them, as before: a fresh
 instance for every run, garbage collected at every close, FMUs unpacked, model descriptions
 read, the contract checked, files hashed and version information read for every run. (The
 scenario parsed once a process and its grid weights are not switched off: both columns have
 them.) What a process keeps between runs is set aside while a run without the savings runs
 and put back after it, so that each run with them finds what the previous one left, as in a
-sweep's worker. Prints one JSON line: CPU ms per run, the stepping CPU, their ratios.
+sweep's worker; a block with the savings starts with a run that is not counted: it loads
+again what the block before it unloaded (a worker runs one run after another, with the
+savings). Prints one JSON line: CPU ms per run, the stepping CPU, their ratios.
 
     .venv/bin/python bench/bench_runs.py [--runs N]
 """
@@ -24,6 +26,10 @@ from helicosim.harness.engine import reuse as instances
 from helicosim.harness.fmi import libinfo, unpacked
 from helicosim.harness.system import contract
 from helicosim.paths import package_dir
+
+
+#: runs of a block (with the savings, then without)
+BLOCK = 8
 
 
 def _spec():
@@ -93,14 +99,19 @@ def main(runs: int) -> dict:
         api.simulate = timed_simulate
         try:
             sweep.run_job(jobs[0], bundle)  # warm: imports, caches
-            new, old = [], []
-            for i in range(runs):
-                job = jobs[i % len(jobs)]
-                new.append(_one(job, bundle, True))
-                old.append(_one(job, bundle, False))
+            new, old, stepping = [], [], []
+            i = 0
+            while len(new) < runs:  # blocks of runs with the savings and without, in turn
+                block = [jobs[(i + j) % len(jobs)] for j in range(min(BLOCK, runs - len(new)))]
+                i += len(block)
+                _one(block[0], bundle, True)  # loads again what the block without unloaded: not counted
+                del loop[:]
+                new += [_one(job, bundle, True) for job in block]
+                stepping += loop  # the stepping of the runs counted
+                old += [_one(job, bundle, False) for job in block]
         finally:
             api.simulate = real_simulate
-        step = statistics.median(loop)
+        step = statistics.median(stepping)
         key = f"{stop:g}s"
         out[f"run_cpu_ms_{key}"] = round(1e3 * statistics.median(new), 1)
         out[f"run_cpu_ms_{key}_before"] = round(1e3 * statistics.median(old), 1)

@@ -118,3 +118,22 @@ def test_extends_overrides_the_base_and_names_the_child_file(tmp_path):
     child.write_text("extends = 3\ncomponents = 1\n")
     with pytest.raises(SystemFileError, match=r"extends = 3: must be the path of a system file"):
         load_toml(child)
+
+
+def test_a_toml_text_read_again_is_its_own_copy_and_a_changed_file_is_read_anew(tmp_path, monkeypatch):
+    from helicosim.harness.system import toml as toml_mod
+
+    parses = []
+    real = toml_mod.tomllib.loads
+    monkeypatch.setattr(toml_mod.tomllib, "loads", lambda text: parses.append(text) or real(text))
+    path = tmp_path / "p.toml"
+    path.write_text("[plant]\nM_h = 1.42\n")
+    first = toml_mod.read_toml(path, "parameter set file")
+    first["plant"]["M_h"] = 9.0
+    again = toml_mod.read_toml(path, "parameter set file")
+    assert again == {"plant": {"M_h": 1.42}} and len(parses) == 1
+    path.write_text("[plant]\nM_h = 1.43\n")
+    assert toml_mod.read_toml(path, "parameter set file") == {"plant": {"M_h": 1.43}} and len(parses) == 2
+    path.write_text("[plant\n")
+    with pytest.raises(SystemFileError, match="not valid TOML"):
+        toml_mod.read_toml(path, "parameter set file")

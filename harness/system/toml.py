@@ -32,6 +32,7 @@ Every error names the file and the key.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import tomllib
@@ -107,17 +108,29 @@ def expand(path: Path, key: str, text: str, variables: dict[str, str]) -> str:
     return _PLACEHOLDER.sub(sub, text)
 
 
+#: TOML documents by their text (at most 16: the files of a sweep's or suite's runs)
+_PARSED: dict[str, dict] = {}
+
+
 def placeholders() -> dict[str, str]:
     """The ``${...}`` names a system file may use in paths."""
     return {"fmus": str(fmu_dir())}
 
 
 def read_toml(path: Path, what: str) -> dict:
-    """Parse a TOML file; a missing or malformed file raises :class:`SystemFileError`."""
+    """Parse a TOML file; a missing or malformed file raises :class:`SystemFileError`.
+    A text parsed before in this process (a sweep's parameter set, once per run) is not
+    parsed again: the caller gets its own copy of the document."""
     if not path.is_file():
         raise SystemFileError(f"{path}: no such {what}")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        doc = _PARSED.get(text)
+        if doc is None:
+            doc = _PARSED[text] = tomllib.loads(text)
+            while len(_PARSED) > 16:
+                del _PARSED[next(iter(_PARSED))]
+        return copy.deepcopy(doc)
     except tomllib.TOMLDecodeError as exc:
         raise SystemFileError(f"{path}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
