@@ -27,7 +27,6 @@ from helicosim.harness.fmi import libinfo, unpacked
 from helicosim.harness.system import contract
 from helicosim.paths import package_dir
 
-
 #: runs of a block (with the savings, then without)
 BLOCK = 8
 
