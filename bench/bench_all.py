@@ -23,7 +23,9 @@ savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
 of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, once), against its
 floor: its runs' steps at the pure C loop's speed measured here (the issue's 7 s for 128
-runs was 1.38x that floor then); the 20k-row scenario's parse (:mod:`bench_scenario`).
+runs was 1.38x that floor then; the C loop is timed just before and after the sweep); the
+CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
+command's CPU); the 20k-row scenario's parse (:mod:`bench_scenario`).
 Each command runs in a fresh Python process that runs it as its only child and reports
 ``resource.getrusage(RUSAGE_CHILDREN)`` (user + sys CPU, ``ru_maxrss``: the command's
 workers included).
@@ -195,11 +197,19 @@ def _libcosim(paths: dict, seconds: float, n: int) -> float:
     return 1e6 * t / n
 
 
+#: what every run imports before it does anything: the Python start, NumPy and fmpy (its
+#: FMI classes), OpenBLAS on one thread as the helicosim command runs it
+IMPORT_FLOOR = [sys.executable, "-c", "import numpy, fmpy.fmi2"]
+
+
 def command_tasks(tmp: Path) -> dict[str, Callable[[], float]]:
-    """name -> a callable returning CPU seconds of a helicosim command."""
+    """name -> a callable returning CPU seconds of a helicosim command (and of the imports
+    every run makes first: ``import_floor_cpu_s``)."""
+    floor_env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     return {
         "version_cpu_s": lambda: usage([str(BIN / "helicosim"), "--version"])[0],
         "run_tracking_gust_native_cpu_s": lambda: usage(helicosim_run(tmp / "run_cpu"))[0],
+        "import_floor_cpu_s": lambda: usage(IMPORT_FLOOR, env=floor_env)[0],
     }
 
 
@@ -247,9 +257,11 @@ def peak_rss(stops: list[float], tmp: Path) -> dict[str, dict]:
 SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
 
 
-def shipped_sweep(tmp: Path) -> dict:
+def shipped_sweep(tmp: Path, c_loop: CLoop, repeats: int) -> dict:
     """CPU [s] of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``: the
-    parent's and its workers' CPU, summary and figures included), its runs and their steps."""
+    parent's and its workers' CPU, summary and figures included), its runs and their steps,
+    and the native pure C loop's us/step measured just before and just after it (median:
+    this machine's speed drifts within minutes)."""
     from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
     from helicosim.paths import package_dir  # noqa: PLC0415
 
@@ -259,11 +271,20 @@ def shipped_sweep(tmp: Path) -> dict:
     system = sweep.make_bundle(spec).system
     stop = spec.stop_time if spec.stop_time is not None else 200.0
     steps = int(round((stop - system.start_time) / system.step))
+    around = [c_loop.run() for _ in range(repeats)]
     cpu, _rss = usage(
         [str(BIN / "helicosim"), "sweep", str(spec_path), "--jobs", "2", "--out", str(tmp / "sweep")]
     )
+    around += [c_loop.run() for _ in range(repeats)]
     shutil.rmtree(tmp / "sweep", ignore_errors=True)
-    return {"runs": len(jobs), "steps_per_run": steps, "cpu_s": round(cpu, 2)}
+    c_us = statistics.median(around)
+    return {
+        "runs": len(jobs),
+        "steps_per_run": steps,
+        "cpu_s": round(cpu, 2),
+        "c_loop_us_per_step": round(c_us, 3),
+        "floor_s": round(len(jobs) * steps * c_us * 1e-6, 2),
+    }
 
 
 def target(value: float, limit: float) -> dict:
@@ -293,19 +314,14 @@ def targets(
             "target": "0.9 .. 1.1",
             "met": bool(abs(r - 1.0) <= 0.1),
         }
-    if "native/c_loop" in stepping and sweep_cpu:
-        floor = (
-            sweep_cpu["runs"] * sweep_cpu["steps_per_run"] * stepping["native/c_loop"]["us_per_step"] * 1e-6
-        )
-        sweep_cpu["floor_s"] = round(floor, 2)
-        out["shipped sweep CPU / its pure C loop floor"] = target(
-            round(sweep_cpu["cpu_s"] / floor, 3), SWEEP_FLOOR_RATIO
-        )
+    if sweep_cpu:
+        ratio = sweep_cpu["cpu_s"] / sweep_cpu["floor_s"]
+        out["shipped sweep CPU / its pure C loop floor"] = target(round(ratio, 3), SWEEP_FLOOR_RATIO)
     out["20k-row scenario parse [ms]"] = target(parse["parse_ms"], 25.0)
     out["helicosim --version CPU [s]"] = target(round(commands["version_cpu_s"]["median"], 3), 0.1)
-    out["helicosim run tracking_gust --fmus native CPU [s]"] = target(
-        round(commands["run_tracking_gust_native_cpu_s"]["median"], 3), 0.4
-    )
+    run_cpu = target(round(commands["run_tracking_gust_native_cpu_s"]["median"], 3), 0.4)
+    run_cpu["import_floor_s"] = round(commands["import_floor_cpu_s"]["median"], 3)
+    out["helicosim run tracking_gust --fmus native CPU [s]"] = run_cpu
     return out
 
 
@@ -336,7 +352,7 @@ def table(result: dict) -> str:
     if sw:
         lines.append(
             f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
-            f" (pure C loop floor {sw.get('floor_s', '-')} s)"
+            f" (floor: {sw['c_loop_us_per_step']} us/step of the pure C loop, {sw['floor_s']} s)"
         )
     p = result["scenario_parse"]
     lines.append(
@@ -369,7 +385,7 @@ def main(argv=None) -> int:
         measured = interleaved(tasks, a.repeats)
         runs = bench_runs.main(a.sweep_runs)
         rss = peak_rss(a.rss_stops, tmp)
-        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp)
+        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp, loops["native"], a.repeats)
         parse = bench_scenario.main(a.repeats)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
