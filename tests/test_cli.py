@@ -336,3 +336,28 @@ def test_ctrl_c_while_the_program_starts_up_is_one_line_and_exit_130(monkeypatch
     assert entry.main(["run", "tracking_gust"]) == 130
     err = capsys.readouterr().err
     assert err == "helicosim: interrupted\n"
+
+
+def test_a_ctrl_c_inside_an_extensions_import_is_one_line_and_exit_130(monkeypatch, capsys):
+    """A KeyboardInterrupt raised inside a C extension's module init comes back as a
+    SystemError chained to it (seen with pandas' import as an interrupted sweep ends)."""
+    from helicosim.harness.cli import run as run_cmd
+
+    def interrupted_import(args, app):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError(
+                "<built-in function exec_dynamic> returned a result with an exception set"
+            ) from exc
+
+    monkeypatch.setattr(run_cmd, "run", interrupted_import)
+    assert main(["run", "tracking_gust"]) == 130
+    assert capsys.readouterr().err.strip().endswith("interrupted")
+
+    def other(args, app):
+        raise SystemError("something else")
+
+    monkeypatch.setattr(run_cmd, "run", other)
+    with pytest.raises(SystemError, match="something else"):
+        main(["run", "tracking_gust"])

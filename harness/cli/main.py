@@ -80,6 +80,23 @@ def main(argv: list[str] | None = None, app: Composition | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{app.prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except SystemError as exc:  # a Ctrl-C inside a C extension's import (pandas' while a sweep ends)
+        if not _interrupted(exc):
+            raise
+        print(f"{app.prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the exceptions ``exc`` was raised from."""
+    seen: set[int] = set()
+    at: BaseException | None = exc
+    while at is not None and id(at) not in seen:
+        if isinstance(at, KeyboardInterrupt):
+            return True
+        seen.add(id(at))
+        at = at.__cause__ or at.__context__
+    return False
 
 
 if __name__ == "__main__":
