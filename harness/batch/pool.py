@@ -97,7 +97,7 @@ def run_pool(
     carries the results not given to ``done`` of the runs that ended within a second."""
     ctx = get_context("fork" if fork else "spawn")
     stop = ctx.Event()
-    with _Deferred() as signals:
+    with Deferred() as signals:
         pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=ctx,
@@ -131,15 +131,17 @@ def run_pool(
             raise PoolInterrupted([]) from None
 
 
-class _Deferred:
+class Deferred:
     """The Python handlers of SIGINT and SIGTERM, called only by :meth:`deliver` while the
-    block runs (main thread only; a signal ignored or left to the system stays so)."""
+    block runs (main thread only; a signal ignored or left to the system stays so): a
+    KeyboardInterrupt raised inside a wait on other threads' locks could leave one of them
+    held (the process then hangs at exit), so it is raised between the waits instead."""
 
     def __init__(self) -> None:
         self.previous: dict[int, Callable] = {}
         self.pending: list[int] = []
 
-    def __enter__(self) -> _Deferred:
+    def __enter__(self) -> Deferred:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handler = signal.getsignal(sig)

@@ -856,7 +856,9 @@ def _run_local(jobs: list[Job], bundle: Bundle, n_jobs: int, done) -> None:
 
 def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 (lazy: dask is optional, the dask extra)
+        from dask.distributed import Client, LocalCluster  # noqa: PLC0415 (lazy: dask is optional, the dask extra)
+        from dask.distributed import TimeoutError as DaskTimeout  # noqa: PLC0415 (lazy: as above)
+        from dask.distributed import wait as dask_wait  # noqa: PLC0415 (lazy: as above)
     except ImportError:
         raise HelicosimError(
             "--scheduler needs Dask's distributed scheduler: pip install 'helicosim[dask]'"
@@ -884,11 +886,20 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
             client.submit(run_job, job, remote, key=f"helicosim-sweep-{job.key}", pure=False) for job in jobs
         ]
         try:
-            for fut in as_completed(futures):
-                r = fut.result()
-                if r["status"] == "interrupted":
-                    raise KeyboardInterrupt
-                done(r)
+            with pool.Deferred() as signals:  # Ctrl-C and SIGTERM between the waits, not inside Dask's
+                left = set(futures)
+                while left:
+                    try:
+                        ended = dask_wait(list(left), timeout=pool.POLL, return_when="FIRST_COMPLETED").done
+                    except DaskTimeout:
+                        ended = set()
+                    signals.deliver()
+                    for fut in [f for f in futures if f in ended]:  # in submission order
+                        left.discard(fut)
+                        r = fut.result()
+                        if r["status"] == "interrupted":
+                            raise KeyboardInterrupt
+                        done(r)
         except KeyboardInterrupt:
             client.cancel(futures)
             raise
