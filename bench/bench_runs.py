@@ -1,7 +1,8 @@
 """Per-run cost of a sweep run on the native pair, with the per-process savings and without
 them, interleaved in blocks of :data:`BLOCK` runs in one process (CPU time, medians). Without them, as before: a fresh
 instance for every run, garbage collected at every close, FMUs unpacked, model descriptions
-read, the contract checked, files hashed and version information read for every run. (The
+read (nothing kept across processes either), the contract checked, files hashed and version
+information read for every run. (The
 scenario parsed once a process and its grid weights are not switched off: both columns have
 them.) What a process keeps between runs is set aside while a run without the savings runs
 and put back after it, so that each run with them finds what the previous one left, as in a
@@ -61,16 +62,19 @@ def _without_savings(job, bundle) -> float:
     for d in _KEPT_STATE:
         d.clear()
     api._versions_once.cache_clear()
-    saved = libinfo.may_run_python
+    saved = libinfo.may_run_python, contract._kept_description
     instances.ENABLED = False
+    filehash.PERSISTENT = False
     libinfo.may_run_python = lambda library: True
+    contract._kept_description = lambda digest: None
     try:
         t0 = time.process_time()
         rec = sweep.run_job(job, bundle)
         cpu = time.process_time() - t0
     finally:
-        libinfo.may_run_python = saved
+        libinfo.may_run_python, contract._kept_description = saved
         instances.ENABLED = True
+        filehash.PERSISTENT = True
         instances.free_all()
         unpacked._remove_all()
         for d, before in zip(_KEPT_STATE, kept, strict=True):

@@ -1,10 +1,10 @@
 """Scenario CSV reading on the 20k-row tracking scenario (CPU time, interleaved repeats,
-medians), as a new process reads it: its SHA-256 not known yet. Three paths:
+medians), as a new process reads it. Three paths:
 
 - ``parse_ms``: the C-parser path (the table kept in no cache: a first read);
 - ``cell_walk_ms``: the cell walk that words errors, on the same file (no C parser);
 - ``kept_ms``: the table kept in the scenario cache by an earlier read (its check sum
-  verified; no parse).
+  verified; no parse), its digest kept by the earlier process (no hash).
 
 Prints one JSON line."""
 
@@ -37,6 +37,7 @@ def main(repeats: int = 7) -> dict:
 def _timed(path: str, header) -> float:
     sc._PARSED.clear()
     filehash._DIGESTS.clear()
+    filehash.PERSISTENT = path == "kept"  # a first read: no digest kept by another process
     saved = sc._parse_fast, sc._kept_table
     if path != "kept":
         sc._kept_table = lambda digest, mapped=False: None
@@ -48,6 +49,7 @@ def _timed(path: str, header) -> float:
         return time.process_time() - t0
     finally:
         sc._parse_fast, sc._kept_table = saved
+        filehash.PERSISTENT = True
 
 
 if __name__ == "__main__":

@@ -1,20 +1,32 @@
-"""SHA-256 of files, hashed once a process while a file keeps its size and modification time
-(sweeps and suites hash the same FMUs and scenarios for every run), and the key that names a
-file's content so for such caches (:func:`file_key`)."""
+"""SHA-256 of files, hashed once while a file keeps its size and times (sweeps and suites hash
+the same FMUs and scenarios for every run; every command hashes its FMUs and scenario for the
+manifest), and the key that names a file's content so for such caches (:func:`file_key`).
+
+A digest is remembered in the process and, across processes, in the cache
+(``<cache>/digests``, one small file per device and inode: size, modification time, status
+change time and digest), as git's index remembers a file's stat. It is used only while the
+file has the same size and both times; the status change time cannot be set back (a rewrite
+with its old modification time restored still changes it). A file modified less than
+:data:`_RACY_NS` before it was hashed is not remembered (its next change could fall in the
+same tick of the file system's clock), nor kept in the cache when its status changed that
+recently.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import time
 from pathlib import Path
 
-#: (device, inode) -> (size, modification time, SHA-256)
-_DIGESTS: dict[tuple[int, int], tuple[int, int, str]] = {}
+#: (device, inode) -> (size, modification time, status change time, SHA-256)
+_DIGESTS: dict[tuple[int, int], tuple[int, int, int, str]] = {}
 #: a file modified less than this before it was hashed [ns] is hashed again at its next use: a
-#: rewrite within the file system's timestamp granularity could keep its size and modification
-#: time (later rewrites get a later modification time)
+#: rewrite within the file system's timestamp granularity could keep its size and times
 _RACY_NS = 2_000_000_000
+#: digests kept across processes (False: in the process only)
+PERSISTENT = True
 
 
 def file_key(path: str | Path) -> tuple[int, int, int, int] | None:
@@ -26,6 +38,10 @@ def file_key(path: str | Path) -> tuple[int, int, int, int] | None:
     except (OSError, ValueError):
         return None
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _stamp(st: os.stat_result) -> tuple[int, int, int]:
+    return (st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 def sha256_file(path: str | Path) -> str:
@@ -44,11 +60,20 @@ def sha256_file(path: str | Path) -> str:
 
 
 def known_sha256(path: str | Path) -> str | None:
-    """The digest hashed before, while the file keeps the size and modification time it had
-    then; None when it was not hashed (or cannot be read)."""
-    key = file_key(path)
-    hit = _DIGESTS.get(key[:2]) if key is not None else None
-    return hit[2] if hit is not None and hit[:2] == key[2:] else None  # type: ignore[index]
+    """The digest hashed before (in this process or, through the cache, another), while the
+    file keeps the size and times it had then; None when it was not hashed (or cannot be
+    read)."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    hit = _DIGESTS.get((st.st_dev, st.st_ino))
+    if hit is not None and hit[:3] == _stamp(st):
+        return hit[3]
+    digest = _disk_digest(st)
+    if digest is not None:
+        _DIGESTS[(st.st_dev, st.st_ino)] = (*_stamp(st), digest)
+    return digest
 
 
 def sha256_bytes(path: str | Path) -> tuple[bytes, str]:
@@ -64,6 +89,45 @@ def sha256_bytes(path: str | Path) -> tuple[bytes, str]:
 
 def _remember(path: str | Path, st: os.stat_result, digest: str, started: int) -> None:
     """Keep ``digest`` for the file as ``st`` saw it, unless it was rewritten while it was
-    read or modified too shortly before (see :data:`_RACY_NS`)."""
-    if os.stat(path).st_mtime_ns == st.st_mtime_ns and st.st_mtime_ns < started - _RACY_NS:
-        _DIGESTS[(st.st_dev, st.st_ino)] = (st.st_size, st.st_mtime_ns, digest)
+    read or changed too shortly before (see :data:`_RACY_NS`)."""
+    after = os.stat(path)
+    if _stamp(after) != _stamp(st) or st.st_mtime_ns >= started - _RACY_NS:
+        return
+    _DIGESTS[(st.st_dev, st.st_ino)] = (*_stamp(st), digest)
+    if st.st_ctime_ns < started - _RACY_NS:  # a status change time set by a change just before could recur
+        _keep_on_disk(st, digest)
+
+
+def _disk_path(st: os.stat_result) -> Path:
+    from helicosim.paths import cache_dir  # noqa: PLC0415 (the cache's place: read at use)
+
+    return cache_dir() / "digests" / f"{st.st_dev:x}-{st.st_ino:x}"
+
+
+def _disk_digest(st: os.stat_result) -> str | None:
+    """The digest the cache holds for this device and inode at this size and these times."""
+    if not PERSISTENT:
+        return None
+    try:
+        fields = _disk_path(st).read_text(encoding="ascii").split()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if len(fields) != 4 or fields[:3] != [str(x) for x in _stamp(st)] or len(fields[3]) != 64:
+        return None
+    return fields[3] if all(c in "0123456789abcdef" for c in fields[3]) else None
+
+
+def _keep_on_disk(st: os.stat_result, digest: str) -> None:
+    """Write the cache's entry (a temporary file renamed into place); a cache that cannot be
+    written keeps nothing."""
+    if not PERSISTENT:
+        return
+    path = _disk_path(st)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(" ".join(map(str, (*_stamp(st), digest))) + "\n", encoding="ascii")
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()

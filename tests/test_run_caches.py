@@ -393,3 +393,83 @@ def test_a_window_is_looked_up_from_the_last_one_with_the_indices_of_a_whole_sea
         x = float(rng.integers(-3, 44)) + float(rng.choice([0.0, 0.5]))
         hint = int(rng.integers(-2, len(t) + 3))
         assert sc._right_of(t, x, hint) == int(np.searchsorted(t, x, side="right"))
+
+
+def _new_process(monkeypatch) -> None:
+    """What a new process knows of files hashed and model descriptions read: nothing."""
+    monkeypatch.setattr(filehash, "_DIGESTS", {})
+    monkeypatch.setattr(contract, "_DESCRIPTIONS", {})
+
+
+def test_a_digest_is_kept_across_processes_while_the_file_keeps_its_size_and_times(tmp_path, monkeypatch):
+    import time
+
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)  # the file below was changed just now
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"a" * 1000)
+    os.utime(path, ns=(10**18, 10**18))
+    first = filehash.sha256_file(path)
+    assert len(list((tmp_path / "cache" / "digests").iterdir())) == 1
+    _new_process(monkeypatch)
+    monkeypatch.setattr(filehash.hashlib, "sha256", lambda *a: pytest.fail("hashed again"))
+    assert filehash.known_sha256(path) == filehash.sha256_file(path) == first
+    monkeypatch.undo()
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)
+    # the same size and modification time, other bytes: the status change time tells
+    time.sleep(0.05)
+    path.write_bytes(b"b" * 1000)
+    os.utime(path, ns=(10**18, 10**18))
+    _new_process(monkeypatch)
+    assert filehash.known_sha256(path) is None
+    assert filehash.sha256_file(path) == filehash.sha256_bytes(path)[1] != first
+
+
+def test_a_digest_of_a_file_changed_just_before_is_not_kept_and_an_unwritable_cache_keeps_none(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    path = tmp_path / "f.bin"
+    path.write_bytes(b"a" * 1000)
+    digest = filehash.sha256_file(path)  # changed less than _RACY_NS ago
+    assert not (tmp_path / "cache" / "digests").exists() and filehash.known_sha256(path) is None
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the cache's folder would be")
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(blocker))
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)
+    assert filehash.sha256_file(path) == digest  # hashed, nothing kept on disk
+    _new_process(monkeypatch)
+    assert filehash.known_sha256(path) is None
+
+
+@pytest.mark.parametrize("variant", ["native", "fmi3"])
+def test_a_model_description_is_read_from_the_cache_by_the_fmus_digest(
+    variant_fmus, tmp_path, monkeypatch, variant
+):
+    import shutil
+
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    fmu = tmp_path / "plant.fmu"
+    shutil.copyfile(variant_fmus[variant]["plant"], fmu)
+    os.utime(fmu, ns=(10**18, 10**18))
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)
+    _new_process(monkeypatch)
+    parsed = contract.read_description(fmu)
+    assert len(list((tmp_path / "cache" / "descriptions").iterdir())) == 1
+    _new_process(monkeypatch)
+    monkeypatch.setattr(contract, "read_model_description", lambda p: pytest.fail("parsed again"))
+    kept = contract.read_description(fmu)
+    assert kept is not parsed and kept.guid == parsed.guid and kept.fmiVersion == parsed.fmiVersion
+    got = [(v.name, v.type, v.causality, v.valueReference, v.unit, v.start) for v in kept.modelVariables]
+    assert got == [
+        (v.name, v.type, v.causality, v.valueReference, v.unit, v.start) for v in parsed.modelVariables
+    ]
+    assert {v.type for v in kept.modelVariables} <= {"Real", "Integer", "Boolean", "Enumeration", "String"}
+    # a damaged entry: the FMU is read again
+    for entry in (tmp_path / "cache" / "descriptions").iterdir():
+        entry.write_bytes(b"not a pickle")
+    monkeypatch.undo()
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    _new_process(monkeypatch)
+    assert contract.read_description(fmu).guid == parsed.guid

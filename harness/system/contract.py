@@ -13,17 +13,25 @@ variable, and reported at once.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+import os
+import pickle
+import sys
 import zipfile
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
+import fmpy
 from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
 
 from helicosim.errors import ContractError, SystemFileError
-from helicosim.filehash import file_key
+from helicosim.filehash import file_key, sha256_file
 from helicosim.harness.fmi.types import FMI3_NAMES, FMI3_NUMERIC, FMI3_TYPES, INT_RANGES, integer_problem
+from helicosim.paths import cache_dir
 
 from .load import load_parameter_set
 from .model import System
@@ -155,7 +163,10 @@ def read_description(path):
     """fmpy's model description of an FMI 2.0 or 3.0 FMU; FMI 3.0 Float64, Int32 and Boolean
     variables carry the type names Real, Integer and Boolean (``fmiVersion`` tells which
     API the master calls). Read once a process per FMU file (its path, size and
-    modification time): the runs of a sweep or suite share it; nothing changes it."""
+    modification time): the runs of a sweep or suite share it; nothing changes it. Across
+    processes the cache keeps fmpy's reading of an FMU file by its bytes' SHA-256
+    (``<cache>/descriptions``, pickled, per fmpy and Python version): a command then
+    neither parses the XML nor loads lxml."""
     key = file_key(path)
     if key is None:
         return _read_description(path)
@@ -172,11 +183,51 @@ _DESCRIPTIONS: dict[tuple, object] = {}
 
 
 def _read_description(path):
-    md = read_model_description(str(path))
+    try:
+        digest = sha256_file(path) if os.path.isfile(path) else None  # the manifest's: remembered
+    except OSError:
+        digest = None  # fmpy's reading words the problem
+    md = _kept_description(digest) if digest is not None else None
+    if md is None:
+        md = read_model_description(str(path))
+        if digest is not None:
+            _keep_description(digest, md)
     if str(md.fmiVersion).startswith("3"):
         for v in md.modelVariables:
             v.type = FMI3_TYPES.get(v.type, v.type)
     return md
+
+
+def _description_path(digest: str) -> Path:
+    """Where the cache keeps fmpy's model description of the FMU whose bytes have SHA-256
+    ``digest``, as this fmpy and this Python pickle it."""
+    name = f"{digest}-fmpy{fmpy.__version__}-py{sys.version_info[0]}{sys.version_info[1]}.pickle"
+    return cache_dir() / "descriptions" / name
+
+
+def _kept_description(digest: str):
+    """fmpy's model description of an FMU read before (any process), or None."""
+    try:
+        with open(_description_path(digest), "rb") as f:
+            md = pickle.load(f)  # the user's own cache, written by _keep_description
+    except Exception:  # noqa: BLE001 - a missing, damaged or foreign entry: read the FMU
+        return None
+    return md if isinstance(md, ModelDescription) else None
+
+
+def _keep_description(digest: str, md) -> None:
+    """Keep ``md`` for the next process (a temporary file renamed into place; a cache that
+    cannot be written keeps nothing)."""
+    path = _description_path(digest)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as f:
+            pickle.dump(md, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
 def check(system: System, load_binaries: bool = False) -> Report:
