@@ -27,6 +27,8 @@ _DIGESTS: dict[tuple[int, int], tuple[int, int, int, str]] = {}
 _RACY_NS = 2_000_000_000
 #: digests kept across processes (False: in the process only)
 PERSISTENT = True
+#: the cache's digest entries kept (the most recent; one small file each)
+KEPT_DIGESTS = 2048
 
 
 def file_key(path: str | Path) -> tuple[int, int, int, int] | None:
@@ -128,6 +130,22 @@ def _keep_on_disk(st: os.stat_result, digest: str) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_text(" ".join(map(str, (*_stamp(st), digest))) + "\n", encoding="ascii")
         os.replace(tmp, path)
+        prune_oldest(path.parent, KEPT_DIGESTS)
     except OSError:
         with contextlib.suppress(OSError):
             tmp.unlink()
+
+
+def prune_oldest(folder: Path, keep: int, pattern: str = "[!.]*") -> None:
+    """Remove the files of ``folder`` matching ``pattern`` beyond the ``keep`` most recently
+    modified (a cache's entries; one another process removes meanwhile is skipped)."""
+    entries = []
+    for p in folder.glob(pattern):
+        with contextlib.suppress(OSError):
+            entries.append((p.stat().st_mtime_ns, p))
+    if len(entries) <= keep:
+        return
+    entries.sort(key=lambda e: e[0], reverse=True)
+    for _mtime, p in entries[keep:]:
+        with contextlib.suppress(OSError):
+            p.unlink()

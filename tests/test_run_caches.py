@@ -473,3 +473,22 @@ def test_a_model_description_is_read_from_the_cache_by_the_fmus_digest(
     monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
     _new_process(monkeypatch)
     assert contract.read_description(fmu).guid == parsed.guid
+
+
+def test_the_cache_keeps_the_most_recent_entries(tmp_path, monkeypatch):
+    folder = tmp_path / "digests"
+    folder.mkdir()
+    for i in range(6):
+        (folder / f"e{i}").write_text("x")
+        os.utime(folder / f"e{i}", ns=(10**18 + i, 10**18 + i))
+    (folder / ".e9.123").write_text("a temporary file: not an entry")
+    filehash.prune_oldest(folder, 4)
+    assert sorted(p.name for p in folder.iterdir()) == [".e9.123", "e2", "e3", "e4", "e5"]
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)
+    monkeypatch.setattr(filehash, "KEPT_DIGESTS", 3)
+    for i in range(5):
+        f = tmp_path / f"f{i}"
+        f.write_bytes(bytes([i]))
+        filehash.sha256_file(f)
+    assert len(list((tmp_path / "cache" / "digests").iterdir())) == 3

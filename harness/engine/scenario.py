@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from helicosim.errors import ScenarioError
-from helicosim.filehash import known_sha256, sha256_bytes, sha256_file
+from helicosim.filehash import known_sha256, prune_oldest, sha256_bytes, sha256_file
 from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
 from helicosim.harness.fmi.types import FMI3_INT_RANGES
 from helicosim.paths import cache_dir
@@ -637,9 +637,7 @@ def _into_cache(digest: str, write) -> bool:
             except BaseException:
                 Path(tmp.name).unlink(missing_ok=True)
                 raise
-        kept = sorted(path.parent.glob("*.bin"), key=lambda p: p.stat().st_mtime_ns, reverse=True)
-        for old in kept[_KEPT_TABLES:]:
-            old.unlink(missing_ok=True)
+        prune_oldest(path.parent, _KEPT_TABLES, "*.bin")
     except (OSError, RuntimeError):
         return False
     return True

@@ -29,7 +29,7 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from helicosim.errors import ContractError, SystemFileError
-from helicosim.filehash import file_key, sha256_file
+from helicosim.filehash import file_key, prune_oldest, sha256_file
 from helicosim.harness.fmi.types import FMI3_NAMES, FMI3_NUMERIC, FMI3_TYPES, INT_RANGES, integer_problem
 from helicosim.paths import cache_dir
 
@@ -198,6 +198,10 @@ def _read_description(path):
     return md
 
 
+#: model descriptions the cache keeps (the most recent)
+_KEPT_DESCRIPTIONS = 64
+
+
 def _description_path(digest: str) -> Path:
     """Where the cache keeps fmpy's model description of the FMU whose bytes have SHA-256
     ``digest``, as this fmpy and this Python pickle it."""
@@ -225,6 +229,7 @@ def _keep_description(digest: str, md) -> None:
         with open(tmp, "wb") as f:
             pickle.dump(md, f, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, path)
+        prune_oldest(path.parent, _KEPT_DESCRIPTIONS, "*.pickle")
     except (OSError, pickle.PicklingError, TypeError, AttributeError):
         with contextlib.suppress(OSError):
             tmp.unlink()
