@@ -87,7 +87,8 @@ def normalized(path: Path, out: Path, checkout: Path) -> bytes:
         return data
     text = data.decode("utf-8")
     text = text.replace(str(out), "<out>").replace(str(checkout), "<checkout>")
-    text = re.sub(r"[^\s\"'`]*/helicosim/scenarios/[0-9a-f]{16}/", "<scenarios>/", text)
+    if "/helicosim/scenarios/" in text:  # (the pattern backtracks over every line of a record)
+        text = re.sub(r"[^\s\"'`]*/helicosim/scenarios/[0-9a-f]{16}/", "<scenarios>/", text)
     text = re.sub(r"this invocation took [0-9.]+ s", "this invocation took <t> s", text)
     text = re.sub(r"\| wall time \| [0-9.]+ s \|", "| wall time | <t> s |", text)
     text = re.sub(r"sha256 `[0-9a-f]+\.\.\.` guid `\{[0-9a-f-]+\}`", "sha256 <sha256> guid <guid>", text)

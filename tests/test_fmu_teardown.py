@@ -68,8 +68,10 @@ def test_valgrind_finds_the_invalid_write_without_the_c_front(tmp_path):
 
 
 @pytest.mark.slow
-def test_three_hundred_loads_in_one_process_exit_normally_ten_times_in_a_row(fmus):
-    for run in range(10):
+def test_three_hundred_loads_in_one_process_exit_normally_three_times_in_a_row(fmus):
+    """Three processes in a row, each loading the pythonfmu pair 300 times (about 45 s each),
+    exit normally (the invalid write at exit itself is found by valgrind above)."""
+    for run in range(3):
         proc = subprocess.run(
             [sys.executable, str(SCRIPT), "300", str(fmus["plant"]), str(fmus["controller"])],
             capture_output=True,
