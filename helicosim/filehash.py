@@ -14,11 +14,12 @@ recently.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import time
 from pathlib import Path
+
+from helicosim.paths import cache_dir, keep_in_cache
 
 #: (device, inode) -> (size, modification time, status change time, SHA-256)
 _DIGESTS: dict[tuple[int, int], tuple[int, int, int, str]] = {}
@@ -101,8 +102,6 @@ def _remember(path: str | Path, st: os.stat_result, digest: str, started: int) -
 
 
 def _disk_path(st: os.stat_result) -> Path:
-    from helicosim.paths import cache_dir  # noqa: PLC0415 (the cache's place: read at use)
-
     return cache_dir() / "digests" / f"{st.st_dev:x}-{st.st_ino:x}"
 
 
@@ -112,7 +111,7 @@ def _disk_digest(st: os.stat_result) -> str | None:
         return None
     try:
         fields = _disk_path(st).read_text(encoding="ascii").split()
-    except (OSError, UnicodeDecodeError):
+    except (OSError, RuntimeError, UnicodeDecodeError):  # RuntimeError: no home folder
         return None
     if len(fields) != 4 or fields[:3] != [str(x) for x in _stamp(st)] or len(fields[3]) != 64:
         return None
@@ -120,32 +119,12 @@ def _disk_digest(st: os.stat_result) -> str | None:
 
 
 def _keep_on_disk(st: os.stat_result, digest: str) -> None:
-    """Write the cache's entry (a temporary file renamed into place); a cache that cannot be
-    written keeps nothing."""
+    """Write the cache's entry; a cache that cannot be written keeps nothing."""
     if not PERSISTENT:
         return
-    path = _disk_path(st)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    line = (" ".join(map(str, (*_stamp(st), digest))) + "\n").encode("ascii")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(" ".join(map(str, (*_stamp(st), digest))) + "\n", encoding="ascii")
-        os.replace(tmp, path)
-        prune_oldest(path.parent, KEPT_DIGESTS)
-    except OSError:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-
-
-def prune_oldest(folder: Path, keep: int, pattern: str = "[!.]*") -> None:
-    """Remove the files of ``folder`` matching ``pattern`` beyond the ``keep`` most recently
-    modified (a cache's entries; one another process removes meanwhile is skipped)."""
-    entries = []
-    for p in folder.glob(pattern):
-        with contextlib.suppress(OSError):
-            entries.append((p.stat().st_mtime_ns, p))
-    if len(entries) <= keep:
+        path = _disk_path(st)
+    except RuntimeError:  # no home folder: no cache
         return
-    entries.sort(key=lambda e: e[0], reverse=True)
-    for _mtime, p in entries[keep:]:
-        with contextlib.suppress(OSError):
-            p.unlink()
+    keep_in_cache(path, lambda f: f.write(line) == len(line), KEPT_DIGESTS, "[!.]*")

@@ -11,9 +11,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from . import __version__
 from .errors import HelicosimError
@@ -38,6 +42,41 @@ def cache_dir() -> Path:
         return Path(os.environ["HELICOSIM_CACHE_DIR"]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base).expanduser() / "helicosim"
+
+
+def keep_in_cache(path: Path, write: Callable[[BinaryIO], bool], keep: int, pattern: str) -> bool:
+    """Write a cache entry through ``write(file)`` (True: written) into a temporary file beside
+    ``path``, then move it there (whole or not at all); the entries matching ``pattern``
+    beyond the ``keep`` most recent removed. False (and nothing left behind) when the cache
+    cannot be written."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".tmp_", delete=False) as tmp:
+            try:
+                if not write(tmp):
+                    raise OSError("not kept")
+                tmp.close()
+                os.replace(tmp.name, path)
+            except BaseException:
+                Path(tmp.name).unlink(missing_ok=True)
+                raise
+        prune_oldest(path.parent, keep, pattern)
+    except (OSError, RuntimeError):
+        return False
+    return True
+
+
+def prune_oldest(folder: Path, keep: int, pattern: str) -> None:
+    """Remove the files of ``folder`` matching ``pattern`` beyond the ``keep`` most recently
+    modified (a cache's entries; one another process removes meanwhile is skipped)."""
+    entries = []
+    for p in folder.glob(pattern):
+        with contextlib.suppress(OSError):
+            entries.append((p.stat().st_mtime_ns, p))
+    entries.sort(key=lambda e: e[0], reverse=True)
+    for _mtime, p in entries[keep:]:
+        with contextlib.suppress(OSError):
+            p.unlink()
 
 
 def fmu_dir() -> Path:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helicosim import filehash
+from helicosim import filehash, paths
 from helicosim.harness.engine import scenario as sc
 from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.system import contract
@@ -482,7 +482,7 @@ def test_the_cache_keeps_the_most_recent_entries(tmp_path, monkeypatch):
         (folder / f"e{i}").write_text("x")
         os.utime(folder / f"e{i}", ns=(10**18 + i, 10**18 + i))
     (folder / ".e9.123").write_text("a temporary file: not an entry")
-    filehash.prune_oldest(folder, 4)
+    paths.prune_oldest(folder, 4, "[!.]*")
     assert sorted(p.name for p in folder.iterdir()) == [".e9.123", "e2", "e3", "e4", "e5"]
     monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(filehash, "_RACY_NS", 0)

@@ -18,7 +18,6 @@ import json
 import math
 import mmap
 import os
-import tempfile
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
@@ -27,10 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from helicosim.errors import ScenarioError
-from helicosim.filehash import known_sha256, prune_oldest, sha256_bytes, sha256_file
+from helicosim.filehash import known_sha256, sha256_bytes, sha256_file
 from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
 from helicosim.harness.fmi.types import FMI3_INT_RANGES
-from helicosim.paths import cache_dir
+from helicosim.paths import cache_dir, keep_in_cache
 
 
 @dataclass
@@ -622,25 +621,14 @@ def _table_head(header_cells: list[str], rows: int, cols: int, crc: int) -> byte
 
 
 def _into_cache(digest: str, write) -> bool:
-    """Write a kept table through ``write(file)`` into a temporary file beside its place, then
-    move it there (whole or not at all); the oldest beyond the most recent few removed. False
-    (and nothing left behind) when the cache cannot be written."""
+    """Write a kept table through ``write(file)`` (:func:`~helicosim.paths.keep_in_cache`: whole
+    or not at all, the oldest beyond the most recent few removed); False when the cache
+    cannot be written."""
     try:
         path = _table_path(digest)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".tmp_", delete=False) as tmp:
-            try:
-                if not write(tmp):
-                    raise OSError("not kept")
-                tmp.close()
-                os.replace(tmp.name, path)
-            except BaseException:
-                Path(tmp.name).unlink(missing_ok=True)
-                raise
-        prune_oldest(path.parent, _KEPT_TABLES, "*.bin")
-    except (OSError, RuntimeError):
+    except RuntimeError:  # no home folder: no cache
         return False
-    return True
+    return keep_in_cache(path, write, _KEPT_TABLES, "*.bin")
 
 
 def _keep_table(digest: str, header_cells: list[str], data: np.ndarray) -> None:

@@ -13,7 +13,6 @@ variable, and reported at once.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 import os
@@ -29,9 +28,9 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from helicosim.errors import ContractError, SystemFileError
-from helicosim.filehash import file_key, prune_oldest, sha256_file
+from helicosim.filehash import file_key, sha256_file
 from helicosim.harness.fmi.types import FMI3_NAMES, FMI3_NUMERIC, FMI3_TYPES, INT_RANGES, integer_problem
-from helicosim.paths import cache_dir
+from helicosim.paths import cache_dir, keep_in_cache
 
 from .load import load_parameter_set
 from .model import System
@@ -220,19 +219,20 @@ def _kept_description(digest: str):
 
 
 def _keep_description(digest: str, md) -> None:
-    """Keep ``md`` for the next process (a temporary file renamed into place; a cache that
-    cannot be written keeps nothing)."""
-    path = _description_path(digest)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as f:
+    """Keep ``md`` for the next process; a cache that cannot be written keeps nothing."""
+
+    def write(f) -> bool:
+        try:
             pickle.dump(md, f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-        prune_oldest(path.parent, _KEPT_DESCRIPTIONS, "*.pickle")
-    except (OSError, pickle.PicklingError, TypeError, AttributeError):
-        with contextlib.suppress(OSError):
-            tmp.unlink()
+        except (pickle.PicklingError, TypeError, AttributeError):  # not picklable: not kept
+            return False
+        return True
+
+    try:
+        path = _description_path(digest)
+    except RuntimeError:  # no home folder: no cache
+        return
+    keep_in_cache(path, write, _KEPT_DESCRIPTIONS, "*.pickle")
 
 
 def check(system: System, load_binaries: bool = False) -> Report:
