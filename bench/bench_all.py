@@ -269,7 +269,7 @@ def shipped_sweep(tmp: Path, c_loop: CLoop, repeats: int) -> dict:
     spec = sweep.load_spec(spec_path)
     jobs, _values, _screens = sweep.jobs_of(spec)
     system = sweep.make_bundle(spec).system
-    stop = spec.stop_time if spec.stop_time is not None else 200.0
+    stop = spec.stop_time if spec.stop_time is not None else _last_time(spec.scenarios[0])
     steps = int(round((stop - system.start_time) / system.step))
     around = [c_loop.run() for _ in range(repeats)]
     cpu, _rss = usage(
@@ -285,6 +285,12 @@ def shipped_sweep(tmp: Path, c_loop: CLoop, repeats: int) -> dict:
         "c_loop_us_per_step": round(c_us, 3),
         "floor_s": round(len(jobs) * steps * c_us * 1e-6, 2),
     }
+
+
+def _last_time(scenario: str) -> float:
+    """The last row's time of a shipped scenario (a sweep without a stop time runs to it)."""
+    last = library.path(scenario).read_text().rstrip("\n").rsplit("\n", 1)[-1]
+    return float(last.split(",", 1)[0])
 
 
 def target(value: float, limit: float) -> dict:
