@@ -17,7 +17,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import IO
 
 from . import __version__
 from .errors import HelicosimError
@@ -44,7 +44,7 @@ def cache_dir() -> Path:
     return Path(base).expanduser() / "helicosim"
 
 
-def keep_in_cache(path: Path, write: Callable[[BinaryIO], bool], keep: int, pattern: str) -> bool:
+def keep_in_cache(path: Path, write: Callable[[IO[bytes]], bool], keep: int, pattern: str) -> bool:
     """Write a cache entry through ``write(file)`` (True: written) into a temporary file beside
     ``path``, then move it there (whole or not at all); the entries matching ``pattern``
     beyond the ``keep`` most recent removed. False (and nothing left behind) when the cache
