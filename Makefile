@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install -qq --disable-pip-version-check
+#: the pinned versions of every package installed into .venv (see the file)
+PINS   := -c constraints.txt
 FMUS   := $(foreach d,. native fmi3,build/fmus/$(d)/Heli3Dof.fmu build/fmus/$(d)/Heli3DofController.fmu)
 #: the project's Python packages (editable install: imported from these folders)
 PY_PACKAGES := helicosim harness fmu_src plant_fmu controller_fmu scenarios systems
@@ -18,14 +20,14 @@ $(BIN)/python:
 	@$(PYTHON) -m venv $(VENV)
 	@$(PIP) --upgrade pip
 
-$(BIN)/.installed: pyproject.toml | $(BIN)/python
+$(BIN)/.installed: pyproject.toml constraints.txt | $(BIN)/python
 	@echo "[setup] installing helicosim and its dependencies (fmpy, pythonfmu, numpy, pandas, pyarrow, matplotlib, ziglang)"
-	@$(PIP) -e .
+	@$(PIP) $(PINS) -e .
 	@touch $@
 
-$(BIN)/.installed-test: pyproject.toml $(BIN)/.installed
+$(BIN)/.installed-test: pyproject.toml constraints.txt $(BIN)/.installed
 	@echo "[setup] installing the test and lint tools (pytest, scipy, libcosimpy, dask, ruff, import-linter, mypy, build)"
-	@$(PIP) -e '.[test]'
+	@$(PIP) $(PINS) -e '.[test]'
 	@touch $@
 
 # the bytecode of the project's modules, written once here: with PYTHONDONTWRITEBYTECODE set

@@ -1,7 +1,8 @@
 """The shipped suite and the paper study write the same bytes as before the harness was split
 into subpackages (main at 432f822): every entry's ``results.csv``, ``metrics.json`` and
 ``manifest.json``, ``suite.json``, the study's ``tables.csv`` and ``report.md``, and the
-robustness sweep's ``sweep.csv``, ``sweep.parquet``, ``sweep.json`` and ``summary.md``.
+robustness sweep's ``sweep.csv``, ``sweep.parquet`` (its content: the bytes carry pyarrow's
+version), ``sweep.json`` and ``summary.md``.
 
 What legitimately differs between two checkouts or two invocations is normalized before
 hashing, and nothing else: the checkout folder, the output folder and the scenario cache
@@ -62,7 +63,7 @@ STUDY = {
     "tables.csv": "df605a01723ab521bf3e8f60b141662e1f0d977381a449a8d75a682bcabbcc8a",
     "report.md": "87a634d1749c1a40b70745c92ec694dec9bb0442659e9d6ff57028750c844450",
     "robustness/sweep.csv": "e65398a28d6dc9f8fed7a871da96b3c9f86125f498b27a381110bfe2ba587bf4",
-    "robustness/sweep.parquet": "e26ea8a5e150f65e9114bdbc61e4c3702805440f103c35056adae3e17d306e2a",
+    "robustness/sweep.parquet": "1d3f17b732a7010fcc125a45ec324afabd4247380ca93d7a3765043d08249407",
     "robustness/sweep.json": "85ac567f8c4c64ab6ec656e87c58dbb273993611c2be8257680b6b75a69b19dd",
     "robustness/summary.md": "78b352442a9fbfe2070fd79e377a6254e198c67c4c9cdefed194372eccad23bf",
 }
@@ -79,9 +80,30 @@ def _drop_volatile(x):
     return x
 
 
+def parquet_content(path: Path) -> bytes:
+    """What a Parquet file holds, without the writer's version strings (pyarrow's
+    ``created_by``, pandas' ``creator`` and ``pandas_version``): its fields with their types,
+    the rest of the pandas metadata (index, column types) and every column's values."""
+    import pyarrow.parquet as pq  # noqa: PLC0415 (lazy: only for the Parquet files)
+
+    table = pq.read_table(path)
+    meta = {}
+    for key, value in (table.schema.metadata or {}).items():
+        doc = json.loads(value) if key == b"pandas" else value.decode()
+        if isinstance(doc, dict):
+            doc = {k: v for k, v in doc.items() if k not in ("creator", "pandas_version")}
+        meta[key.decode()] = doc
+    fields = [[f.name, str(f.type), f.nullable] for f in table.schema]
+    columns = {name: table.column(name).to_pylist() for name in table.column_names}
+    return json.dumps([fields, meta, columns], sort_keys=True).encode("utf-8")
+
+
 def normalized(path: Path, out: Path, checkout: Path) -> bytes:
     """The bytes of ``path`` with the checkout, output and scenario-cache folders replaced
-    by placeholders (text files) and volatile keys dropped (JSON); binary files as they are."""
+    by placeholders (text files) and volatile keys dropped (JSON); a Parquet file's content
+    (:func:`parquet_content`); other binary files as they are."""
+    if path.suffix == ".parquet":
+        return parquet_content(path)
     data = path.read_bytes()
     if path.suffix not in (".json", ".md", ".csv"):
         return data
