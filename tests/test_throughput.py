@@ -4,6 +4,8 @@ where the FMU can hold Python objects, and the records are the same either way."
 from __future__ import annotations
 
 import gc
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -203,3 +205,48 @@ def test_a_failed_reset_frees_the_instance(variant_fmus, monkeypatch):
     )
     res = harness.run("tracking_gust", **kw)
     assert res.ok and not instances._KEPT
+
+
+_REFAULT = """
+import resource, sys
+from helicosim.harness.batch import sweep
+from helicosim.harness.engine import heap
+from helicosim.paths import package_dir
+if sys.argv[1] == "kept":
+    assert heap.keep_freed_memory()
+spec = sweep.load_spec(package_dir("helicosim.scenarios") / "robustness.toml")
+jobs, _, _ = sweep.jobs_of(spec)
+bundle = sweep.make_bundle(spec)
+faults = []
+for job in jobs[:6]:
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    assert sweep.run_job(job, bundle)["status"] == "complete"
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+print(min(faults[2:]))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_a_sweep_worker_keeps_the_pages_a_run_freed_for_the_next():
+    """With the pool workers' allocator settings, a sweep run (200 s of the shipped robustness
+    sweep) faults almost no page in once runs before it have freed theirs; with glibc's
+    defaults every run faults its record and metrics' pages in again."""
+
+    def faults(mode: str) -> int:
+        out = subprocess.run([sys.executable, "-c", _REFAULT, mode], capture_output=True, text=True, check=True)
+        return int(out.stdout.split()[-1])
+
+    default, kept = faults("default"), faults("kept")
+    assert default > 1000  # about 1,800 on Linux x86-64 (4 KiB pages)
+    assert kept < 100
+
+
+def test_pool_workers_keep_freed_memory(monkeypatch):
+    from helicosim.harness.batch import pool
+
+    calls = []
+    monkeypatch.setattr(pool.heap, "keep_freed_memory", lambda: calls.append(1))
+    monkeypatch.setattr(pool.lifeline, "die_with_parent", lambda parent=None: None)
+    monkeypatch.setattr(pool.signal, "signal", lambda *a: None)
+    pool._worker_init(None, (), None, ())
+    assert calls == [1]

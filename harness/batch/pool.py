@@ -27,7 +27,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from multiprocessing import get_context
 from typing import Any
 
-from helicosim.harness.engine import lifeline, loop
+from helicosim.harness.engine import heap, lifeline, loop
 
 _STOP = None  # in a worker: the parent's stop event
 
@@ -59,6 +59,7 @@ def _worker_init(stop, preload: tuple[str, ...], setup: Callable | None, setup_a
     # Process.ident is its process id
     parent = multiprocessing.parent_process()
     lifeline.die_with_parent(parent.ident if parent is not None else None)
+    heap.keep_freed_memory()  # one run after another: each reuses the pages the one before freed
     # what a job needs after its run (Parquet for baselines) is imported now, so that a job
     # whose results are written returns them at once
     for name in preload:
