@@ -233,7 +233,9 @@ def test_a_sweep_worker_keeps_the_pages_a_run_freed_for_the_next():
     defaults every run faults its record and metrics' pages in again."""
 
     def faults(mode: str) -> int:
-        out = subprocess.run([sys.executable, "-c", _REFAULT, mode], capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, "-c", _REFAULT, mode], capture_output=True, text=True, check=True
+        )
         return int(out.stdout.split()[-1])
 
     default, kept = faults("default"), faults("kept")
