@@ -447,41 +447,54 @@ def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(varia
     assert (out / "sweep.parquet").is_file()
 
 
-# `helicosim sweep` with the signal sent from inside concurrent.futures.wait(), half-way through
-# taking every future's lock (_AcquireFutures.__enter__ as the library has it, one line added):
-# raised there, its KeyboardInterrupt left locks held, and the pool's manager thread, which
-# the interpreter joins at exit, waited for them forever
+# `helicosim sweep` with the signal sent while the parent waits for the next run to end,
+# from inside the wait (the queue the ended runs are put on, blocked in its C code), and
+# while the pool's thread puts an ended run on it. Raised inside a wait on other threads'
+# locks (concurrent.futures.wait() takes every future's lock in turn), a KeyboardInterrupt
+# once left a lock held, and the pool's manager thread, which the interpreter joins at exit,
+# waited for it forever: the pool now raises it only between two waits
 _SIGNAL_INSIDE_WAIT = """
-import multiprocessing, os, sys
-from concurrent.futures import _base
+import multiprocessing, os, queue, sys, threading
+from helicosim.harness.batch import pool
 from helicosim.app import main
 
-calls = 0
+calls = puts = 0
 
-def enter(self):
-    global calls
-    calls += 1
-    for i, future in enumerate(self.futures):
-        future._condition.acquire()
-        if calls == 3 and i == len(self.futures) // 2:
-            workers = [p.pid for p in multiprocessing.active_children()]
-            print("workers:", *workers, file=sys.stderr, flush=True)
-            os.kill(os.getpid(), int(sys.argv[1]))
+class Queue(queue.SimpleQueue):
+    def _signal(self):
+        workers = [p.pid for p in multiprocessing.active_children()]
+        print("workers:", *workers, file=sys.stderr, flush=True)
+        os.kill(os.getpid(), int(sys.argv[1]))
 
-_base._AcquireFutures.__enter__ = enter
-sys.exit(main(sys.argv[2:]))
+    def get(self, *args, **kwargs):
+        global calls
+        calls += 1
+        if calls == 3 and sys.argv[2] == "get":
+            # from another thread, 50 ms on: the main thread is blocked in get() by then
+            threading.Timer(0.05, self._signal).start()
+        return super().get(*args, **kwargs)
+
+    def put(self, item, *args, **kwargs):
+        global puts
+        puts += 1
+        if puts == 2 and sys.argv[2] == "put":
+            self._signal()  # in the pool's thread, on its way to the queue
+        return super().put(item, *args, **kwargs)
+
+pool.queue.SimpleQueue = Queue
+sys.exit(main(sys.argv[3:]))
 """
 
 
+@pytest.mark.parametrize("where", ["get", "put"])
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "sigint"])
-def test_sweep_signalled_inside_the_pools_wait_exits_and_leaves_no_process(variant_fmus, tmp_path, sig):
-    from concurrent.futures import _base
-
-    assert hasattr(_base, "_AcquireFutures"), "the library's wait() as this test knows it"
+def test_sweep_signalled_inside_the_pools_wait_exits_and_leaves_no_process(
+    variant_fmus, tmp_path, sig, where
+):
     out = tmp_path / "o"
     args = ["sweep", str(_long_sweep(tmp_path)), "--out", str(out), "--jobs", "2"]
     proc = popen(
-        [sys.executable, "-c", _SIGNAL_INSIDE_WAIT, str(int(sig)), *args],
+        [sys.executable, "-c", _SIGNAL_INSIDE_WAIT, str(int(sig)), where, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

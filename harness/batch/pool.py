@@ -7,6 +7,10 @@ interrupted, the parent sets the stop event: runs in flight see it within 64 ste
 with their partial records, jobs not started are cancelled (or return None at once), and a
 worker still busy after a second (stuck in an FMU) is ended.
 
+Each job's future puts itself on a queue as it ends, and the parent takes them from there one
+at a time: ``concurrent.futures.wait()`` would walk every pending future for each one that
+ends (quadratic in the number of jobs: 7 s of the parent's CPU for 4,000 jobs).
+
 While the pool runs, the parent's Python handlers of SIGINT and SIGTERM (Ctrl-C's
 KeyboardInterrupt, :func:`sigterm_as_interrupt`) are deferred to the points between two waits
 (at most :data:`POLL` s apart): raised at any other point, the exception could land inside
@@ -19,11 +23,12 @@ from __future__ import annotations
 
 import importlib
 import multiprocessing
+import queue
 import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Any
 
@@ -107,17 +112,27 @@ def run_pool(
         )
         finished = False
         left: set[Future] = set()
+        # each future puts itself here as it ends (from the pool's thread): the parent takes
+        # them one at a time, where wait() would walk every pending future for each one
+        ended: queue.SimpleQueue[Future] = queue.SimpleQueue()
         try:
-            left = {pool.submit(_call, fn, item) for item in items}
+            for item in items:
+                fut = pool.submit(_call, fn, item)
+                left.add(fut)
+                fut.add_done_callback(ended.put)
             while left:
-                ended, _ = wait(left, timeout=POLL, return_when=FIRST_COMPLETED)
+                try:
+                    fut = ended.get(timeout=POLL)
+                except queue.Empty:
+                    fut = None
                 signals.deliver()  # Ctrl-C or SIGTERM meanwhile: KeyboardInterrupt here
-                for fut in ended:
-                    left.discard(fut)
-                    r = fut.result()
-                    if r is None:
-                        raise KeyboardInterrupt
-                    done(r)
+                if fut is None:
+                    continue
+                left.discard(fut)
+                r = fut.result()
+                if r is None:
+                    raise KeyboardInterrupt
+                done(r)
             finished = True
         except KeyboardInterrupt:
             stop.set()
