@@ -10,6 +10,14 @@ The commands run OpenBLAS (NumPy's and SciPy's linear algebra) on one thread unl
 parallel work is one process per core (sweeps, suites), and starting a BLAS thread per core
 costs every command about 0.1 s of CPU at its ``import numpy``. The figures do not depend on
 it (the shipped calibration is reproduced bit for bit either way).
+
+They also run OpenBLAS's SkylakeX kernels on every x86-64 CPU with the AVX-512 subsets those
+use, unless ``OPENBLAS_CORETYPE`` says otherwise. OpenBLAS picks its kernels by CPU model
+(SkylakeX on Intel's AVX-512 CPUs, Haswell on AMD's, Zen 4 included), and the kernels round
+differently in the last bits. The trust-region steps of a calibration follow them, and an
+ill-conditioned fit ends elsewhere: the shipped calibration (fitted with SkylakeX) gave
+another parameter set with Haswell's kernels from the same seed. Elsewhere (no AVX-512, other
+architectures) OpenBLAS keeps its own choice, and a calibration may then end at another set.
 """
 
 from __future__ import annotations
@@ -19,6 +27,27 @@ import sys
 
 #: OpenBLAS threads of a command (set before NumPy loads; an environment's value is kept)
 BLAS_THREADS = "1"
+#: OpenBLAS's kernels where the CPU runs them (set before NumPy loads; as above)
+BLAS_KERNEL = "SkylakeX"
+#: the CPU flags (Linux /proc/cpuinfo names) that OpenBLAS's SkylakeX kernels need
+BLAS_KERNEL_FLAGS = frozenset({"avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl"})
+
+
+def cpu_flags(cpuinfo: str = "/proc/cpuinfo") -> frozenset[str]:
+    """The first processor's flags (empty where there is no such file: not Linux)."""
+    try:
+        with open(cpuinfo) as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return frozenset(line.partition(":")[2].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+def blas_kernel(flags: frozenset[str]) -> str | None:
+    """The OpenBLAS kernels a command asks for on a CPU with ``flags`` (None: OpenBLAS's own)."""
+    return BLAS_KERNEL if BLAS_KERNEL_FLAGS <= flags else None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"helicosim {__version__}")
         return 0
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
+    if "OPENBLAS_CORETYPE" not in os.environ:
+        kernel = blas_kernel(cpu_flags())
+        if kernel is not None:
+            os.environ["OPENBLAS_CORETYPE"] = kernel
     try:
         from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
 

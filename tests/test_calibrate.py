@@ -6,6 +6,7 @@ shipped `calibrated` set against the counts it must reach."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tomllib
@@ -15,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helicosim.__main__ import blas_kernel, cpu_flags
 from helicosim.errors import HelicosimError, SystemFileError
 from helicosim.harness.api import run
 from helicosim.harness.batch import calibrate
@@ -339,12 +341,37 @@ def test_tied_values_follow_the_fitted_ones_into_the_parameter_file(tmp_path, me
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(
+    blas_kernel(cpu_flags()) is None,
+    reason="the shipped set was fitted with OpenBLAS's SkylakeX kernels, which this CPU cannot "
+    "run (no AVX-512): its own kernels round differently and the fit may end elsewhere",
+)
 def test_shipped_calibration_reproduces_the_shipped_parameter_set(tmp_path):
-    """The shipped spec from its seed gives systems/params/calibrated.toml byte for byte
-    (about 400 runs of 200 s on the native FMUs); regenerate that file after a change of the
-    models' numbers with `helicosim calibrate --out DIR` and copy DIR/calibrated.toml."""
+    """`helicosim calibrate` of the shipped spec from its seed gives
+    systems/params/calibrated.toml byte for byte (about 200 evaluations of two 200 s runs on
+    the native FMUs; OpenBLAS's kernels as the command sets them, see helicosim.__main__);
+    regenerate that file after a change of the models' numbers with `helicosim calibrate --out
+    DIR` and copy DIR/calibrated.toml."""
     spec = package_dir("helicosim.scenarios") / "calibration.toml"
-    assert calibrate.run_calibration(spec, out=tmp_path / "out", jobs=2, progress=False) == 0
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS")}
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "helicosim",
+            "calibrate",
+            str(spec),
+            "--out",
+            str(tmp_path / "out"),
+            "--jobs",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
     shipped = package_dir("helicosim.systems") / "params" / "calibrated.toml"
     assert (tmp_path / "out" / "calibrated.toml").read_bytes() == shipped.read_bytes()
 

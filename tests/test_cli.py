@@ -305,11 +305,12 @@ from helicosim import app
 seen = {}
 def probe(argv=None):
     seen["threads"] = os.environ.get("OPENBLAS_NUM_THREADS")
+    seen["kernel"] = os.environ.get("OPENBLAS_CORETYPE", "-")
     seen["numpy_loaded"] = "numpy" in sys.modules
     return 0
 app.main = probe
 assert entry.main(["check"]) == 0
-print(seen["threads"], seen["numpy_loaded"])
+print(seen["threads"], seen["numpy_loaded"], seen["kernel"])
 """
 
 
@@ -322,7 +323,37 @@ def test_a_command_runs_openblas_on_one_thread_unless_the_environment_says(given
         env["OPENBLAS_NUM_THREADS"] = given
     proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == [expected, "False"]
+    assert proc.stdout.split()[:2] == [expected, "False"]
+
+
+@pytest.mark.parametrize("given", [None, "Haswell"])
+def test_a_command_asks_for_openblas_skylakex_kernels_where_the_cpu_runs_them(given):
+    """Set before NumPy loads, on a CPU with the AVX-512 subsets (none elsewhere); a value in
+    the environment is kept."""
+    from helicosim import __main__ as entry
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+    if given is not None:
+        env["OPENBLAS_CORETYPE"] = given
+    proc = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    expected = given or entry.blas_kernel(entry.cpu_flags()) or "-"
+    assert proc.stdout.split()[1:] == ["False", expected]
+
+
+def test_the_openblas_kernel_follows_the_cpus_flags(tmp_path):
+    from helicosim import __main__ as entry
+
+    skx = "fpu sse2 avx2 avx512f avx512dq avx512cd avx512bw avx512vl avx512vnni"
+    zen3 = "fpu sse2 avx2 fma bmi2"
+    for flags, expected in ((skx, "SkylakeX"), (zen3, None), ("avx512f avx512cd", None)):
+        info = tmp_path / "cpuinfo"
+        info.write_text(f"processor\t: 0\nvendor_id\t: x\nflags\t\t: {flags}\nbugs\t\t: y\n")
+        assert entry.blas_kernel(entry.cpu_flags(str(info))) == expected
+    assert entry.cpu_flags(str(tmp_path / "none")) == frozenset()
+    arm = tmp_path / "arm"
+    arm.write_text("processor\t: 0\nFeatures\t: fp asimd sve\n")
+    assert entry.blas_kernel(entry.cpu_flags(str(arm))) is None
 
 
 def test_ctrl_c_while_the_program_starts_up_is_one_line_and_exit_130(monkeypatch, capsys):
