@@ -13,8 +13,8 @@ it (the shipped calibration is reproduced bit for bit either way).
 
 They also run OpenBLAS's SkylakeX kernels on every x86-64 CPU with the AVX-512 subsets those
 use, unless ``OPENBLAS_CORETYPE`` says otherwise. OpenBLAS picks its kernels by CPU model
-(SkylakeX on Intel's AVX-512 CPUs, Haswell on AMD's, Zen 4 included), and the kernels round
-differently in the last bits. The trust-region steps of a calibration follow them, and an
+(SkylakeX or a successor on Intel's AVX-512 CPUs, Haswell on AMD's, Zen 4 included), and
+they round differently in the last bits. The trust-region steps of a calibration follow them, and an
 ill-conditioned fit ends elsewhere: the shipped calibration (fitted with SkylakeX) gave
 another parameter set with Haswell's kernels from the same seed. Elsewhere (no AVX-512, other
 architectures) OpenBLAS keeps its own choice, and a calibration may then end at another set.
