@@ -1,5 +1,5 @@
 """Packaging tier: the wheel alone, installed into a fresh virtual environment, works from an
-empty folder (build, check, run a shipped scenario by name, suite, study)."""
+empty folder (build, check, run a shipped scenario by name, suite, study, the shipped sweep)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,21 @@ def test_wheel_in_a_fresh_venv_builds_checks_runs_suite_and_study(wheel, tmp_pat
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     py = env_dir / "bin" / "python"
-    _run([str(py), "-m", "pip", "install", "--quiet", "--disable-pip-version-check", str(wheel)])
+    # the versions the suite runs with (pip's cache holds them already): the wheel is on test here
+    constraints = str(ROOT / "constraints.txt")
+    _run(
+        [
+            str(py),
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "-c",
+            constraints,
+            str(wheel),
+        ]
+    )
     work = tmp_path / "empty"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
@@ -90,8 +104,11 @@ def test_wheel_in_a_fresh_venv_builds_checks_runs_suite_and_study(wheel, tmp_pat
         "stop_time = 20.0\nwindow = [10.0, 20.0]\nmax = { max_abs_e_eps_deg = 20.0 }\n"
     )
     assert "PASS" in helicosim("suite", "short.toml", "--jobs", "1").stdout
-    helicosim("study", "--params", "paper", "--jobs", "2")
+    helicosim("study", "--params", "paper", "--jobs", "2", "--no-robustness")
     assert (work / "out" / "study" / "report.html").is_file()
+    # the shipped robustness sweep (its spec and feasibility screen from the wheel), two samples
+    helicosim("sweep", "--only", "0", "1", "--jobs", "2", "--out", "sw")
+    assert "8 runs recorded" in (work / "sw" / "summary.md").read_text()
     no_harness = subprocess.run(
         [str(py), "-c", "import harness"], cwd=work, env=env, capture_output=True, text=True
     )
