@@ -122,14 +122,14 @@ def run_pool(
                 fut.add_done_callback(ended.put)
             while left:
                 try:
-                    fut = ended.get(timeout=POLL)
+                    one: Future | None = ended.get(timeout=POLL)
                 except queue.Empty:
-                    fut = None
+                    one = None
                 signals.deliver()  # Ctrl-C or SIGTERM meanwhile: KeyboardInterrupt here
-                if fut is None:
+                if one is None:
                     continue
-                left.discard(fut)
-                r = fut.result()
+                left.discard(one)
+                r = one.result()
                 if r is None:
                     raise KeyboardInterrupt
                 done(r)
@@ -178,6 +178,29 @@ class Deferred:
     def __exit__(self, *exc: object) -> None:
         for sig, handler in self.previous.items():
             signal.signal(sig, handler)
+
+
+class Finishing:
+    """Ctrl-C and SIGTERM held while a suite or sweep writes what it has (its table, summary,
+    reports): they are written whole, then ``interrupted`` says whether a signal came meanwhile
+    (a second Ctrl-C after the first stopped the runs, say). Main thread only; SIGTERM is
+    Ctrl-C's twin here (:func:`sigterm_as_interrupt`: the exit code follows the last one)."""
+
+    interrupted = False
+
+    def __enter__(self) -> Finishing:
+        self._restore = sigterm_as_interrupt()
+        self._held = Deferred().__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._held.__exit__(*exc)
+        try:
+            self._held.deliver()
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
+            self._restore()
 
 
 def _stop(pool: ProcessPoolExecutor, left: set[Future]) -> list:
