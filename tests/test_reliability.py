@@ -18,6 +18,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from waiting import alive, children, finish, popen, wait_for
 
@@ -445,6 +446,106 @@ def test_sigterm_sweep_exits_143_with_a_message_and_keeps_finished_records(varia
     records = list((out / "runs").glob("*.json"))
     assert len(records) >= 2 and all(json.loads(p.read_text())["status"] == "complete" for p in records)
     assert (out / "sweep.parquet").is_file()
+
+
+# `helicosim sweep` interrupted, then signalled again while it writes its table and summary
+# (from inside build_table, and from inside the summary): the second signal waits for them
+_SIGNAL_WHILE_WRITING = """
+import os, sys
+from helicosim.harness.batch import sweep, sweep_report
+from helicosim.app import main
+
+first, again = int(sys.argv[1]), int(sys.argv[2])
+real_table, real_summary = sweep.build_table, sweep_report.write_summary
+
+def table(*args, **kwargs):
+    os.kill(os.getpid(), again)
+    return real_table(*args, **kwargs)
+
+def summary(*args, **kwargs):
+    os.kill(os.getpid(), again)
+    return real_summary(*args, **kwargs)
+
+real_run_todo = sweep._run_todo
+def run_todo(out, spec, todo, *args):
+    # the first signal once two runs are recorded (the pool stops, the sweep is interrupted)
+    import threading, time
+    def watch():
+        while len(list((out / "runs").glob("*.json"))) < 2:
+            time.sleep(0.01)
+        os.kill(os.getpid(), first)
+    threading.Thread(target=watch, daemon=True).start()
+    return real_run_todo(out, spec, todo, *args)
+
+sweep._run_todo, sweep.build_table, sweep_report.write_summary = run_todo, table, summary
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+@pytest.mark.parametrize(
+    "first, again",
+    [(signal.SIGINT, signal.SIGINT), (signal.SIGTERM, signal.SIGTERM), (signal.SIGINT, signal.SIGTERM)],
+)
+def test_a_second_signal_while_the_table_is_written_waits_for_it(variant_fmus, tmp_path, first, again):
+    out = tmp_path / "o"
+    args = ["sweep", str(_long_sweep(tmp_path)), "--out", str(out), "--jobs", "2"]
+    proc = popen(
+        [sys.executable, "-c", _SIGNAL_WHILE_WRITING, str(int(first)), str(int(again)), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _, err = finish(proc)
+    assert proc.returncode == (143 if signal.SIGTERM in (first, again) else 130), err
+    assert "rerun the same command to resume" in err and "Traceback" not in err, err
+    records = list((out / "runs").glob("*.json"))
+    table = pd.read_parquet(out / "sweep.parquet")
+    assert len(records) >= 2 and len(table) == len(records)
+    assert len(pd.read_csv(out / "sweep.csv")) == len(records)
+    assert "runs recorded" in (out / "summary.md").read_text()
+    assert not list(out.glob(".*.part"))
+
+
+# `helicosim suite` interrupted, then signalled again while it prints its table and writes
+# suite.json: the second signal waits for them
+_SUITE_SIGNAL_WHILE_WRITING = """
+import os, sys, threading, time
+from pathlib import Path
+from helicosim.harness.batch import suite
+from helicosim.app import main
+
+first, again, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+real_table = suite.format_table
+
+def table(*args, **kwargs):
+    os.kill(os.getpid(), again)
+    return real_table(*args, **kwargs)
+
+def watch():
+    while len(list(out.glob("*/manifest.json"))) < 3:
+        time.sleep(0.01)
+    os.kill(os.getpid(), first)
+
+suite.format_table = table
+threading.Thread(target=watch, daemon=True).start()
+sys.exit(main(["suite", "--jobs", "2", "--out", str(out)]))
+"""
+
+
+@pytest.mark.parametrize("first, again", [(signal.SIGINT, signal.SIGINT), (signal.SIGTERM, signal.SIGTERM)])
+def test_a_second_signal_while_the_suite_writes_suite_json_waits_for_it(fmus, tmp_path, first, again):
+    out = tmp_path / "suite"
+    proc = popen(
+        [sys.executable, "-c", _SUITE_SIGNAL_WHILE_WRITING, str(int(first)), str(int(again)), str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _, err = finish(proc)
+    assert proc.returncode == (143 if again == signal.SIGTERM else 130), err
+    assert "suite interrupted by" in err and "Traceback" not in err, err
+    doc = json.loads((out / "suite.json").read_text())
+    assert doc["interrupted"] is True and len(doc["entries"]) >= 1
 
 
 # `helicosim sweep` with the signal sent while the parent waits for the next run to end,

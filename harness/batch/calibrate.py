@@ -88,9 +88,10 @@ import numpy as np
 
 from helicosim.errors import HelicosimError, SystemFileError
 from helicosim.harness.api import resolve_scenario, start_values, strict_json
-from helicosim.harness.batch import sweep
+from helicosim.harness.batch import pool, sweep
 from helicosim.harness.batch.sweep import Job
 from helicosim.harness.composition import current as application
+from helicosim.harness.engine import lifeline
 from helicosim.harness.system.contract import check
 from helicosim.harness.system.load import load_parameter_set, load_system
 from helicosim.harness.system.toml import read_toml
@@ -1142,18 +1143,27 @@ def run_calibration(
         return 130
     system = load_system(spec.system)
     base = load_parameter_set(system, spec.params) if spec.params else {}
-    written = write_outputs(spec, res, out, base, system, time.perf_counter() - t0)
-    marker.write_text(
-        strict_json(
-            {
-                "spec": str(spec.path),
-                "stopped": res.stopped,
-                **dataclasses.asdict(res.counters),
-                "cost_before": res.cost_before,
-                "cost_after": res.cost_after,
-            }
+    # Ctrl-C or SIGTERM while the outputs are written waits for them (written whole)
+    with pool.Finishing() as finishing:
+        written = write_outputs(spec, res, out, base, system, time.perf_counter() - t0)
+        marker.write_text(
+            strict_json(
+                {
+                    "spec": str(spec.path),
+                    "stopped": res.stopped,
+                    **dataclasses.asdict(res.counters),
+                    "cost_before": res.cost_before,
+                    "cost_after": res.cost_after,
+                }
+            )
         )
-    )
+    if finishing.interrupted:
+        print(
+            f"helicosim: calibration interrupted by {lifeline.signal_name()} after its results were "
+            f"written to {out}",
+            file=sys.stderr,
+        )
+        return lifeline.exit_code()
     for c in written["counts"]:
         print(
             f"  {c['cells']:<28} {c['within x2 before']:>3} -> {c['within x2 after']:>3} of {c['n']} within x2",

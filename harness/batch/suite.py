@@ -513,26 +513,30 @@ def run_suite(
         results, interrupted = exc.results, True
     finally:
         restore()
-    for r in results:
-        if r.get("diff") is not None:
-            print(f"changes of {r['id']} against its baseline:")
-            print("\n".join(f"  {line}" for line in r["diff"]))
-    if results:
-        print(format_table(results, man.table))
-    signals = {e.id: e.baseline_signals for e in entries}
-    for r in results:
-        if r.get("accepted"):
-            print(f"accepted {r['id']} as its baseline in {man.baselines / r['id']}")
-        elif accept is not None and (not accept or r["id"] in accept) and not signals.get(r["id"]):
-            print(f"nothing to accept for {r['id']}: it has no check and no record signals")
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))
-        print(f"results in {out}")
-    if junit is not None:
-        print(f"JUnit XML in {write_junit(results, Path(junit), man.path.stem)}")
-    if html is not None and results:
-        print(f"dashboard in {write_dashboard(results, entries, man, Path(html))}")
+    # Ctrl-C or SIGTERM now (a second one, after the runs stopped) waits for suite.json and
+    # the reports: they are written whole, then the suite ends as interrupted
+    with pool.Finishing() as finishing:
+        for r in results:
+            if r.get("diff") is not None:
+                print(f"changes of {r['id']} against its baseline:")
+                print("\n".join(f"  {line}" for line in r["diff"]))
+        if results:
+            print(format_table(results, man.table))
+        signals = {e.id: e.baseline_signals for e in entries}
+        for r in results:
+            if r.get("accepted"):
+                print(f"accepted {r['id']} as its baseline in {man.baselines / r['id']}")
+            elif accept is not None and (not accept or r["id"] in accept) and not signals.get(r["id"]):
+                print(f"nothing to accept for {r['id']}: it has no check and no record signals")
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))
+            print(f"results in {out}")
+        if junit is not None:
+            print(f"JUnit XML in {write_junit(results, Path(junit), man.path.stem)}")
+        if html is not None and results:
+            print(f"dashboard in {write_dashboard(results, entries, man, Path(html))}")
+    interrupted = interrupted or finishing.interrupted
     if interrupted:
         print(
             f"helicosim: suite interrupted by {lifeline.signal_name()}: {len(results)} of "

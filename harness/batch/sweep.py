@@ -100,7 +100,7 @@ from helicosim.harness.system.load import load_system
 from helicosim.harness.system.model import System
 from helicosim.harness.system.toml import read_toml
 from helicosim.harness.system.typed import convert, finite_number, key_error
-from helicosim.pathrule import holds_out_lock, inside
+from helicosim.pathrule import export, holds_out_lock, inside
 from helicosim.paths import cache_dir, default_system
 
 _DISTRIBUTIONS = ("uniform", "normal", "relative", "choice")
@@ -952,16 +952,20 @@ def run_sweep(
     t0 = time.perf_counter()
     failed, interrupted = _run_todo(out, spec, todo, scheduler, n_jobs, progress)
     seconds = time.perf_counter() - t0
-    records = [
-        json.loads(_record_path(out, j.key).read_text())
-        for j in all_jobs
-        if _record_path(out, j.key).is_file()
-    ]
-    table = build_table(spec, records, values, screens, only)
-    write_table(table, out)
-    from helicosim.harness.batch.sweep_report import write_summary  # noqa: PLC0415 (lazy: the summary brings pandas, which a worker never needs)
+    # Ctrl-C or SIGTERM now (a second one, after the runs stopped) waits for the table and
+    # the summary: they are written whole, then the sweep ends as interrupted
+    with pool.Finishing() as finishing:
+        records = [
+            json.loads(_record_path(out, j.key).read_text())
+            for j in all_jobs
+            if _record_path(out, j.key).is_file()
+        ]
+        table = build_table(spec, records, values, screens, only)
+        write_table(table, out)
+        from helicosim.harness.batch.sweep_report import write_summary  # noqa: PLC0415 (lazy: the summary brings pandas, which a worker never needs)
 
-    write_summary(spec, table, out, seconds)
+        write_summary(spec, table, out, seconds)
+    interrupted = interrupted or finishing.interrupted
     for r in failed[:5]:
         print(
             f"  sample {r['sample']} {r['controller']}: {r['status']}: {r['message'][:200]}", file=sys.stderr
@@ -1161,5 +1165,7 @@ def build_table(
 
 
 def write_table(table, out: Path) -> None:
-    table.to_parquet(out / "sweep.parquet", index=False)
-    table.to_csv(out / "sweep.csv", index=False)
+    """sweep.parquet and sweep.csv, each written beside and moved into place (whole or the
+    one before)."""
+    export(out / "sweep.parquet", lambda tmp: table.to_parquet(tmp, index=False), "sweep table")
+    export(out / "sweep.csv", lambda tmp: table.to_csv(tmp, index=False), "sweep table")
