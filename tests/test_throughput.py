@@ -252,3 +252,33 @@ def test_pool_workers_keep_freed_memory(monkeypatch):
     monkeypatch.setattr(pool.signal, "signal", lambda *a: None)
     pool._worker_init(None, (), None, ())
     assert calls == [1]
+
+
+def test_a_c_chunk_doubles_or_halves_towards_its_time():
+    from helicosim.harness.engine import fastloop
+
+    aim = fastloop.CHUNK_SECONDS
+    assert fastloop.next_chunk(64, aim / 4) == 128
+    assert fastloop.next_chunk(64, aim) == 64
+    assert fastloop.next_chunk(64, aim * 4) == 32
+    assert fastloop.next_chunk(1, aim * 100) == 1
+    assert fastloop.next_chunk(fastloop.CHUNK_MAX, 0.0) == fastloop.CHUNK_MAX
+
+
+@pytest.mark.parametrize("aim", [1e-9, 10.0])
+def test_the_record_does_not_depend_on_the_c_chunks(variant_fmus, monkeypatch, aim):
+    """Chunks of one step each (an aim no chunk meets) or as long as they grow: the same
+    record as the shipped chunking, byte for byte (the C loop keeps no state between chunks)."""
+    from helicosim.harness.engine import fastloop
+
+    kw = dict(system=default_system("native"), stop_time=20.0, window=(0.0, 20.0))
+    shipped = harness.run("tracking_gust", **kw)
+    sizes = []
+    real = fastloop.next_chunk
+    monkeypatch.setattr(fastloop, "CHUNK_SECONDS", aim)
+    monkeypatch.setattr(
+        fastloop, "next_chunk", lambda steps, seconds: sizes.append(steps) or real(steps, seconds)
+    )
+    other = harness.run("tracking_gust", **kw)
+    assert (min(sizes) == 1) if aim < 1e-6 else (max(sizes) >= 1024)
+    assert _digest(other) == _digest(shipped)

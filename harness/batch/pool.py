@@ -3,9 +3,10 @@
 Workers leave Ctrl-C to the parent between runs (a run catches it itself, see
 :mod:`helicosim.harness.engine.loop`); they end with the parent (:mod:`.lifeline`). On Ctrl-C
 in the parent, SIGTERM (see :func:`sigterm_as_interrupt`) or a run that reports it was
-interrupted, the parent sets the stop event: runs in flight see it within 64 steps and end
-with their partial records, jobs not started are cancelled (or return None at once), and a
-worker still busy after a second (stuck in an FMU) is ended.
+interrupted, the parent sets the stop event: runs in flight see it within a few milliseconds
+(64 steps of the Python loop, a chunk of the C loop) and end with their partial records, jobs
+not started are cancelled (or return None at once), and a worker still busy after a second
+(stuck in an FMU) is ended.
 
 Each job's future puts itself on a queue as it ends, and the parent takes them from there one
 at a time: ``concurrent.futures.wait()`` would walk every pending future for each one that

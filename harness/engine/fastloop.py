@@ -6,8 +6,12 @@ objects: each instance's port groups (value-reference and value arrays), the FMU
 function pointers that fmpy loaded, the scenario rows converted beforehand and the
 record (or a streamed record's buffer: ``Loop.row0`` is the record row of its first row,
 and its scenario rows a window from step ``Loop.scen_row0`` on: :meth:`Prepared.point_scenario`).
-Python runs it in chunks of 64 steps and between chunks checks for an interrupt,
-updates the progress bar and logs a doStep that returned Warning; a status above
+Python runs it in chunks of steps and between chunks checks for an interrupt, updates
+the progress bar and logs a doStep that returned Warning. A chunk takes about
+:data:`CHUNK_SECONDS` of time: the first is :data:`CHUNK` steps, and each next one twice or
+half the steps of the last when that took less than half or more than twice as long (an
+interrupt is seen within a few milliseconds whatever an FMU's step costs: 64 steps of a
+fast pair cost a Python round trip each 0.1 ms, of a slow FMU seconds); a status above
 Warning, or an FMI 3.0 doStep that asks to terminate the simulation, returns to Python,
 which reports it (or finishes the step and ends the run) exactly as the Python loop does.
 
@@ -33,7 +37,11 @@ from helicosim.toolchain import cached_build
 log = logging.getLogger("helicosim")
 
 SOURCE = Path(__file__).with_name("step_loop.c")
+#: the steps of a run's first C chunk
 CHUNK = 64
+#: the time a chunk of C steps aims at [s], and its most steps
+CHUNK_SECONDS = 0.002
+CHUNK_MAX = 1 << 16
 
 E_DOUBLE, E_INT32, E_BOOL_INT, E_BOOL_BYTE = 0, 1, 2, 3
 #: element kinds of FMI 3.0's other numeric types (step_loop.c's enum)
@@ -112,9 +120,13 @@ class Loop(ctypes.Structure):
 _LIB: ctypes.CDLL | None | bool = None  # None: not tried yet; False: not available
 
 
-def chunk_end(k: int, n: int) -> int:
-    """The end of the chunk of C steps that starts at step k of n."""
-    return min(n, (k // CHUNK + 1) * CHUNK)
+def next_chunk(steps: int, seconds: float) -> int:
+    """The steps of the next chunk after one of ``steps`` that took ``seconds``."""
+    if seconds < CHUNK_SECONDS / 2 and steps < CHUNK_MAX:
+        return steps * 2
+    if seconds > CHUNK_SECONDS * 2 and steps > 1:
+        return steps // 2
+    return steps
 
 
 def compile() -> Path:  # noqa: A001 - the build command's name for it

@@ -73,7 +73,8 @@ __all__ = [
 ]
 
 #: An object with ``is_set()`` (a multiprocessing Event in suite workers): when set, runs
-#: stop as if interrupted. Checked before the loop and every 64 steps.
+#: stop as if interrupted. Checked before the loop and between chunks of steps (the Python
+#: loop: every 64 steps; the C loop: chunks of about 2 ms, see fastloop).
 EXTERNAL_STOP = None
 
 _discard_message = st.discard_message  # the step-by-step API's names for the schedule's parts
@@ -252,17 +253,22 @@ def _c_step_loop(lib, order: list, jacobi: bool, run: _Run, t0: float, h: float,
     assert rec is not None, "the record is made before the loop"
     prep = fastloop.Prepared(order, rec, jacobi, t0, h)
     loop = prep.loop
-    k = 0
+    k, chunk = 0, fastloop.CHUNK
+    clock = time.perf_counter
     while k < n:
         if run.stop_if_asked(t0 + k * h):
             return
-        end = min(fastloop.chunk_end(k, n), rec.last_step(k, n))
+        end = min(n, k + chunk, rec.last_step(k, n))
         if run.inputs is not None:  # a streamed run's scenario rows: the window of step k
             if k >= run.inputs.end():
                 run.inputs.move(k, prep)
             end = min(end, run.inputs.end())
         loop.row0 = rec.base  # a streamed record's buffer starts there
-        k += lib.loop_run(ctypes.byref(loop), k, end)
+        began = clock()
+        done = lib.loop_run(ctypes.byref(loop), k, end)
+        if done:  # the next chunk aims at CHUNK_SECONDS (this one's time per step, scaled)
+            chunk = fastloop.next_chunk(chunk, (clock() - began) * chunk / done)
+        k += done
         rec.rows = k + 1
         if bar is not None:
             bar.update(k - bar.n)
