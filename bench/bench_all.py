@@ -21,16 +21,16 @@ Runs: :func:`bench_runs.main` (CPU per sweep run of 200 s and 20 s, with the per
 savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim run tracking_gust --fmus native --stop-time T``; the CPU time of
 ``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
-of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, once), against its
-floor: its runs' steps at the pure C loop's speed measured here (the issue's 7 s for 128
-runs was 1.38x that floor then; the C loop is timed just before and after the sweep); the
+of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, ``--sweeps`` times),
+each against its floor: its runs' steps at the pure C loop's speed measured just before and
+after it (the issue's 7 s for 128 runs was 1.38x that floor then; the median ratio counts); the
 CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
 command's CPU); the 20k-row scenario's parse (:mod:`bench_scenario`).
 Each command runs in a fresh Python process that runs it as its only child and reports
 ``resource.getrusage(RUSAGE_CHILDREN)`` (user + sys CPU, ``ru_maxrss``: the command's
 workers included).
 
-Every measurement except the peak RSS and the shipped sweep (one run each) is repeated ``--repeats``
+Every measurement except the peak RSS (one run) and the shipped sweep is repeated ``--repeats``
 times, interleaved (every measurement once per round), and the medians are reported. The
 JSON line holds the figures, the settings and ``targets``: each of the issue's targets
 with the measured value and whether it is met.
@@ -257,11 +257,12 @@ def peak_rss(stops: list[float], tmp: Path) -> dict[str, dict]:
 SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
 
 
-def shipped_sweep(tmp: Path, c_loop: CLoop, repeats: int) -> dict:
+def shipped_sweep(tmp: Path, c_loop: CLoop, sweeps: int, around: int = 3) -> dict:
     """CPU [s] of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``: the
-    parent's and its workers' CPU, summary and figures included), its runs and their steps,
-    and the native pure C loop's us/step measured just before and just after it (median:
-    this machine's speed drifts within minutes)."""
+    parent's and its workers' CPU, summary and figures included), ``sweeps`` times, each
+    against its own floor: its steps at the native pure C loop's speed, the median of
+    ``around`` timings just before and ``around`` just after it (this machine's speed drifts
+    within minutes). Reports each sweep's CPU, floor and ratio and their medians."""
     from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
     from helicosim.paths import package_dir  # noqa: PLC0415
 
@@ -271,19 +272,27 @@ def shipped_sweep(tmp: Path, c_loop: CLoop, repeats: int) -> dict:
     system = sweep.make_bundle(spec).system
     stop = spec.stop_time if spec.stop_time is not None else _last_time(spec.scenarios[0])
     steps = int(round((stop - system.start_time) / system.step))
-    around = [c_loop.run() for _ in range(repeats)]
-    cpu, _rss = usage(
-        [str(BIN / "helicosim"), "sweep", str(spec_path), "--jobs", "2", "--out", str(tmp / "sweep")]
-    )
-    around += [c_loop.run() for _ in range(repeats)]
-    shutil.rmtree(tmp / "sweep", ignore_errors=True)
-    c_us = statistics.median(around)
+    cpus, floors, c_us = [], [], []
+    for _ in range(sweeps):
+        bracket = [c_loop.run() for _ in range(around)]
+        cpu, _rss = usage(
+            [str(BIN / "helicosim"), "sweep", str(spec_path), "--jobs", "2", "--out", str(tmp / "sweep")]
+        )
+        bracket += [c_loop.run() for _ in range(around)]
+        shutil.rmtree(tmp / "sweep", ignore_errors=True)
+        c_us.append(statistics.median(bracket))
+        cpus.append(cpu)
+        floors.append(len(jobs) * steps * c_us[-1] * 1e-6)
+    ratios = [c / f for c, f in zip(cpus, floors, strict=True)]
     return {
         "runs": len(jobs),
         "steps_per_run": steps,
-        "cpu_s": round(cpu, 2),
-        "c_loop_us_per_step": round(c_us, 3),
-        "floor_s": round(len(jobs) * steps * c_us * 1e-6, 2),
+        "sweeps": sweeps,
+        "cpu_s": round(statistics.median(cpus), 2),
+        "c_loop_us_per_step": round(statistics.median(c_us), 3),
+        "floor_s": round(statistics.median(floors), 2),
+        "ratio": round(statistics.median(ratios), 3),
+        "ratios": [round(r, 3) for r in ratios],
     }
 
 
@@ -320,9 +329,8 @@ def targets(
             "target": "0.9 .. 1.1",
             "met": bool(abs(r - 1.0) <= 0.1),
         }
-    if sweep_cpu:
-        ratio = sweep_cpu["cpu_s"] / sweep_cpu["floor_s"]
-        out["shipped sweep CPU / its pure C loop floor"] = target(round(ratio, 3), SWEEP_FLOOR_RATIO)
+    if sweep_cpu:  # the median of the sweeps' ratios, each to its own floor
+        out["shipped sweep CPU / its pure C loop floor"] = target(sweep_cpu["ratio"], SWEEP_FLOOR_RATIO)
     out["20k-row scenario parse [ms]"] = target(parse["parse_ms"], 25.0)
     out["helicosim --version CPU [s]"] = target(round(commands["version_cpu_s"]["median"], 3), 0.1)
     run_cpu = target(round(commands["run_tracking_gust_native_cpu_s"]["median"], 3), 0.4)
@@ -358,7 +366,8 @@ def table(result: dict) -> str:
     if sw:
         lines.append(
             f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
-            f" (floor: {sw['c_loop_us_per_step']} us/step of the pure C loop, {sw['floor_s']} s)"
+            f" (floor: {sw['c_loop_us_per_step']} us/step of the pure C loop, {sw['floor_s']} s; medians"
+            f" of {sw['sweeps']}, ratios {', '.join(map(str, sw['ratios']))})"
         )
     p = result["scenario_parse"]
     lines.append(
@@ -379,6 +388,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rss-stops", type=float, nargs="+", default=[2000.0, 20000.0])
     ap.add_argument("--no-libcosim", action="store_true")
     ap.add_argument("--no-sweep", action="store_true", help="leave out the shipped sweep's CPU")
+    ap.add_argument("--sweeps", type=int, default=3, help="shipped sweeps (each against its own floor)")
     a = ap.parse_args(argv)
     wall = time.perf_counter()
     pairs = {"native": a.seconds, "pythonfmu": a.pythonfmu_seconds}
@@ -391,7 +401,7 @@ def main(argv=None) -> int:
         measured = interleaved(tasks, a.repeats)
         runs = bench_runs.main(a.sweep_runs)
         rss = peak_rss(a.rss_stops, tmp)
-        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp, loops["native"], a.repeats)
+        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp, loops["native"], a.sweeps)
         parse = bench_scenario.main(a.repeats)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -627,6 +627,11 @@ def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:
     finite) ends the run with status ``error`` naming the component and variable; the
     record keeps the rows before the first such one."""
     outs = rec.data[:, 1 : rec.data.shape[1] - n_scenario]
+    with np.errstate(over="ignore", invalid="ignore"):
+        # a finite sum has only finite terms (a NaN or an infinity makes it non-finite; so may
+        # an overflow of finite ones: then the rows are looked at one by one): a third of the time
+        if np.isfinite(outs.sum()):
+            return
     bad = np.nonzero(~np.isfinite(outs).all(axis=1))[0]
     if not len(bad):
         return

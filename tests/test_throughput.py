@@ -282,3 +282,29 @@ def test_the_record_does_not_depend_on_the_c_chunks(variant_fmus, monkeypatch, a
     other = harness.run("tracking_gust", **kw)
     assert (min(sizes) == 1) if aim < 1e-6 else (max(sizes) >= 1024)
     assert _digest(other) == _digest(shipped)
+
+
+@pytest.mark.parametrize(
+    "value, row",
+    [(1e308, None), (np.nan, 7), (np.inf, 7), (-np.inf, 7)],
+    ids=["overflowing", "nan", "inf", "-inf"],
+)
+def test_the_quick_finite_test_cuts_at_the_first_non_finite_row_and_only_there(value, row):
+    """The record's sum decides that every output is finite; a sum that overflowed (finite
+    values near the largest double) is looked at row by row and not cut."""
+    from types import SimpleNamespace
+
+    from helicosim.harness import api
+
+    data = np.ones((12, 5))
+    data[:, 0] = np.arange(12) * 0.01
+    data[7:, 2] = value  # outputs are columns 1..3, column 4 a scenario input
+    if value == 1e308:
+        data[:, 1] = 1e308
+    rec = SimpleNamespace(data=data, columns=["time", "a", "b", "c", "ref"], status="complete", message="")
+    api._end_at_non_finite(rec, n_scenario=1)
+    if row is None:
+        assert rec.status == "complete" and len(rec.data) == 12
+    else:
+        assert rec.status == "error" and len(rec.data) == row
+        assert rec.message.startswith(f"b is {value!r} at t = 0.07 s")
