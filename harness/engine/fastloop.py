@@ -9,9 +9,10 @@ and its scenario rows a window from step ``Loop.scen_row0`` on: :meth:`Prepared.
 Python runs it in chunks of steps and between chunks checks for an interrupt, updates
 the progress bar and logs a doStep that returned Warning. A chunk takes about
 :data:`CHUNK_SECONDS` of time: the first is :data:`CHUNK` steps, and each next one twice or
-half the steps of the last when that took less than half or more than twice as long (an
-interrupt is seen within a few milliseconds whatever an FMU's step costs: 64 steps of a
-fast pair cost a Python round trip each 0.1 ms, of a slow FMU seconds); a status above
+half the steps of the last when that took less than half or more than twice as long. An
+interrupt is then seen within a few milliseconds (or one step of an FMU slower than that),
+where 64 steps of a slow FMU took seconds, and a fast pair returns to Python a tenth as
+often (64 of its steps take 0.1 ms). A status above
 Warning, or an FMI 3.0 doStep that asks to terminate the simulation, returns to Python,
 which reports it (or finishes the step and ends the run) exactly as the Python loop does.
 
