@@ -31,7 +31,9 @@ Each command runs in a fresh Python process that runs it as its only child and r
 workers included).
 
 Every measurement except the peak RSS (one run) and the shipped sweep is repeated ``--repeats``
-times, interleaved (every measurement once per round), and the medians are reported. The
+times, interleaved (every measurement once per round), and the medians are reported; the
+two stepping ratios of the targets are the medians of their rounds' ratios (the harness's C
+loop is timed right after the pure C loop in each round). The
 JSON line holds the figures, the settings and ``targets``: each of the issue's targets
 with the measured value and whether it is met.
 """
@@ -181,9 +183,10 @@ def stepping_tasks(pairs: dict[str, float], tmp: Path, libcosim: bool) -> dict[s
         n = int(round(seconds / bench_loop.H))
         paths = bench_loop.fmu_paths(pair)
         c = CLoop(pair, seconds, tmp)
+        # the harness's C loop right after the pure C loop: their ratio is taken per round
         tasks[f"{pair}/c_loop"] = c.run
-        tasks[f"{pair}/python_floor"] = lambda p=paths, s=seconds, n=n: 1e6 * bench_loop.floor_loop(p, s) / n
         tasks[f"{pair}/harness_c"] = lambda q=pair, s=seconds, n=n: 1e6 * bench_loop.harness_loop(q, s) / n
+        tasks[f"{pair}/python_floor"] = lambda p=paths, s=seconds, n=n: 1e6 * bench_loop.floor_loop(p, s) / n
         tasks[f"{pair}/harness_python"] = lambda q=pair, s=seconds, n=n: 1e6 * harness_python(q, s) / n
         if libcosim:
             tasks[f"{pair}/libcosim"] = lambda p=paths, s=seconds, n=n: _libcosim(p, s, n)
@@ -214,15 +217,23 @@ def command_tasks(tmp: Path) -> dict[str, Callable[[], float]]:
 
 
 def interleaved(tasks: dict[str, Callable[[], float]], repeats: int) -> dict[str, dict]:
-    """Every task once per round, ``repeats`` rounds: median, min, max and repeats."""
+    """Every task once per round, ``repeats`` rounds: median, min, max, repeats and the
+    values in round order."""
     got: dict[str, list[float]] = {name: [] for name in tasks}
     for _ in range(repeats):
         for name, fn in tasks.items():
             got[name].append(fn())
     return {
-        k: {"median": statistics.median(v), "min": min(v), "max": max(v), "repeats": len(v)}
+        k: {"median": statistics.median(v), "min": min(v), "max": max(v), "repeats": len(v), "values": v}
         for k, v in got.items()
     }
+
+
+def round_ratio(measured: dict, a: str, b: str) -> float:
+    """The median over the rounds of ``a / b``, both measured in the same round one after the
+    other (this machine's speed drifts within minutes: a ratio of two medians taken minutes
+    apart carries that drift)."""
+    return statistics.median(x / y for x, y in zip(measured[a]["values"], measured[b]["values"], strict=True))
 
 
 def long_scenario(seconds: float, path: Path) -> Path:
@@ -312,10 +323,10 @@ def targets(
     """The issue's targets, each with the value measured in this run."""
     out = {}
     if "native/c_loop" in stepping:
-        ratio = stepping["native/harness_c"]["us_per_step"] / stepping["native/c_loop"]["us_per_step"]
+        ratio = round_ratio(stepping, "native/harness_c", "native/c_loop")
         out["native harness_c / c_loop"] = target(round(ratio, 3), 1.15)
     if "pythonfmu/c_loop" in stepping:  # the pythonfmu pair in a C host against the harness
-        ratio = stepping["pythonfmu/c_loop"]["us_per_step"] / stepping["pythonfmu/harness_c"]["us_per_step"]
+        ratio = round_ratio(stepping, "pythonfmu/c_loop", "pythonfmu/harness_c")
         out["pythonfmu c_loop / harness_c"] = target(round(ratio, 3), 1.2)
     out["sweep run / stepping, 200 s"] = target(runs["run_over_stepping_200s"], 1.3)
     out["sweep run / stepping, 20 s"] = target(runs["run_over_stepping_20s"], 2.0)
@@ -411,7 +422,7 @@ def main(argv=None) -> int:
             pair, master = name.split("/")
             stepping.setdefault(pair, {})[master] = round(v["median"], 3)
     commands = {k: round(v["median"], 3) for k, v in measured.items() if "/" not in k}
-    flat = {k: {"us_per_step": v["median"]} for k, v in measured.items() if "/" in k}
+    flat = {k: v for k, v in measured.items() if "/" in k}
     result = {
         "stepping_us_per_step": stepping,
         "c_loop_record_identical": identical,
