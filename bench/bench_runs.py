@@ -8,7 +8,9 @@ them.) What a process keeps between runs is set aside while a run without the sa
 and put back after it, so that each run with them finds what the previous one left, as in a
 sweep's worker; a block with the savings starts with a run that is not counted: it loads
 again what the block before it unloaded (a worker runs one run after another, with the
-savings). Prints one JSON line: CPU ms per run, the stepping CPU, their ratios.
+savings). The process keeps the memory a run frees, as a worker does (both columns: glibc's
+thresholds cannot be set back to their adaptive defaults). Prints one JSON line: CPU ms per
+run, the stepping CPU, their ratios.
 
     .venv/bin/python bench/bench_runs.py [--runs N]
 """
@@ -23,6 +25,7 @@ import time
 from helicosim import filehash
 from helicosim.harness import api
 from helicosim.harness.batch import sweep
+from helicosim.harness.engine import heap
 from helicosim.harness.engine import reuse as instances
 from helicosim.harness.fmi import libinfo, unpacked
 from helicosim.harness.system import contract
@@ -85,6 +88,7 @@ def _without_savings(job, bundle) -> float:
 
 
 def main(runs: int) -> dict:
+    heap.keep_freed_memory()  # as a sweep's worker runs (pool._worker_init), for both columns
     out = {}
     spec = _spec()
     jobs, _values, _screens = sweep.jobs_of(spec)
