@@ -243,3 +243,37 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(
             "tests without exactly one tier marker (unit, fmu, integration): " + ", ".join(wrong[:5])
         )
+
+
+def environment_differences(constraints: Path = ROOT / "constraints.txt") -> list[str]:
+    """The installed packages whose versions differ from ``constraints.txt`` (the versions
+    the digests in these tests were taken with), as "name installed (pinned version)"."""
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    out = []
+    for line in constraints.read_text().splitlines():
+        name, sep, pinned = line.split("#", 1)[0].strip().partition("==")
+        if not sep:
+            continue
+        try:
+            installed = version(name)
+        except PackageNotFoundError:
+            installed = "missing"
+        if installed != pinned:
+            out.append(f"{name} {installed} (pinned {pinned})")
+    return out
+
+
+def pytest_report_header(config):
+    """Whether this environment is the pinned one: a digest test that fails elsewhere may
+    fail for a library's version (a Parquet writer's, a BLAS's), not for the code."""
+    if not (ROOT / "constraints.txt").is_file():
+        return None
+    differ = environment_differences()
+    if not differ:
+        return "environment: the versions of constraints.txt"
+    return (
+        "environment: differs from constraints.txt: "
+        + ", ".join(differ[:8])
+        + (" ..." if len(differ) > 8 else "")
+    )

@@ -392,3 +392,16 @@ def test_a_ctrl_c_inside_an_extensions_import_is_one_line_and_exit_130(monkeypat
     monkeypatch.setattr(run_cmd, "run", other)
     with pytest.raises(SystemError, match="something else"):
         main(["run", "tracking_gust"])
+
+
+def test_the_test_header_names_the_packages_that_differ_from_the_pins(tmp_path):
+    from importlib.metadata import version
+
+    from conftest import environment_differences
+
+    pins = tmp_path / "constraints.txt"
+    pins.write_text(f"# a comment\nnumpy=={version('numpy')}\npytest==0.0.1\nno-such-package-here==1.0\n")
+    assert environment_differences(pins) == [
+        f"pytest {version('pytest')} (pinned 0.0.1)",
+        "no-such-package-here missing (pinned 1.0)",
+    ]
