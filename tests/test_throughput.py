@@ -4,6 +4,7 @@ where the FMU can hold Python objects, and the records are the same either way."
 from __future__ import annotations
 
 import gc
+import statistics
 import subprocess
 import sys
 import zipfile
@@ -218,11 +219,11 @@ spec = sweep.load_spec(package_dir("helicosim.scenarios") / "robustness.toml")
 jobs, _, _ = sweep.jobs_of(spec)
 bundle = sweep.make_bundle(spec)
 faults = []
-for job in jobs[:6]:
+for job in jobs[:8]:
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     assert sweep.run_job(job, bundle)["status"] == "complete"
     faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
-print(min(faults[2:]))
+print(*faults[2:])
 """
 
 
@@ -230,17 +231,18 @@ print(min(faults[2:]))
 def test_a_sweep_worker_keeps_the_pages_a_run_freed_for_the_next():
     """With the pool workers' allocator settings, a sweep run (200 s of the shipped robustness
     sweep) faults almost no page in once runs before it have freed theirs; with glibc's
-    defaults every run faults its record and metrics' pages in again."""
+    defaults a run faults its record and metrics' pages in again (most runs: now and then one
+    finds its pages still mapped, the more often the more the machine is loaded)."""
 
-    def faults(mode: str) -> int:
+    def faults(mode: str) -> list[int]:
         out = subprocess.run(
             [sys.executable, "-c", _REFAULT, mode], capture_output=True, text=True, check=True
         )
-        return int(out.stdout.split()[-1])
+        return [int(x) for x in out.stdout.split()]
 
     default, kept = faults("default"), faults("kept")
-    assert default > 1000  # about 1,800 on Linux x86-64 (4 KiB pages)
-    assert kept < 100
+    assert statistics.median(default) > 1000, default  # about 1,300-1,800 on Linux x86-64 (4 KiB pages)
+    assert max(kept) < 100, kept  # every run
 
 
 def test_pool_workers_keep_freed_memory(monkeypatch):
