@@ -81,7 +81,7 @@ def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkey
     unpacked._remove_all()
     extracted = []
     real = unpacked.extract
-    monkeypatch.setattr(unpacked, "extract", lambda p: extracted.append(p) or real(p))
+    monkeypatch.setattr(unpacked, "extract", lambda p, **kw: extracted.append(p) or real(p, **kw))
     first = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     assert len(extracted) == 2 and sum(len(v) for v in unpacked._FREE.values()) == 2
     again = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
@@ -90,6 +90,39 @@ def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkey
     fresh = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     assert len(extracted) == 4
     assert _digest(first) == _digest(again) == _digest(fresh)
+
+
+@pytest.mark.parametrize("variant", ["python", "native", "fmi3"])
+def test_a_run_unpacks_its_own_platforms_binaries_and_no_sources(variant_fmus, variant, tmp_path):
+    from helicosim.harness.fmi import unpacked
+
+    fmu = variant_fmus[variant]["plant"]
+    extra = tmp_path / "Extra.fmu"  # the FMU with documentation and another platform's binary
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(extra, "w") as dst:
+        for item in src.infolist():
+            dst.writestr(item, src.read(item))
+        dst.writestr("documentation/index.html", "<html></html>")
+        dst.writestr("binaries/riscv64-linux/Heli3Dof.so", b"not for this machine")
+        names = dst.namelist()
+    taken = unpacked.take(extra)
+    folder = Path(taken)
+    try:
+        got = sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+    finally:
+        unpacked.give_back(taken, None, reusable=False)
+    own = ("binaries/linux64/", "binaries/x86_64-linux/")
+    expected = sorted(
+        n
+        for n in names
+        if not n.endswith("/")
+        and not n.startswith(("sources/", "documentation/"))
+        and (not n.startswith("binaries/") or n.startswith(own))
+    )
+    assert got == expected
+    assert "modelDescription.xml" in got and any(n.startswith(own) for n in got)
+    assert not any(n.startswith(("sources/", "documentation/", "binaries/riscv64")) for n in got)
+    if variant == "python":
+        assert any(n.startswith("resources/") for n in got)
 
 
 def test_pythonfmu_folders_are_not_kept(variant_fmus):

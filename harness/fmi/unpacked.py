@@ -6,6 +6,11 @@ interpreter (see :mod:`helicosim.harness.fmi.libinfo`) and the dynamic loader ha
 the next run then loads the library afresh from the same files, as it would from a new
 folder, so its globals start as they did. Any other folder is removed, as before. At most
 a few folders are kept per FMU file (its content's :func:`~helicosim.filehash.file_key`); all are removed at exit.
+
+Only what a run uses is unpacked: the model description, ``resources/`` and everything else
+the FMI standard lets an FMU read at run time, and of ``binaries/`` the folder of this
+machine (FMI 2.0's ``linux64``, FMI 3.0's ``x86_64-linux``). ``sources/``,
+``documentation/`` and the other platforms' binaries stay in the archive.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import fmpy
 from fmpy import extract
 
 from helicosim.filehash import file_key
@@ -24,6 +30,17 @@ _RTLD_NOW, _RTLD_NOLOAD = 0x2, 0x4  # glibc <dlfcn.h>
 _KEEP = 4  # folders kept per FMU file: a system may hold the same FMU more than once
 _FREE: dict[tuple, list[str]] = {}
 _TAKEN: dict[str, tuple | None] = {}  # folder -> key_of its FMU (None: never reused)
+#: the archive's folders a run never reads
+_LEFT_IN_ARCHIVE = ("sources/", "documentation/")
+#: this machine's folders of ``binaries/`` (FMI 2.0's and FMI 3.0's names)
+_OWN_BINARIES = tuple(f"binaries/{name}/" for name in (fmpy.platform, fmpy.platform_tuple))
+
+
+def needed(name: str) -> bool:
+    """Whether the archive member ``name`` is unpacked for a run (see the module's text)."""
+    if name.startswith(_LEFT_IN_ARCHIVE):
+        return False
+    return not name.startswith("binaries/") or name.startswith(_OWN_BINARIES)
 
 
 def key_of(fmu_path: Path) -> tuple | None:
@@ -41,7 +58,7 @@ def take(fmu_path: Path) -> str:
         if Path(folder).is_dir():
             _TAKEN[folder] = key
             return folder
-    folder = extract(str(fmu_path))
+    folder = extract(str(fmu_path), include=needed)
     _TAKEN[folder] = key
     return folder
 
