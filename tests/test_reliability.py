@@ -1023,3 +1023,24 @@ def test_plant_refused_long_step_leaves_the_instance_usable(variant_fmus, tmp_pa
     finally:
         slave.terminate()
         slave.freeInstance()
+
+
+def test_stale_folders_are_found_for_a_target_whose_name_holds_glob_characters(tmp_path):
+    from helicosim.harness.engine import outputs
+
+    out = tmp_path / "run[1]*"
+    stale = [tmp_path / ".run[1]*.partial-abc", tmp_path / ".run[1]*.old-def"]
+    for folder in stale:
+        folder.mkdir()
+        (folder / "results.csv").write_text("time\n")
+    foreign = tmp_path / ".run[1]*.partial-xyz"  # holds something a run never writes: kept
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    other = tmp_path / ".run1.partial-abc"  # another target's: kept
+    other.mkdir()
+    target = outputs.prepare(out)
+    try:
+        assert not any(f.exists() for f in stale)
+        assert (foreign / "notes.txt").is_file() and other.is_dir()
+    finally:
+        outputs.discard(target)

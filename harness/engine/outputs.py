@@ -46,14 +46,19 @@ def _foreign_files(folder: Path) -> list[str]:
 def _remove_stale(out: Path) -> None:
     """Temporary folders of earlier runs into ``out`` (killed before they finished): the
     caller holds the lock, so no live run owns them."""
-    for prefix in (f".{out.name}{PARTIAL}", f".{out.name}{OLD}"):
-        for p in out.parent.glob(f"{prefix}*"):
-            if (
-                p.is_dir()
-                and not p.is_symlink()
-                and all(x.name in RUN_FILES | SCRATCH_FILES for x in p.iterdir())
-            ):
-                shutil.rmtree(p, ignore_errors=True)
+    prefixes = (f".{out.name}{PARTIAL}", f".{out.name}{OLD}")
+    try:  # one listing of the parent, names compared as text (a glob matches a pattern per entry)
+        with os.scandir(out.parent) as entries:
+            stale = [Path(e.path) for e in entries if e.name.startswith(prefixes)]
+    except OSError:
+        return
+    for p in stale:
+        if (
+            p.is_dir()
+            and not p.is_symlink()
+            and all(x.name in RUN_FILES | SCRATCH_FILES for x in p.iterdir())
+        ):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def _holds_complete_run(folder: Path) -> bool:
