@@ -8,7 +8,9 @@
   and renamed onto it (:func:`export`); an existing target is replaced only with
   ``--force``; a folder, a device or any other non-regular file as target is an input error.
 - A run folder is written under a lock (:class:`FolderLock`): a second writer into the
-  same folder is refused, naming the process that holds it.
+  same folder is refused, naming the process that holds it. Taking the lock refuses a
+  folder that is a file or lies below one (:func:`check_folder`) and one where no file can
+  be made (``/proc``, a read-only file system), each in one line naming ``--out``.
 """
 
 from __future__ import annotations
@@ -101,6 +103,16 @@ def _umask() -> int:
     return mask
 
 
+def check_folder(folder: Path) -> None:
+    """Raise HelicosimError, naming ``--out``, when ``folder`` is an existing file or lies below
+    one (a folder that does not exist yet is fine: its writer makes it)."""
+    for parent in reversed(folder.parents):
+        if parent.exists() and not parent.is_dir():
+            raise HelicosimError(f"--out {folder}: {parent} is a file, not a folder")
+    if folder.exists() and not folder.is_dir():
+        raise HelicosimError(f"--out {folder}: is an existing file, not a folder")
+
+
 class FolderLock:
     """An exclusive lock on a folder being written: the file ``.<name>.lock`` beside it,
     locked with ``flock`` and holding the writer's process id. A second writer gets an
@@ -114,17 +126,31 @@ class FolderLock:
         self._made: list[Path] = []  # parent folders the lock created (removed again if left empty)
 
     def acquire(self) -> FolderLock:
+        """Lock the folder; raises HelicosimError naming it when it is not a folder that can
+        be written (a file, below a file, a file system that holds no files) or another
+        process holds the lock."""
+        check_folder(self.folder)
         try:
             import fcntl  # noqa: PLC0415 (lazy: an optional module, POSIX only)
         except ImportError:  # no flock on this platform: the folder is written unlocked
             return self
+        try:
+            return self._acquire(fcntl)
+        except OSError as exc:  # the folder's parent cannot be made, or holds no files (/proc)
+            self._remove_made()
+            raise HelicosimError(f"--out {self.folder}: cannot write there: {exc.strerror or exc}") from None
+
+    def _acquire(self, fcntl) -> FolderLock:
         missing = [p for p in [self.folder.parent, *self.folder.parent.parents] if not p.exists()]
-        self.folder.parent.mkdir(parents=True, exist_ok=True)
         self._made = missing  # innermost first
+        self.folder.parent.mkdir(parents=True, exist_ok=True)
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            except FileNotFoundError:  # another lock removed the (empty) folder it had made
+            except FileNotFoundError:
+                if self.folder.parent.is_dir():  # the file system makes no files there
+                    raise
+                # another lock removed the (empty) folder it had made
                 self.folder.parent.mkdir(parents=True, exist_ok=True)
                 continue
             try:
@@ -171,6 +197,8 @@ class FolderLock:
     def _remove_made(self) -> None:
         """The parent folders the lock created, if nothing was written into them."""
         for p in self._made:
+            if not p.exists():  # not made: the making stopped before it
+                continue
             try:
                 p.rmdir()
             except OSError:

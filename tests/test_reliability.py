@@ -1044,3 +1044,34 @@ def test_stale_folders_are_found_for_a_target_whose_name_holds_glob_characters(t
         assert (foreign / "notes.txt").is_file() and other.is_dir()
     finally:
         outputs.discard(target)
+
+
+_FOLDER_COMMANDS = {
+    "run": ["run", "tracking_gust", "--fmus", "native", "--stop-time", "1", "--window", "0", "1"],
+    "sweep": ["sweep", "--only", "0"],
+    "suite": ["suite", "--only", "astw-paper-stabilization"],
+    "calibrate": ["calibrate"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(_FOLDER_COMMANDS))
+@pytest.mark.parametrize(
+    "where,expected",
+    [
+        ("file", "is an existing file, not a folder"),
+        ("below-a-file", "is a file, not a folder"),
+        ("proc", "cannot write there"),
+    ],
+)
+def test_an_out_folder_that_cannot_be_written_is_one_line_for_every_command(
+    tmp_path, capsys, command, where, expected
+):
+    if where == "proc" and not Path("/proc/self").is_dir():
+        pytest.skip("no /proc here")
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    out = {"file": afile, "below-a-file": afile / "x", "proc": Path("/proc/helicosim-out")}[where]
+    assert main([*_FOLDER_COMMANDS[command], "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}: " in err and expected in err and "Traceback" not in err, err
+    assert afile.read_text() == "mine"

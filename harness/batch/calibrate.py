@@ -96,6 +96,7 @@ from helicosim.harness.system.contract import check
 from helicosim.harness.system.load import load_parameter_set, load_system
 from helicosim.harness.system.toml import read_toml
 from helicosim.harness.system.typed import convert, finite_number, key_error
+from helicosim.pathrule import holds_out_lock
 from helicosim.paths import default_system
 
 WINDOW = "calibration"  # the one metric window of a calibration's sweep jobs
@@ -1108,6 +1109,7 @@ def _cell_sections(rep, table, res: FitResult) -> None:
             rep.para(f"- {f}")
 
 
+@holds_out_lock  # one calibration at a time writes into a folder
 def run_calibration(
     spec_path: str | Path,
     out: str | Path = "out/calibrate",

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from helicosim.errors import HelicosimError, SimulationError
-from helicosim.pathrule import FolderLock
+from helicosim.pathrule import FolderLock, check_folder
 
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
 OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
@@ -71,11 +71,7 @@ def _holds_complete_run(folder: Path) -> bool:
 def prepare(out: Path, force: bool = False) -> Target:
     """Check ``out`` and create the temporary folder beside it; raises HelicosimError."""
     out = Path(out).absolute()
-    for parent in reversed(out.parents):
-        if parent.exists() and not parent.is_dir():
-            raise HelicosimError(f"--out {out}: {parent} is a file, not a folder")
-    if out.exists() and not out.is_dir():
-        raise HelicosimError(f"--out {out}: is an existing file, not a folder")
+    check_folder(out)
     if out.is_symlink():
         raise HelicosimError(f"--out {out}: is a symbolic link; name the folder itself")
     try:
