@@ -223,6 +223,11 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> int:
             f"metric window [{window[0]:g}, {window[1]:g}] s starts before the run "
             f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
         )
+    if window is not None and window[1] > t_stop + 1e-9:  # the system's own window may be cut
+        raise HelicosimError(
+            f"metric window [{window[0]:g}, {window[1]:g}] s ends after the run "
+            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
+        )
     win = window or system.metrics.window
     if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
         raise HelicosimError(

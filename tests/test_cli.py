@@ -223,6 +223,27 @@ CASES = [
         "the table ends at 2 s, before the run end 3 s",
     ),
     (
+        "window-ends-after-run",
+        lambda c, t: ["run", str(c), "--window", "1", "3", "--out", str(t / "o")],
+        2,
+        "metric window [1, 3] s ends after the run [0, 2] s: pass --window T0 T1 inside it",
+    ),
+    (
+        "system-window-cut-by-the-run",
+        lambda c, t: [
+            "run",
+            "tracking_gust",
+            "--fmus",
+            "native",
+            "--stop-time",
+            "100",
+            "--out",
+            str(t / "o"),
+        ],
+        0,
+        "metrics over [80, 100] s (2001 samples; the window [80, 200] s ends after the record)",
+    ),
+    (
         "reversed-window",
         lambda c, t: ["run", str(c), "--window", "2", "1"],
         2,
