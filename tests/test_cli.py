@@ -244,6 +244,12 @@ CASES = [
         "metrics over [80, 100] s (2001 samples; the window [80, 200] s ends after the record)",
     ),
     (
+        "stop-time-within-the-grid-tolerance-of-the-start",
+        lambda c, t: ["run", str(c), "--stop-time", "1e-9", "--window", "0", "1e-9"],
+        2,
+        "the run [0, 1e-09] s is shorter than one communication step of 0.01 s",
+    ),
+    (
         "reversed-window",
         lambda c, t: ["run", str(c), "--window", "2", "1"],
         2,

@@ -86,6 +86,10 @@ def step_count(t0: float, t_stop: float, h: float) -> int:
     if not (math.isfinite(t_stop) and t_stop > t0):
         raise HelicosimError(f"stop time {t_stop:g} s must be finite and after the start time {t0:g} s")
     n = round((t_stop - t0) / h)
+    if n < 1:  # within the grid's tolerance of the start
+        raise HelicosimError(
+            f"the run [{t0:g}, {t_stop:g}] s is shorter than one communication step of {h:g} s"
+        )
     if abs(t0 + n * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
         raise HelicosimError(
             f"the run [{t0:g}, {t_stop:g}] s is not a whole number of communication steps of {h:g} s"
