@@ -54,8 +54,9 @@ def inside(root: str | Path, name: str | Path, what: str) -> Path:
     return path
 
 
-def export_target(out: str | Path, force: bool, what: str = "--out") -> Path:
-    """Check an export target before anything is built; returns it as an absolute path."""
+def export_target(out: str | Path, force: bool, what: str = "--out", example: str = "system.ssp") -> Path:
+    """Check an export target before anything is built; returns it as an absolute path
+    (``example``: a file name the error for a folder suggests)."""
     out = Path(out).absolute()
     try:
         st = os.stat(out)
@@ -65,7 +66,7 @@ def export_target(out: str | Path, force: bool, what: str = "--out") -> Path:
         raise HelicosimError(f"{what} {out}: cannot use it: {exc.strerror or exc}") from None
     if st is not None:
         if stat.S_ISDIR(st.st_mode):
-            raise HelicosimError(f"{what} {out}: is a folder; give the file to write (e.g. {out}/system.ssp)")
+            raise HelicosimError(f"{what} {out}: is a folder; give the file to write (e.g. {out}/{example})")
         if not stat.S_ISREG(st.st_mode):
             raise HelicosimError(f"{what} {out}: is not a regular file (a device, pipe or socket): refused")
         if not force:

@@ -111,3 +111,50 @@ def test_the_figure_shows_the_first_recorded_plot_signal(variant_fmus, tmp_path,
     monkeypatch.setattr(cmp, "_figure", spy)
     cmp.compare("tracking_gust", ["helicosim", "helicosim-jacobi"], stop_time=0.1, out=tmp_path, plot=PLOT)
     assert labels == [PLOT] and (tmp_path / "compare.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "masters,expected",
+    [
+        ("", "--masters: names no master (known: helicosim,"),
+        ("helicosim,helicosim", "--masters: helicosim given twice"),
+    ],
+)
+def test_masters_that_name_nothing_or_one_twice_are_refused(tmp_path, capsys, masters, expected):
+    from helicosim.__main__ import main
+
+    assert main(["compare", "tracking_gust", "--masters", masters, "--out", str(tmp_path / "c")]) == 2
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
+
+
+def test_the_folder_is_checked_before_the_runs_and_only_a_comparisons_files_are_replaced(
+    variant_fmus, tmp_path, capsys
+):
+    from helicosim.__main__ import main
+
+    args = ["compare", "tracking_gust", "--masters", "helicosim,helicosim-jacobi", "--stop-time", "0.1"]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    (tmp_path / "link").symlink_to(mine)
+    for out, expected in [
+        (mine, "holds files that are not a comparison's (notes.txt)"),
+        (afile, "is an existing file, not a folder"),
+        (afile / "x", "is a file, not a folder"),
+        (tmp_path / "link", "is a symbolic link"),
+    ]:
+        assert main([*args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"--out {out}: " in err and expected in err and "Traceback" not in err, err
+    assert (mine / "notes.txt").read_text() == "mine" and sorted(p.name for p in mine.iterdir()) == [
+        "notes.txt"
+    ]
+    out = tmp_path / "c"
+    assert main([*args, "--out", str(out)]) == 0
+    first = (out / "compare.json").read_bytes()
+    assert main([*args, "--out", str(out)]) == 0  # an earlier comparison is replaced
+    assert sorted(p.name for p in out.iterdir()) == ["compare.json", "compare.png"]
+    assert (out / "compare.json").read_bytes() == first

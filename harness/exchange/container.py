@@ -222,7 +222,7 @@ def export_fmu(
     """Write the system as one container FMU ``out`` and validate it with fmpy (an
     existing ``out`` is replaced only with ``force``); its parameters start at the values of
     the parameter set ``params`` and the ``choices`` (``{group: option}``)."""
-    out = export_target(out, force)
+    out = export_target(out, force, example="system.fmu")
     system = load_system(system_path)
     plan = _checked_plan(system)
     values = start_values(system, choices, params)

@@ -54,6 +54,7 @@ from helicosim.harness.engine.semantics import FMPY_SSP
 from helicosim.harness.system.contract import Plan
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.model import System
+from helicosim.pathrule import check_folder, export, holds_out_lock
 
 SEMANTICS = {
     "helicosim": "the system's coupling as its file says (by default Gauss-Seidel in the declared order)",
@@ -131,6 +132,26 @@ def _child(master: str, spec: dict, tmp: Path) -> np.ndarray:
     return np.load(out)
 
 
+#: the files a comparison writes into its folder (the only ones it replaces)
+OUT_FILES = frozenset({"compare.json", "compare.png"})
+
+
+def _check_out(out: Path) -> None:
+    """A comparison's folder: absent, or a folder (not a symbolic link) holding nothing but an
+    earlier comparison's files; raises HelicosimError naming it."""
+    check_folder(out)
+    if out.is_symlink():
+        raise HelicosimError(f"--out {out}: is a symbolic link; name the folder itself")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUT_FILES or not p.is_file())
+        if foreign:
+            raise HelicosimError(
+                f"--out {out}: holds files that are not a comparison's ({', '.join(foreign[:5])}); "
+                "choose another folder"
+            )
+
+
+@holds_out_lock  # one comparison at a time writes into a folder
 def compare(
     scenario,
     masters: list[str],
@@ -154,8 +175,15 @@ def compare(
     unknown = [m for m in masters if m not in SEMANTICS]
     if unknown:
         raise HelicosimError(f"--masters: unknown {', '.join(unknown)} (known: {', '.join(SEMANTICS)})")
+    if not masters:
+        raise HelicosimError(f"--masters: names no master (known: {', '.join(SEMANTICS)})")
+    twice = sorted({m for m in masters if masters.count(m) > 1})
+    if twice:
+        raise HelicosimError(f"--masters: {', '.join(twice)} given twice")
     if not (math.isfinite(rtol) and math.isfinite(atol) and rtol >= 0 and atol >= 0):
         raise HelicosimError(f"--rtol {rtol:g} / --atol {atol:g}: tolerances must be finite numbers >= 0")
+    if out is not None:
+        _check_out(Path(out).absolute())
     ctx = _Context.make(scenario, system, choices, params, stop_time)
     unknown = sorted(set(tolerances or {}) - set(ctx.columns))
     if unknown:
@@ -183,7 +211,10 @@ def compare(
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "compare.json").write_text(json.dumps(result, indent=2))
+        def write_json(tmp: Path) -> None:
+            tmp.write_text(json.dumps(result, indent=2))
+
+        export(out / "compare.json", write_json)
         shown = {k: v for k, v in runs.items() if k in masters or k == "helicosim"}
         _figure(out / "compare.png", ctx.base.data[1:, 0], ctx.columns, shown, plot)
         result["out"] = str(out)
