@@ -1075,3 +1075,30 @@ def test_an_out_folder_that_cannot_be_written_is_one_line_for_every_command(
     err = capsys.readouterr().err
     assert f"--out {out}: " in err and expected in err and "Traceback" not in err, err
     assert afile.read_text() == "mine"
+
+
+def test_scenarios_replaces_csvs_of_the_same_names_only_with_force(tmp_path, capsys):
+    out = tmp_path / "sc"
+    out.mkdir()
+    (out / "tracking.csv").write_text("mine")
+    assert main(["scenarios", "--out", str(out)]) == 2
+    assert "holds tracking.csv; pass --force to replace them" in capsys.readouterr().err
+    assert (out / "tracking.csv").read_text() == "mine" and len(list(out.iterdir())) == 1
+    assert main(["scenarios", "--out", str(out), "--force"]) == 0
+    assert (out / "tracking.csv").read_text().startswith("time,")
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_output_into_a_pipe_whose_reader_left_ends_quietly_with_141(tmp_path):
+    import os
+    import subprocess
+
+    read, write = os.pipe()
+    os.close(read)  # the reader has left before the first line
+    cmd = [sys.executable, "-m", "helicosim", "scenarios", "--out", str(tmp_path / "sc")]
+    try:
+        proc = subprocess.run(cmd, stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141, proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr, proc.stderr

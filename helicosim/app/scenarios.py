@@ -7,6 +7,7 @@ from pathlib import Path
 from helicosim.errors import HelicosimError
 from helicosim.harness.cli.options import EXIT_OK
 from helicosim.harness.composition import Composition
+from helicosim.pathrule import FolderLock, export
 
 NAME = "scenarios"
 HELP = "list the shipped scenarios, or write their CSVs"
@@ -15,17 +16,29 @@ DESCRIPTION = "List the shipped scenarios; with --out, write their CSVs into a f
 
 def add_arguments(p, app: Composition) -> None:
     p.add_argument("--out", default=None, help="folder to write the CSVs into")
+    p.add_argument("--force", action="store_true", help="replace CSVs of the same names in --out")
 
 
 def run(args, app: Composition) -> int:
     from helicosim.scenarios import generate, library  # noqa: PLC0415 (lazy: start-up)
 
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise HelicosimError(f"--out {args.out}: is an existing file, not a folder")
-    for name in library.names():
-        if args.out:
-            Path(args.out).mkdir(parents=True, exist_ok=True)
-            print(generate.write(name, Path(args.out) / f"{name}.csv"))
-        else:
+    if not args.out:
+        for name in library.names():
             print(f"{name:<20} {generate.describe(name)}")
+        return EXIT_OK
+    out = Path(args.out).absolute()
+    with FolderLock(out):  # refuses a file, a folder below one, a place where nothing is written
+        targets = [out / f"{name}.csv" for name in library.names()]
+        there = [t.name for t in targets if t.exists() or t.is_symlink()]
+        if there and not args.force:
+            raise HelicosimError(
+                f"--out {out}: holds {', '.join(there)}; pass --force to replace them or choose another folder"
+            )
+        for name, target in zip(library.names(), targets, strict=True):
+
+            def write(tmp: Path, name: str = name) -> None:
+                generate.write(name, tmp)
+
+            export(target, write)
+            print(target)
     return EXIT_OK
