@@ -3,7 +3,8 @@
 ``helicosim --version`` is answered from the package's version string alone, without the
 command line's parser and the harness behind it (the same line argparse's ``--version``
 prints); every other command goes to :func:`helicosim.app.main`. A Ctrl-C that no command
-handles (one while the program starts up) ends it with exit code 130 and one line.
+handles (one while the program starts up) ends it with exit code 130 and one line; output
+into a pipe whose reader has left (``| head``) ends it quietly with 141, as SIGPIPE would.
 
 The commands run OpenBLAS (NumPy's and SciPy's linear algebra) on one thread unless
 ``OPENBLAS_NUM_THREADS`` says otherwise: the harness's arithmetic is element-wise, its
@@ -65,10 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
 
-        return app_main(argv)
+        code = app_main(argv)
+        sys.stdout.flush()  # a reader that left is seen here, not in the interpreter's exit
+        return code
     except KeyboardInterrupt:  # Ctrl-C where no command handles it (while it starts up)
         print("helicosim: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of the output left (``helicosim scenarios | head``)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's flush at exit finds nowhere to fail
+        return 128 + 13  # as a process the shell sees ended by SIGPIPE
 
 
 if __name__ == "__main__":
