@@ -253,8 +253,11 @@ def parse_assignments(texts: list[str]) -> dict:
     return out
 
 
-def _driven_override_problems(plan, overrides: dict, scenario_columns: list[str]) -> list[str]:
-    """--set on an input that a connection or a present scenario column drives."""
+def _driven_override_problems(
+    plan, overrides: dict, scenario_columns: list[str], source: str = "--set"
+) -> list[str]:
+    """--set (or a parameter set: ``source`` names it) on an input that a connection or a
+    present scenario column drives."""
     driven = {
         (ln.dst, ln.dst_var): f"connection {ln.src}.{ln.src_var} -> {ln.dst}.{ln.dst_var}"
         for ln in plan.links
@@ -263,7 +266,7 @@ def _driven_override_problems(plan, overrides: dict, scenario_columns: list[str]
         for ln in plan.scenario_links.get(col, []):
             driven[(ln.dst, ln.dst_var)] = f"scenario column '{col}'"
     return [
-        f"--set {c}.{v}: the input is driven by the {driven[(c, v)]}; its start value would be "
+        f"{source} {c}.{v}: the input is driven by the {driven[(c, v)]}; its start value would be "
         "overwritten at every step"
         for (c, v) in overrides
         if (c, v) in driven
@@ -408,7 +411,12 @@ def prepare(
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
     else:
         t_stop = _default_stop(plan, stop_time)
-    problems = _driven_override_problems(plan, set_values or {}, scen.columns if scen else [])
+    columns = scen.columns if scen else []
+    problems = _driven_override_problems(plan, set_values or {}, columns)
+    pset = params or sys_.default_parameter_set
+    if pset is not None:
+        source = f"{sys_.parameter_sets[pset]} (parameter set {pset!r}):"
+        problems += _driven_override_problems(plan, load_parameter_set(sys_, pset), columns, source)
     if problems:
         raise ContractError(problems)
     n = _check_span(sys_, t0, t_stop, window) if metrics else step_count(t0, t_stop, sys_.step)

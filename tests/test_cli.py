@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -432,3 +433,23 @@ def test_the_test_header_names_the_packages_that_differ_from_the_pins(tmp_path):
         f"pytest {version('pytest')} (pinned 0.0.1)",
         "no-such-package-here missing (pinned 1.0)",
     ]
+
+
+def test_a_parameter_set_that_sets_a_driven_input_is_refused(variant_fmus, tmp_path, capsys):
+    from helicosim.paths import default_system
+
+    shipped = Path(default_system("native"))
+    params = shipped.parent / "params" / "paper.toml"
+    (tmp_path / "bad.toml").write_text("[plant]\nVf = 1.0\n\n[controller]\neps_ref = 1.0\n")
+    system = tmp_path / "sys.toml"
+    system.write_text(f'extends = "{shipped}"\n\n[parameter_sets]\npaper = "{params}"\nbad = "bad.toml"\n')
+    args = ["run", "tracking_gust", "--system", str(system), "--stop-time", "1", "--window", "0", "1"]
+    assert main([*args, "--params", "bad", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"{tmp_path / 'bad.toml'} (parameter set 'bad'): plant.Vf: the input is driven by the connection "
+        "controller.Vf -> plant.Vf; its start value would be overwritten at every step"
+    ) in err
+    assert "controller.eps_ref: the input is driven by the scenario column 'eps_ref'" in err
+    assert not (tmp_path / "o").exists()
+    assert main([*args, "--out", str(tmp_path / "o")]) == 0  # the shipped set drives nothing
