@@ -33,6 +33,7 @@ from helicosim.harness.batch.suite import Entry, Interrupted, run_entries
 from helicosim.harness.batch.sweep import load_spec, run_sweep
 from helicosim.harness.batch.sweep_checks import StaleSweepError, check_jobs
 from helicosim.harness.system.load import load_system
+from helicosim.pathrule import holds_out_lock
 from helicosim.paths import default_system, package_dir
 
 PAPER_TABLES = package_dir("helicosim.scenarios") / "data" / "paper_tables.csv"
@@ -584,6 +585,7 @@ def _provenance(rep: Report, results: list[dict], runs: Path, param_sets, t0: fl
     rep.table(pd.DataFrame(prov))
 
 
+@holds_out_lock  # one study at a time writes into a folder; a file as --out is refused first
 def run_study(
     out: Path = Path("out/study"),
     jobs: int | None = None,

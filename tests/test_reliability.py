@@ -1051,6 +1051,9 @@ _FOLDER_COMMANDS = {
     "sweep": ["sweep", "--only", "0"],
     "suite": ["suite", "--only", "astw-paper-stabilization"],
     "calibrate": ["calibrate"],
+    "study": ["study", "--no-robustness"],
+    "compare": ["compare", "tracking_gust", "--masters", "helicosim", "--stop-time", "1"],
+    "scenarios": ["scenarios"],
 }
 
 
