@@ -113,6 +113,20 @@ CASES = [
         "no such system file",
     ),
     ("check-missing-system", lambda c, t: ["check", str(t / "none.toml")], 2, "no such system file"),
+    ("check-a-folder", lambda c, t: ["check", str(t)], 2, "is a folder, not a system file"),
+    ("doctor-a-folder", lambda c, t: ["doctor", str(t)], 2, "is a folder, not an FMU file"),
+    (
+        "check-system-and-fmus",
+        lambda c, t: ["check", SYSTEM, "--fmus", "native"],
+        2,
+        "give SYSTEM or --fmus, not both",
+    ),
+    (
+        "run-system-and-fmus",
+        lambda c, t: ["run", str(c), "--system", SYSTEM, "--fmus", "native"],
+        2,
+        "give --system or --fmus, not both",
+    ),
     (
         "parameter-below-declared-min",
         lambda c, t: ["run", str(c), "--set", "plant.J_theta=-1"],
@@ -453,3 +467,17 @@ def test_a_parameter_set_that_sets_a_driven_input_is_refused(variant_fmus, tmp_p
     assert "controller.eps_ref: the input is driven by the scenario column 'eps_ref'" in err
     assert not (tmp_path / "o").exists()
     assert main([*args, "--out", str(tmp_path / "o")]) == 0  # the shipped set drives nothing
+
+
+def test_a_system_toml_with_a_byte_order_mark_is_read_as_without(tmp_path, capsys):
+    text = Path(SYSTEM).read_text(encoding="utf-8")
+    bom = tmp_path / "closed_loop.toml"
+    bom.write_bytes(
+        b"\xef\xbb\xbf" + text.replace("${fmus}", str(Path(SYSTEM).parent.parent / "build" / "fmus")).encode()
+    )
+    for params in (Path(SYSTEM).parent / "params").glob("*.toml"):
+        (tmp_path / "params").mkdir(exist_ok=True)
+        (tmp_path / "params" / params.name).write_bytes(params.read_bytes())
+    from helicosim.harness.system.load import load_system
+
+    assert load_system(bom).components.keys() == load_system(Path(SYSTEM)).components.keys()

@@ -67,6 +67,7 @@ def system_argument(parser, app: Composition, positional: bool = False) -> None:
     text = f"system file: TOML, .ssp or .ssd (default: {app.system_help})"
     if positional:
         parser.add_argument("system", nargs="?", default=None, help=text)
+        parser.set_defaults(system_named_as="SYSTEM")  # the name errors give it
     else:
         parser.add_argument("--system", default=None, help=text)
 
@@ -98,7 +99,8 @@ def system_of(args, app: Composition) -> str:
     """--system, or the shipped system of the --fmus variant (not both)."""
     fmus = getattr(args, "fmus", None)
     if args.system is not None and fmus is not None:
-        raise HelicosimError("give --system or --fmus, not both: --fmus picks a shipped system file")
+        given = getattr(args, "system_named_as", "--system")
+        raise HelicosimError(f"give {given} or --fmus, not both: --fmus picks a shipped system file")
     return args.system if args.system is not None else str(app.shipped_system(fmus or app.default_variant))
 
 

@@ -315,7 +315,7 @@ def _unpacked(path: Path) -> Path:
     if path.suffix.lower() == ".ssd":
         return path.parent
     if not path.is_file():
-        raise SystemFileError(f"{path}: no such SSP file")
+        raise SystemFileError(f"{path}: is a folder, not an SSP file" if path.is_dir() else f"{path}: no such SSP file")
     data = path.read_bytes()
     folder = cache_dir() / "ssp" / hashlib.sha256(data).hexdigest()[:16]
     if not (folder / "SystemStructure.ssd").is_file():
