@@ -241,6 +241,14 @@ def test_another_specification_into_the_same_folder_is_refused(variant_fmus, tmp
     assert proc.returncode == 2 and "holds a sweep of another specification" in proc.stderr
 
 
+def test_the_same_specification_with_other_samples_is_refused_naming_the_samples(variant_fmus, tmp_path):
+    a = write_spec(tmp_path, samples=2, sampling="random", name="a.toml")
+    assert sweep.run_sweep(a, out=tmp_path / "o", jobs=1, progress=False, only=[0]) == 0
+    proc = cli(a, "--out", tmp_path / "o")
+    assert proc.returncode == 2, proc.stderr
+    assert "holds this specification's sweep of --only 0, not of every sample (no --only)" in proc.stderr
+
+
 # -- FMU bytes on workers ------------------------------------------------------------------
 def test_workers_cache_the_fmus_by_hash_and_check_it_before_use(variant_fmus, tmp_path, monkeypatch):
     monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))

@@ -990,10 +990,20 @@ def _sweep_folder(out: Path, spec: SweepSpec, only: list[int] | None) -> dict | 
             known = json.loads(marker.read_text())
         except (OSError, json.JSONDecodeError):
             known = {}
-        if known.get("digest") != spec.digest or known.get("only") != (sorted(only) if only else None):
+        if known.get("digest") != spec.digest:
             raise HelicosimError(
                 f"{out} holds a sweep of another specification ({known.get('spec', '?')}): "
                 "give another --out, or remove that folder"
+            )
+        wanted = sorted(only) if only else None
+        if known.get("only") != wanted:
+
+            def said(samples: list[int] | None) -> str:
+                return "--only " + " ".join(map(str, samples)) if samples else "every sample (no --only)"
+
+            raise HelicosimError(
+                f"{out} holds this specification's sweep of {said(known.get('only'))}, not of {said(wanted)}: "
+                "give the same samples to resume it, another --out, or remove that folder"
             )
         return known
     if out.exists() and any(out.iterdir()):
