@@ -409,6 +409,14 @@ def prepare(
     if scenario is not None:
         scen = _scenario(plan, sys_, scenario, t0, stop_time, scenario_scale)
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
+        if stop_time is None:  # the run ends at the table's last row: name it where it is off the grid
+            try:
+                step_count(t0, t_stop, sys_.step)
+            except HelicosimError as exc:
+                raise HelicosimError(
+                    f"{scen.path}, row {len(scen.time) + 1}: the table ends at {t_stop:g} s, where the run ends: {exc}; "
+                    "end the table on the grid or pass --stop-time"
+                ) from None
     else:
         t_stop = _default_stop(plan, stop_time)
     columns = scen.columns if scen else []

@@ -481,3 +481,13 @@ def test_a_system_toml_with_a_byte_order_mark_is_read_as_without(tmp_path, capsy
     from helicosim.harness.system.load import load_system
 
     assert load_system(bom).components.keys() == load_system(Path(SYSTEM)).components.keys()
+
+
+def test_a_table_that_ends_off_the_grid_is_named_with_its_last_row(tmp_path, capsys):
+    csv = tmp_path / "offgrid.csv"
+    csv.write_text("time,eps_ref,psi_ref\n0,0,0\n1,0,0\n2.005,0,0\n")
+    assert main(["run", str(csv), "--window", "0", "1", "--out", str(tmp_path / "o")]) == 2
+    assert (
+        f"{csv}, row 4: the table ends at 2.005 s, where the run ends: the run [0, 2.005] s is not a whole "
+        "number of communication steps of 0.01 s; end the table on the grid or pass --stop-time"
+    ) in capsys.readouterr().err
