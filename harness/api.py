@@ -173,7 +173,7 @@ def start_values(
     for name, comp in system.components.items():
         for var, value in comp.start.items():
             values[(name, var)] = value
-    pset = params or system.default_parameter_set
+    pset = params if params is not None else system.default_parameter_set
     if pset is not None:
         values.update(load_parameter_set(system, pset))
     for group_name, option in (choices or {}).items():
@@ -421,7 +421,7 @@ def prepare(
         t_stop = _default_stop(plan, stop_time)
     columns = scen.columns if scen else []
     problems = _driven_override_problems(plan, set_values or {}, columns)
-    pset = params or sys_.default_parameter_set
+    pset = params if params is not None else sys_.default_parameter_set
     if pset is not None:
         source = f"{sys_.parameter_sets[pset]} (parameter set {pset!r}):"
         problems += _driven_override_problems(plan, load_parameter_set(sys_, pset), columns, source)
@@ -450,7 +450,7 @@ def _manifest(prep: Prepared, rec: RunRecord, choices, params, warnings: list[st
         "recorded_until": rec.last_time,
         # the option of every choice group the system declares or the run chose (None: none)
         **{group: (choices or {}).get(group) for group in [*sys_.choices, *(choices or {})]},
-        "parameter_set": params or sys_.default_parameter_set,
+        "parameter_set": params if params is not None else sys_.default_parameter_set,
         # as the FMUs report them after they were set (what was asked where one cannot say)
         "start_values": {f"{c}.{v}": rec.reported.get((c, v), val) for (c, v), val in sorted(values.items())},
         "scenario": (

@@ -491,3 +491,8 @@ def test_a_table_that_ends_off_the_grid_is_named_with_its_last_row(tmp_path, cap
         f"{csv}, row 4: the table ends at 2.005 s, where the run ends: the run [0, 2.005] s is not a whole "
         "number of communication steps of 0.01 s; end the table on the grid or pass --stop-time"
     ) in capsys.readouterr().err
+
+
+def test_an_empty_parameter_set_name_is_refused(tmp_path, capsys):
+    assert main(["run", "tracking_gust", "--params", "", "--stop-time", "1", "--window", "0", "1"]) == 2
+    assert "parameter set '' is not defined (known: calibrated, paper, rig)" in capsys.readouterr().err

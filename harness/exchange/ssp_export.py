@@ -272,7 +272,7 @@ def export_ssp(
     if rep.problems:
         raise HelicosimError(f"{system.path}: the system does not check: " + "; ".join(rep.problems[:3]))
     plan = rep.plan
-    bound = params or system.default_parameter_set
+    bound = params if params is not None else system.default_parameter_set
     if bound is not None and bound not in system.parameter_sets:
         raise HelicosimError(f"--params {bound}: not a parameter set of {system.path}")
     root, sources, pset_files = _structure(system, plan, bound)
