@@ -290,3 +290,32 @@ def test_processes_that_open_one_new_ssp_at_once_all_read_it(fmus, tmp_path):
     assert [p.returncode for p in procs] == [0] * 6, errors
     folders = sorted(p.name for p in (tmp_path / "cache" / "ssp").iterdir())
     assert len(folders) == 1 and not folders[0].startswith("."), folders  # no half-extracted leftovers
+
+
+def _edited_ssp(source: Path, target: Path, drop: str = "", replace: tuple[str, bytes] | None = None) -> Path:
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for item in src.infolist():
+            if item.filename == drop:
+                continue
+            data = replace[1] if replace and item.filename == replace[0] else src.read(item)
+            dst.writestr(item, data)
+    return target
+
+
+def test_what_is_wrong_inside_an_ssp_is_named_inside_it(variant_fmus, tmp_path, capsys):
+    from helicosim.app import main
+
+    ssp = tmp_path / "sys.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--out", str(ssp)]) == 0
+    no_fmu = _edited_ssp(ssp, tmp_path / "no_fmu.ssp", drop="resources/Heli3Dof.fmu")
+    assert main(["check", str(no_fmu)]) == 2
+    assert f"{no_fmu}: component 'plant': source 'resources/Heli3Dof.fmu' is not a file in the SSP" in (
+        capsys.readouterr().err
+    )
+    bad_ssv = _edited_ssp(ssp, tmp_path / "bad_ssv.ssp", replace=("resources/rig.ssv", b"<not xml"))
+    assert (
+        main(["run", "tracking_gust", "--system", str(bad_ssv), "--params", "rig", "--stop-time", "1"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert f"{bad_ssv}: resources/rig.ssv: not a readable SSP parameter set" in err, err
+    assert ".cache" not in err and "Traceback" not in err, err

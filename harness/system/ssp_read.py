@@ -84,6 +84,16 @@ def schema_problems(path: str | Path) -> list[str]:
 
 
 # -- reading into fmpy's SSD object model ------------------------------------------------------
+def shown(ssp: Path, path: Path) -> str:
+    """How errors name ``path``: inside the archive ``ssp`` (``system.ssp: resources/a.ssv``)
+    where it is a file of its unpacked folder, else the path itself."""
+    folder = cache_dir() / "ssp"
+    if ssp.suffix.lower() == ".ssp" and path.is_relative_to(folder):
+        inner = path.relative_to(folder)
+        return f"{ssp}: {Path(*inner.parts[1:])}"
+    return str(path)
+
+
 def read_ssv(path: Path, prefix: str = "") -> dict[str, object]:
     """{name: value} of an .ssv file (names with ``prefix`` removed)."""
     try:
@@ -418,6 +428,8 @@ def _components(path: Path, ssd: Path, sys_obj: fssd.System, unsupported: list[s
             unsupported.append(f"component {el.name!r}: type {el.type} is not supported (FMUs are)")
             continue
         fmu = _inside(path, ssd, el.source, f"component {el.name!r}: source")
+        if not fmu.is_file():
+            raise SystemFileError(f"{path}: component {el.name!r}: source {el.source!r} is not a file in the SSP")
         start: dict[str, object] = {}
         for b in el.parameterBindings:
             start.update(_binding(path, ssd, b, f"component {el.name!r}", unsupported))
