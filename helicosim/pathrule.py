@@ -77,7 +77,7 @@ def export_target(out: str | Path, force: bool, what: str = "--out", example: st
     return out
 
 
-def export(out: Path, write: Callable[[Path], None], what: str = "--out") -> Path:
+def export(out: Path, write: Callable[[Path], object], what: str = "--out") -> Path:
     """Write ``out`` through ``write(temporary)`` (a file beside it) and rename it into place;
     the temporary file is removed on any failure; an OSError becomes an input error."""
     tmp = None
@@ -104,14 +104,29 @@ def _umask() -> int:
     return mask
 
 
-def check_folder(folder: Path) -> None:
-    """Raise HelicosimError, naming ``--out``, when ``folder`` is an existing file or lies below
+def check_folder(folder: Path, what: str = "--out") -> None:
+    """Raise HelicosimError, naming ``what``, when ``folder`` is an existing file or lies below
     one (a folder that does not exist yet is fine: its writer makes it)."""
     for parent in reversed(folder.parents):
         if parent.exists() and not parent.is_dir():
-            raise HelicosimError(f"--out {folder}: {parent} is a file, not a folder")
+            raise HelicosimError(f"{what} {folder}: {parent} is a file, not a folder")
     if folder.exists() and not folder.is_dir():
-        raise HelicosimError(f"--out {folder}: is an existing file, not a folder")
+        raise HelicosimError(f"{what} {folder}: is an existing file, not a folder")
+
+
+def check_writable(target: Path, what: str = "--out") -> None:
+    """Raise HelicosimError, naming ``what``, when no file can be made beside ``target``:
+    a file is made and removed again in the nearest folder of its parents that exists (a
+    file system that holds no files, such as ``/proc``, or a read-only one)."""
+    parent = Path(target).absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{Path(target).name}.", suffix=".probe", dir=parent)
+    except OSError as exc:
+        raise HelicosimError(f"{what} {target}: cannot write there: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(name)
 
 
 class FolderLock:
@@ -120,8 +135,9 @@ class FolderLock:
     input error naming the holder; the lock ends with the process that holds it (a killed
     writer leaves no stale lock)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, what: str = "--out"):
         self.folder = Path(folder).absolute()
+        self.what = what  # the option that names the folder, in errors
         self.path = self.folder.parent / f".{self.folder.name}.lock"
         self._fd: int | None = None
         self._made: list[Path] = []  # parent folders the lock created (removed again if left empty)
@@ -130,7 +146,7 @@ class FolderLock:
         """Lock the folder; raises HelicosimError naming it when it is not a folder that can
         be written (a file, below a file, a file system that holds no files) or another
         process holds the lock."""
-        check_folder(self.folder)
+        check_folder(self.folder, self.what)
         try:
             import fcntl  # noqa: PLC0415 (lazy: an optional module, POSIX only)
         except ImportError:  # no flock on this platform: the folder is written unlocked
@@ -139,7 +155,9 @@ class FolderLock:
             return self._acquire(fcntl)
         except OSError as exc:  # the folder's parent cannot be made, or holds no files (/proc)
             self._remove_made()
-            raise HelicosimError(f"--out {self.folder}: cannot write there: {exc.strerror or exc}") from None
+            raise HelicosimError(
+                f"{self.what} {self.folder}: cannot write there: {exc.strerror or exc}"
+            ) from None
 
     def _acquire(self, fcntl) -> FolderLock:
         missing = [p for p in [self.folder.parent, *self.folder.parent.parents] if not p.exists()]
@@ -162,7 +180,7 @@ class FolderLock:
                 if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                     raise
                 raise HelicosimError(
-                    f"--out {self.folder}: another process ({self._holder()}) is writing there; "
+                    f"{self.what} {self.folder}: another process ({self._holder()}) is writing there; "
                     "wait for it or choose another folder"
                 ) from None
             # the file may have been removed by the holder that released it: lock the one in place
