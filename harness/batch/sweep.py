@@ -678,11 +678,7 @@ def _check_windows(spec: SweepSpec, system: System) -> None:
         t0 = system.start_time
         t1 = spec.stop_time if spec.stop_time is not None else float(sc.time[-1])
         for w in spec.windows:
-            if w.span is not None and not (t0 - 1e-9 <= w.span[0] and w.span[1] <= t1 + 1e-9):
-                raise SystemFileError(
-                    f"{spec.path}: windows.{w.name}: span [{w.span[0]:g}, {w.span[1]:g}] s lies outside the "
-                    f"run [{t0:g}, {t1:g}] s of {scen}"
-                )
+            sweep_checks.check_span_inside(f"{spec.path}: windows.{w.name}", w.span, t0, t1, scen)
 
 
 def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict]) -> dict:

@@ -163,16 +163,24 @@ def check_sampled(spec, plan, values: list[dict]) -> None:
                 )
 
 
-def metric_names(system, plan) -> set[str] | None:
-    """The metrics the system computes (from a record of zeros); None if that cannot be told."""
+def run_columns(system, plan, scenario_columns=None) -> list[str]:
+    """The columns of a run's record: time, every non-text output, the scenario's columns
+    (``scenario_columns``; None: every column the system reads)."""
     outputs = [
         f"{name}.{v.name}"
         for name, md in plan.descriptions.items()
         for v in md.modelVariables
         if v.causality == "output" and v.type != "String"
     ]
-    scenario = [f"scenario.{c}" for c in (*system.required_columns, *system.optional_columns)]
-    columns = ["time", *outputs, *scenario]  # every column a run can have: every metric
+    if scenario_columns is None:
+        scenario_columns = (*system.required_columns, *system.optional_columns)
+    return ["time", *outputs, *(f"scenario.{c}" for c in scenario_columns)]
+
+
+def metric_names(system, plan, windowed: bool = True) -> set[str] | None:
+    """The metrics the system computes (from a record of zeros), with (``windowed``) a sweep
+    window's own; None if that cannot be told."""
+    columns = run_columns(system, plan)  # every column a run can have: every metric
     data = np.zeros((3, len(columns)))
     data[:, 0] = [0.0, system.step, 2 * system.step]
     try:
@@ -189,9 +197,21 @@ def metric_names(system, plan) -> set[str] | None:
     except Exception:  # noqa: BLE001 - a metric that cannot be computed on zeros: no check
         return None
     names = set(m) - {"window", "samples", "note"}
-    # a sweep window's own metric (harness.sweep.window_metrics)
-    names |= {f"settling_in_window_{e.name}_s" for e in system.metrics.errors}
+    if windowed:  # a sweep window's own metric (harness.sweep.window_metrics)
+        names |= {f"settling_in_window_{e.name}_s" for e in system.metrics.errors}
     return names
+
+
+def check_bounds(names: set[str], where: str, maxima: dict, minima: dict) -> None:
+    """Every metric ``maxima`` and ``minima`` bound is one of ``names``; ``where`` names the
+    file and the table (``FILE: criteria``)."""
+    for kind, table in (("max", maxima), ("min", minima)):
+        for metric in table:
+            if metric not in names:
+                raise SystemFileError(
+                    f"{where}.{kind}.{metric}: the system computes no metric "
+                    f"{metric!r} (metrics: {', '.join(sorted(names))})"
+                )
 
 
 def check_criteria(spec, system, plan) -> None:
@@ -202,13 +222,16 @@ def check_criteria(spec, system, plan) -> None:
     windows = getattr(spec, "windows", None) or [spec]
     for w in windows:
         where = f"windows.{w.name}" if hasattr(w, "span") and w.name != "window" else "criteria"
-        for kind, table in (("max", w.max), ("min", w.min)):
-            for metric in table:
-                if metric not in names:
-                    raise SystemFileError(
-                        f"{spec.path}: {where}.{kind}.{metric}: the system computes no metric "
-                        f"{metric!r} (metrics: {', '.join(sorted(names))})"
-                    )
+        check_bounds(names, f"{spec.path}: {where}", w.max, w.min)
+
+
+def check_span_inside(where: str, span, t0: float, t1: float, scenario) -> None:
+    """A metric window ``span`` lies inside the run [t0, t1] of ``scenario``; ``where`` names
+    the file and the key."""
+    if span is not None and not (t0 - 1e-9 <= span[0] and span[1] <= t1 + 1e-9):
+        raise SystemFileError(
+            f"{where}: span [{span[0]:g}, {span[1]:g}] s lies outside the run [{t0:g}, {t1:g}] s of {scenario}"
+        )
 
 
 def inputs_digest(spec, jobs) -> dict:
