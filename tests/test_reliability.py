@@ -854,7 +854,7 @@ def test_compare_masters_libcosim_alone_has_no_key_error(fmus, tmp_path, capsys)
     assert (tmp_path / "c" / "compare.png").is_file()
 
 
-def test_suite_with_a_missing_csv_and_two_workers_prints_no_traceback(fmus, tmp_path):
+def test_suite_with_a_missing_csv_and_two_workers_is_refused_before_any_run(fmus, tmp_path):
     manifest = _suite(tmp_path, 'id = "a"\ncsv = "missing.csv"', 'id = "b"\nscenario = "stabilization"')
     proc = subprocess.run(
         [
@@ -871,9 +871,10 @@ def test_suite_with_a_missing_csv_and_two_workers_prints_no_traceback(fmus, tmp_
         capture_output=True,
         text=True,
     )
-    assert proc.returncode == 1, proc.stderr  # entry a fails: its CSV is missing
-    assert "missing.csv: no such scenario file" in proc.stdout
+    assert proc.returncode == 2, proc.stderr  # entry a is refused before any run: its CSV is missing
+    assert f"{manifest}: entry[0] (a): {tmp_path / 'missing.csv'}: no such scenario file" in proc.stderr
     assert "Traceback" not in proc.stderr and "FileNotFoundError" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "o" / "b").exists(), "no entry ran"
 
 
 def test_sweep_piped_prints_progress_lines(variant_fmus, tmp_path):

@@ -72,7 +72,7 @@ def pytest_collect_file(file_path, parent):
 
 class SuiteFile(pytest.File):
     def collect(self):
-        from helicosim.harness.batch.suite import check_units, load_manifest  # noqa: PLC0415 (lazy: pytest loads the plugin in every run; the suite brings numpy and fmpy)
+        from helicosim.harness.batch.suite import check_entries, check_units, load_manifest  # noqa: PLC0415 (lazy: pytest loads the plugin in every run; the suite brings numpy and fmpy)
 
         config = self.config
         try:
@@ -84,6 +84,7 @@ class SuiteFile(pytest.File):
             if config.getoption("helicosim_accept"):
                 entries = [dataclasses.replace(e, accept=True) for e in entries]
             check_units(entries)
+            check_entries(man, entries)
         except HelicosimError as exc:
             raise SuiteError(str(exc)) from None
         for entry in entries:

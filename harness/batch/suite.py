@@ -21,6 +21,7 @@ and writes JUnit XML (:mod:`helicosim.harness.batch.junit`) and an HTML dashboar
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import sys
@@ -30,19 +31,33 @@ from typing import Annotated, Any
 
 import msgspec
 
-from helicosim.errors import HelicosimError, SystemFileError
-from helicosim.harness.api import parse_assignment, run, strict_json
+from helicosim.errors import ContractError, HelicosimError, SystemFileError
+from helicosim.harness.api import parse_assignment, prepare, run, strict_json
 from helicosim.harness.batch import baseline as baselines_
 from helicosim.harness.batch import criteria, pool
 from helicosim.harness.batch.dashboard import write_dashboard
 from helicosim.harness.batch.junit import write_junit
-from helicosim.harness.batch.sweep_checks import check_jobs
+from helicosim.harness.batch.sweep_checks import (
+    check_bounds,
+    check_jobs,
+    check_span_inside,
+    metric_names,
+    run_columns,
+)
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.toml import read_toml
-from helicosim.harness.system.typed import convert
-from helicosim.pathrule import check_name, holds_out_lock, inside
+from helicosim.harness.system.typed import convert, finite_number
+from helicosim.pathrule import (
+    FolderLock,
+    check_name,
+    check_writable,
+    export,
+    export_target,
+    holds_out_lock,
+    inside,
+)
 from helicosim.paths import default_system, package_dir
 
 _SPAN = msgspec.Meta(description="[T0, T1] in seconds")
@@ -109,6 +124,7 @@ class Entry:
     baselines: Path | None = None  # the suite's baseline folder
     accept: bool = False  # store this run as the entry's baseline
     diff: bool = False  # list what the run changes against the baseline
+    key: str = ""  # where the manifest gives it, for errors: entry[0] (ID)
 
     @property
     def baseline_signals(self) -> list[str]:
@@ -171,6 +187,10 @@ def _entry(path: Path, i: int, defaults: dict, raw: dict, default_checks: list, 
     checks = default_checks + criteria.parse_checks(
         raw.get("check", []), f"{path}: entry[{i}] ({t.id}).check"
     )
+    key = f"entry[{i}] ({t.id})"
+    for kind, table in (("max", t.max), ("min", t.min)):  # as a sweep's criteria
+        for name, bound in table.items():
+            finite_number(path, f"{key}.{kind}.{name}", bound)
     return Entry(
         id=t.id,
         scenario=csv.stem if csv is not None else str(t.scenario),
@@ -186,6 +206,7 @@ def _entry(path: Path, i: int, defaults: dict, raw: dict, default_checks: list, 
         checks=checks,
         record=list(t.record),
         baseline_interval=t.baseline_interval,
+        key=key,
     )
 
 
@@ -194,16 +215,21 @@ def _thin(entry: Entry, data, step: float):
     (a multiple of the system step), and the last."""
     if entry.baseline_interval is None or len(data) == 0:
         return data
-    k = round(entry.baseline_interval / step)
-    if k < 1 or abs(k * step - entry.baseline_interval) > 1e-9 * entry.baseline_interval:
-        raise HelicosimError(
-            f"entry {entry.id}: baseline_interval {entry.baseline_interval:g} s is not a multiple of "
-            f"the system's step {step:g} s"
-        )
+    k = _thinning(entry, step, f"entry {entry.id}: baseline_interval")
     rows = list(range(0, len(data), k))
     if rows[-1] != len(data) - 1:
         rows.append(len(data) - 1)
     return data[rows]
+
+
+def _thinning(entry: Entry, step: float, where: str) -> int:
+    """Every how many steps of ``step`` a baseline keeps a sample; raises SystemFileError,
+    naming ``where``, when ``baseline_interval`` is not a multiple of the step."""
+    interval = entry.baseline_interval or step
+    k = round(interval / step)
+    if k < 1 or abs(k * step - interval) > 1e-9 * interval:
+        raise SystemFileError(f"{where}: {interval:g} s is not a multiple of the system's step {step:g} s")
+    return k
 
 
 def bound_outcomes(entry: Entry, metrics: dict) -> list[dict]:
@@ -299,7 +325,7 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
         "params": entry.params,
     }
     try:
-        overrides = dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
+        overrides = _overrides(entry)
         # a suite owns its output folder: each entry's folder is replaced (atomically)
         res = run(
             entry.source,
@@ -350,6 +376,10 @@ def run_entry(entry: Entry, out: Path | None) -> dict:
         "wall_time_s": res.manifest.get("wall_time_s") or 0.0,
         "out": str(res.out) if res.out else None,
     }
+
+
+def _overrides(entry: Entry) -> dict:
+    return dict(parse_assignment(f"{k}={v}") for k, v in entry.set.items())
 
 
 def _entry_job(args: tuple) -> dict:
@@ -466,6 +496,103 @@ def check_units(entries: list[Entry]) -> None:
         criteria.check_units(e.checks, tables[e.system], f"entry {e.id}")
 
 
+def check_entries(man: Manifest, entries: list[Entry]) -> None:
+    """What every entry's run needs, found before the first one starts (each error names
+    the manifest and the entry): the checks a run makes before it simulates (system and
+    scenario files, start values, the span), its metric window inside the run (as a
+    sweep's), bounds and criteria on metrics the system computes, criteria and ``record``
+    on signals the run records, ``baseline_interval`` a multiple of the step."""
+    names: dict[Path, set[str] | None] = {}
+    for e in entries:
+        where = f"{man.path}: {e.key or 'entry ' + e.id}"
+        try:
+            prep = prepare(
+                e.system,
+                e.source,
+                choices=application().choices(e.controller),
+                params=e.params,
+                set_values=_overrides(e),
+                stop_time=e.stop_time,
+                window=e.window,
+            )
+        except ContractError as exc:
+            raise SystemFileError(f"{where}: {'; '.join(exc.problems)}") from None
+        except HelicosimError as exc:
+            raise SystemFileError(f"{where}: {exc}") from None
+        check_span_inside(f"{where}.window", e.window, prep.t0, prep.t_stop, e.scenario)
+        if e.system not in names:
+            names[e.system] = metric_names(prep.system, prep.plan, windowed=False)
+        known = names[e.system]
+        if known is not None:
+            check_bounds(known, where, e.max, e.min)
+        columns = run_columns(prep.system, prep.plan, prep.scenario.columns if prep.scenario else [])
+        _check_signals(where, e, columns, known)
+        if e.baseline_interval is not None:
+            _thinning(e, prep.system.step, f"{where}.baseline_interval")
+
+
+def _check_signals(where: str, e: Entry, columns: list[str], metrics: set[str] | None) -> None:
+    """The criteria's signals and the ``record`` list are columns of the run's record; a
+    criterion of kind ``metric`` names a metric the system computes."""
+    recorded = set(columns)
+    for c in criteria.leaves(e.checks):
+        if c.kind == "metric":
+            if metrics is not None and c.signal not in metrics:
+                raise SystemFileError(
+                    f"{where}.check: {c.name}: the system computes no metric {c.signal!r} "
+                    f"(metrics: {', '.join(sorted(metrics))})"
+                )
+        elif c.signal not in recorded:
+            raise SystemFileError(
+                f"{where}.check: {c.name}: the run records no signal {c.signal!r} "
+                f"(signals: {', '.join(columns[1:])})"
+            )
+    for signal in e.record:
+        if signal not in recorded:
+            raise SystemFileError(
+                f"{where}.record: the run records no signal {signal!r} (signals: {', '.join(columns[1:])})"
+            )
+
+
+def check_ids(
+    man: Manifest, entries: list[Entry], out: Path | None, junit: Path | None, html: Path | None
+) -> None:
+    """No entry's folder takes the name of a file or folder the suite itself writes at the
+    top of ``out``: ``suite.json``, the JUnit file, the dashboard (its pages, when it is
+    ``out`` itself), the baseline folder."""
+    if out is None:
+        return
+    top = out.resolve()
+    taken = {"suite.json": "the suite's summary"}
+    for path, what in ((junit, "the JUnit file (--junit)"), (html, "the dashboard (--html)"),
+                       (man.baselines, "the baseline folder")):  # fmt: skip
+        if path is not None and Path(path).resolve().parent == top:
+            taken[Path(path).name] = what
+    if html is not None and Path(html).resolve() == top:
+        taken["index.html"] = "the dashboard's index (--html)"
+        taken.update({f"{e.id}.html": f"the dashboard's page of {e.id} (--html)" for e in entries})
+    for e in entries:
+        if e.id in taken:
+            raise SystemFileError(
+                f"{man.path}: {e.key or 'entry ' + e.id}.id = {e.id!r}: --out {out} holds {taken[e.id]} "
+                "under that name; give the entry another id"
+            )
+
+
+def check_targets(out: Path | None, junit: Path | None, html: Path | None) -> Path | None:
+    """``--junit`` a file that can be written (not a folder, not --out's ``suite.json``),
+    ``--html`` a folder (not a file) in --out; returns the JUnit file as an absolute path."""
+    if html is not None and out is None:
+        raise HelicosimError("--html needs the runs' records: give --out")
+    if junit is None:
+        return None
+    target = export_target(junit, force=True, what="--junit", example="suite.xml")
+    if out is not None and target.resolve() in (out.resolve(), out.resolve() / "suite.json"):
+        raise HelicosimError(f"--junit {junit}: the suite writes its results there (--out {out})")
+    check_writable(target, "--junit")
+    return target
+
+
 @holds_out_lock  # one suite at a time writes into a folder
 def run_suite(
     manifest: str | Path | None = None,
@@ -487,8 +614,7 @@ def run_suite(
     that folder (needs ``out``); ``baselines``: another baseline folder than the
     manifest's; ``set_values``: start values for every entry; ``only``: run these entries."""
     check_jobs(jobs)
-    if html is not None and out is None:
-        raise HelicosimError("--html needs the runs' records: give --out")
+    junit = check_targets(out, junit, html)
     man = load_manifest(manifest, fmus)
     if baselines is not None:
         man.baselines = Path(baselines).resolve()
@@ -497,6 +623,26 @@ def run_suite(
     if diff:
         entries = [dataclasses.replace(e, diff=True) for e in entries]
     check_units(entries)
+    check_ids(man, entries, out, junit, html)
+    check_entries(man, entries)
+    # the dashboard's folder is written under a lock as --out is (it is --out's, if the same)
+    lock: contextlib.AbstractContextManager = contextlib.nullcontext()
+    if html is not None and out is not None and Path(html).resolve() != out.resolve():
+        lock = FolderLock(Path(html), "--html")
+    with lock:
+        return _run_checked(man, entries, out, jobs, accept, junit, html)
+
+
+def _run_checked(
+    man: Manifest,
+    entries: list[Entry],
+    out: Path | None,
+    jobs: int | None,
+    accept: list[str] | None,
+    junit: Path | None,
+    html: Path | None,
+) -> int:
+    """Run the checked entries, print the table, write suite.json and the reports."""
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False
     restore = pool.sigterm_as_interrupt()  # between runs too (a run catches signals itself)
@@ -533,7 +679,8 @@ def run_suite(
             (out / "suite.json").write_text(strict_json({"interrupted": interrupted, "entries": results}))
             print(f"results in {out}")
         if junit is not None:
-            print(f"JUnit XML in {write_junit(results, Path(junit), man.path.stem)}")
+            export(junit, lambda tmp: write_junit(results, tmp, man.path.stem), "--junit")
+            print(f"JUnit XML in {junit}")
         if html is not None and results:
             print(f"dashboard in {write_dashboard(results, entries, man, Path(html))}")
     interrupted = interrupted or finishing.interrupted
