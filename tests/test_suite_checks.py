@@ -126,3 +126,10 @@ def test_the_junit_file_and_dashboard_inside_out_are_written_beside_the_entries(
     assert sorted(p.name for p in out.iterdir()) == ["dash", "e", "j.xml", "suite.json"], (
         "no file left behind"
     )
+
+
+def test_an_entry_id_that_is_the_baseline_folder_in_out_is_refused(variant_fmus, tmp_path, capsys):
+    out = tmp_path / "o"
+    man = _suite(tmp_path, ENTRY.replace('"e"', '"bl"'), 'baselines = "o/bl"\n')
+    message = f"{man}: entry[0] (bl).id = 'bl': --out {out} holds the baseline folder under that name"
+    _refused(capsys, [man], out, message)
