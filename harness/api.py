@@ -409,8 +409,8 @@ def prepare(
     if scenario is not None:
         scen = _scenario(plan, sys_, scenario, t0, stop_time, scenario_scale)
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])
-        if stop_time is None:  # the run ends at the table's last row: name it where it is off the grid
-            try:
+        if stop_time is None and math.isfinite((t_stop - t0) / sys_.step):  # the run ends at the table's
+            try:  # last row: name it where it is off the grid
                 step_count(t0, t_stop, sys_.step)
             except HelicosimError as exc:
                 raise HelicosimError(

@@ -65,7 +65,7 @@ def test_an_entry_id_the_suite_writes_itself_at_the_top_of_out_is_refused(
         ("", ENTRY.replace('scenario = "stabilization"', 'csv = "missing.csv"'), "entry[0] (e): {tmp}/missing.csv: no such scenario file"),
         ("", ENTRY + 'system = "nosuch.toml"\n', "entry[0] (e): {tmp}/nosuch.toml: no such system file"),
         ("", ENTRY.replace("[0.0, 1.0]", "[0.5, 60.0]"),
-         "entry[0] (e).window: span [0.5, 60] s lies outside the run [0, 1] s of stabilization"),
+         "entry[0] (e): metric window [0.5, 60] s ends after the run [0, 1] s"),
         ("", ENTRY + "baseline_interval = 0.015\n",
          "entry[0] (e).baseline_interval: 0.015 s is not a multiple of the system's step 0.01 s"),
         ("", ENTRY + 'set = { "plant.M_h" = "abc" }\n', "entry[0] (e): start value: plant.M_h = 'abc' is not a valid Real"),

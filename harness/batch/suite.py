@@ -40,7 +40,6 @@ from helicosim.harness.batch.junit import write_junit
 from helicosim.harness.batch.sweep_checks import (
     check_bounds,
     check_jobs,
-    check_span_inside,
     metric_names,
     run_columns,
 )
@@ -519,7 +518,6 @@ def check_entries(man: Manifest, entries: list[Entry]) -> None:
             raise SystemFileError(f"{where}: {'; '.join(exc.problems)}") from None
         except HelicosimError as exc:
             raise SystemFileError(f"{where}: {exc}") from None
-        check_span_inside(f"{where}.window", e.window, prep.t0, prep.t_stop, e.scenario)
         if e.system not in names:
             names[e.system] = metric_names(prep.system, prep.plan, windowed=False)
         known = names[e.system]
