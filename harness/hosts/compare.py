@@ -211,6 +211,7 @@ def compare(
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+
         def write_json(tmp: Path) -> None:
             tmp.write_text(json.dumps(result, indent=2))
 

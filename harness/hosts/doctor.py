@@ -72,7 +72,9 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
     fmu = Path(fmu)
     d = Diagnosis(fmu)
     if not fmu.is_file():
-        raise HelicosimError(f"{fmu}: is a folder, not an FMU file" if fmu.is_dir() else f"{fmu}: no such FMU file")
+        raise HelicosimError(
+            f"{fmu}: is a folder, not an FMU file" if fmu.is_dir() else f"{fmu}: no such FMU file"
+        )
     try:
         archive = zipfile.ZipFile(fmu)
         names = archive.namelist()

@@ -325,7 +325,9 @@ def _unpacked(path: Path) -> Path:
     if path.suffix.lower() == ".ssd":
         return path.parent
     if not path.is_file():
-        raise SystemFileError(f"{path}: is a folder, not an SSP file" if path.is_dir() else f"{path}: no such SSP file")
+        raise SystemFileError(
+            f"{path}: is a folder, not an SSP file" if path.is_dir() else f"{path}: no such SSP file"
+        )
     data = path.read_bytes()
     folder = cache_dir() / "ssp" / hashlib.sha256(data).hexdigest()[:16]
     if not (folder / "SystemStructure.ssd").is_file():
@@ -429,7 +431,9 @@ def _components(path: Path, ssd: Path, sys_obj: fssd.System, unsupported: list[s
             continue
         fmu = _inside(path, ssd, el.source, f"component {el.name!r}: source")
         if not fmu.is_file():
-            raise SystemFileError(f"{path}: component {el.name!r}: source {el.source!r} is not a file in the SSP")
+            raise SystemFileError(
+                f"{path}: component {el.name!r}: source {el.source!r} is not a file in the SSP"
+            )
         start: dict[str, object] = {}
         for b in el.parameterBindings:
             start.update(_binding(path, ssd, b, f"component {el.name!r}", unsupported))
