@@ -660,6 +660,15 @@ def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
     assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
 
 
+def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: controllers: 'astw' twice" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
 def test_sweep_criterion_on_an_unknown_metric_is_refused(variant_fmus, tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }')
     spec.write_text(spec.read_text() + "\n[criteria]\nmax = { max_abs_e_nope_deg = 5.0 }\n")

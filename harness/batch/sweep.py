@@ -434,6 +434,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     controllers = doc.get("controllers", [None])
     if not isinstance(controllers, list) or not controllers:
         raise SystemFileError(f"{path}: controllers must list controller choices of the system")
+    sweep_checks.check_controller_names(path, controllers)
     sweep_checks.check_counts(path, t.samples, t.samples * len(scenarios) * len(controllers))
     varied = [_parse_varied(path, name, spec) for name, spec in t.vary.items()]
     windows = _parse_windows(path, t)

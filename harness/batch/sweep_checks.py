@@ -3,6 +3,7 @@ must find unchanged.
 
 - every varied start value names a parameter or an input that nothing drives (a connection
   or a column of the sweep's scenarios would overwrite it at every step);
+- each controller is listed once;
 - every scaled column is a column of every scenario of the sweep;
 - every metric a criterion bounds is one the system computes;
 - ``choice`` lists values of one kind; samples, runs and processes stay under stated limits;
@@ -95,6 +96,18 @@ def check_counts(path, samples: int, runs: int) -> None:
             f"{path}: {runs} runs (samples x scenarios x controllers): more than the {MAX_RUNS} "
             "a sweep may record"
         )
+
+
+def check_controller_names(path, controllers: list) -> None:
+    """A sweep's records and its paired tables are keyed by controller: each one once."""
+    seen = []
+    for c in controllers:
+        if c in seen:
+            raise SystemFileError(
+                f"{path}: controllers: {c!r} twice; a sweep's records are named after their controller: "
+                "list each controller once"
+            )
+        seen.append(c)
 
 
 def check_targets(spec, system, plan) -> None:
