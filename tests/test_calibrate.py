@@ -275,6 +275,62 @@ def test_cli_bad_spec_is_one_line_exit_2(tmp_path, measured):
     assert f"{spec}: method = 'simplex': expected 'least_squares' or 'differential_evolution'" in p.stderr
 
 
+M_H = '"plant.M_h" = { start = 1.426, bounds = [1.3, 1.7] }'
+TIE = '[tied]\n"plant.Ts_eps" = {{ to = "plant.M_h", factor = {f} }}\n\n[runs.pid]'
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        (
+            M_H,
+            '"plant.eps" = { start = 0.12, bounds = [0.1, 0.14] }',
+            "physical.plant.eps: plant.eps is an output",
+        ),
+        (
+            M_H,
+            '"plant.Vf" = { start = 1.0, bounds = [0.0, 2.0] }',
+            "physical.plant.Vf: plant.Vf is driven by the connection controller.Vf",
+        ),
+        (
+            M_H,
+            '"plant.F_psi" = { start = 0.0, bounds = [-0.1, 0.1] }',
+            "physical.plant.F_psi: plant.F_psi is driven by the scenario column 'F_psi'",
+        ),
+        (
+            M_H,
+            '"plant.M_hh" = { start = 1.426, bounds = [1.3, 1.7] }',
+            "no variable 'M_hh' in component 'plant'",
+        ),
+        (
+            "[runs.pid]",
+            TIE.format(f=1.0).replace("plant.Ts_eps", "plant.theta"),
+            "tied.plant.theta: plant.theta is an output",
+        ),
+    ],
+    ids=[
+        "output",
+        "connected-input",
+        "scenario-input",
+        "unknown",
+        "tied-output",
+    ],
+)
+def test_parameters_that_cannot_be_fitted_are_refused_before_any_run(
+    tmp_path, measured, capsys, old, new, expected
+):
+    from helicosim.harness.cli.main import main
+
+    text = SPEC.format(method="least_squares", n=5)
+    assert old in text
+    spec = write_spec(tmp_path, measured, text=text.replace(old, new))
+    out = tmp_path / "o"
+    assert main(["calibrate", str(spec), "--out", str(out), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: " in err and expected in err and "Traceback" not in err, err
+    assert not list(out.glob("cache/*.json")) and not (out / "calibrated.toml").exists(), "no run started"
+
+
 def test_missing_scipy_is_a_clear_error(tmp_path, measured, monkeypatch):
     monkeypatch.setitem(sys.modules, "scipy", None)
     spec = write_spec(tmp_path, measured, n=3)

@@ -648,8 +648,18 @@ def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus
         ('"plant.Vf" = { uniform = [0.0, 1.0] }', "driven by the connection controller.Vf"),
         ('"plant.F_psi" = { uniform = [0.0, 1.0] }', "driven by the scenario column 'F_psi'"),
         ('gust = { scale = ["F_nope"], uniform = [0.5, 2.0] }', "scale column 'F_nope' is not a column"),
+        (
+            '"plant.M_hh" = { uniform = [1.0, 2.0] }',
+            "vary.plant.M_hh: no variable 'M_hh' in component 'plant'",
+        ),
     ],
-    ids=["varied-output", "varied-connected-input", "varied-driven-input", "absent-column"],
+    ids=[
+        "varied-output",
+        "varied-connected-input",
+        "varied-driven-input",
+        "absent-column",
+        "unknown-variable",
+    ],
 )
 def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
     variant_fmus, tmp_path, capsys, vary, expected

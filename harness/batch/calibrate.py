@@ -42,6 +42,9 @@ a complete one)::
     [targets.cells]                          # table column -> the metric that reads it
     mean_abs_e_eps_deg = "mean_abs_e_eps_deg"
 
+Before the first run: each fitted or tied name is a Real parameter, or an input that no
+connection and no column of a run's scenario drives.
+
 Residuals: a metric cell gives ``w * ln(sim / target)`` (``log_ratio``: a factor k too high
 or too low costs the same, which suits a within-x2 criterion) or ``w * (sim / target - 1)``
 (``relative``); a trace signal gives ``(sim - measured) / scale / sqrt(n)`` at each of its n
@@ -88,7 +91,7 @@ import numpy as np
 
 from helicosim.errors import HelicosimError, SystemFileError
 from helicosim.harness.api import resolve_scenario, start_values, strict_json
-from helicosim.harness.batch import pool, sweep
+from helicosim.harness.batch import pool, sweep, sweep_checks
 from helicosim.harness.batch.sweep import Job
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline
@@ -566,6 +569,21 @@ def _pair(name: str) -> tuple[str, str]:
     return comp, var
 
 
+# -- what must hold before the first run ----------------------------------------------------
+def check_targets(spec: CalibrationSpec, system, plan) -> None:
+    """Fitted and tied start values that cannot work, refused before any run (each run of
+    them would fail and cost the penalty, and the fit "converge"): as a sweep's varied start
+    values (:mod:`.sweep_checks`), each names a Real parameter or an input nothing drives in
+    any run's scenario."""
+    columns = sweep_checks.scenario_columns(system, plan, [r.scenario for r in spec.runs])
+    driven = sweep_checks.driven_inputs(plan, columns)
+    named = [(f"{p.kind}.{p.name}", p.name) for p in spec.parameters] + [(f"tied.{n}", n) for n in spec.tied]
+    for key, name in named:
+        sweep_checks.check_start_target(f"{spec.path}: {key}", plan, _pair(name), driven)
+        if plan.types.get(name) != "Real":
+            raise SystemFileError(f"{spec.path}: {key}: only Real parameters can be fitted or tied")
+
+
 # -- evaluations on the sweep engine -------------------------------------------------------
 def _plain(x):
     """``x`` with every mapping's keys as text and tuples as lists (JSON for a digest)."""
@@ -597,19 +615,10 @@ class Evaluator:
         if rep.problems:
             raise HelicosimError(f"{system.path}: " + "; ".join(rep.problems[:3]))
         self.system = system
-        for key, name in [(f"{p.kind}.{p.name}", p.name) for p in spec.parameters] + [
-            (f"tied.{n}", n) for n in spec.tied
-        ]:
-            comp, var = name.split(".", 1)
-            md = rep.plan.descriptions.get(comp)
-            v = next((x for x in md.modelVariables if x.name == var), None) if md else None
-            if v is None:
-                raise SystemFileError(f"{spec.path}: {key}: no variable {var!r} in component {comp!r}")
-            if rep.plan.types.get(name) != "Real":
-                raise SystemFileError(f"{spec.path}: {key}: only Real parameters can be fitted or tied")
         for r in spec.runs:
             start_values(system, application().choices(r.controller), spec.params)  # unknown: an error now
             resolve_scenario(r.scenario)
+        check_targets(spec, system, rep.plan)
         self.base = start_values(system, None, spec.params)
         scenarios = list(dict.fromkeys(r.scenario for r in spec.runs))
         self.bundle = sweep.bundle_of(

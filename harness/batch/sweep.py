@@ -735,18 +735,6 @@ def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict])
     return out
 
 
-def _check_starts(spec: SweepSpec, plan: Plan) -> None:
-    """Every varied start value names a variable of its component."""
-    for v in spec.varied:
-        if v.start is not None:
-            comp, var = v.start
-            md = plan.descriptions.get(comp)
-            if md is None or var not in {x.name for x in md.modelVariables}:
-                raise SystemFileError(
-                    f"{spec.path}: vary.{v.name}: no variable {var!r} in component {comp!r}"
-                )
-
-
 def _check_choices(spec: SweepSpec, system: System) -> None:
     """No varied start value is also set by a chosen controller."""
     group = system.choices.get(application().choice_group or "", {})
@@ -801,7 +789,6 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
     rep = check(system)
     if rep.problems:
         raise HelicosimError(f"{system.path}: " + "; ".join(rep.problems[:3]))
-    _check_starts(spec, rep.plan)
     sweep_checks.check_targets(spec, system, rep.plan)
     sweep_checks.check_criteria(spec, system, rep.plan)
     _check_choices(spec, system)

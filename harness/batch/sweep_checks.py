@@ -110,36 +110,63 @@ def check_controller_names(path, controllers: list) -> None:
         seen.append(c)
 
 
-def check_targets(spec, system, plan) -> None:
-    """Varied start values and scaled columns that cannot work, before anything runs."""
-    for ctrl in spec.controllers:  # they name the sweep's records
-        if ctrl is not None:
-            check_name(ctrl, f"{spec.path}: controllers: {ctrl!r}")
-    columns = {}
-    for s in spec.scenarios:
-        scen = read_scenario(
+def scenario_columns(system, plan, scenarios) -> dict[str, list[str]]:
+    """{scenario (as the specification names it): its columns}."""
+    return {
+        s: read_scenario(
             resolve_scenario(s), system.required_columns, system.optional_columns, types=plan.scenario_types
-        )
-        columns[s] = scen.columns
+        ).columns
+        for s in dict.fromkeys(scenarios)
+    }
+
+
+def driven_inputs(plan, columns: dict[str, list[str]]) -> dict[tuple[str, str], str]:
+    """{(component, input): what drives it} in runs of scenarios of ``columns``: a
+    connection, or a column any of those scenarios has."""
     driven = {(ln.dst, ln.dst_var): f"the connection {ln.src}.{ln.src_var}" for ln in plan.links}
     for col, links in plan.scenario_links.items():
         for ln in links:
             if any(col in cols for cols in columns.values()):
                 driven[(ln.dst, ln.dst_var)] = f"the scenario column '{col}'"
+    return driven
+
+
+def _variable(plan, target: tuple[str, str]):
+    comp, var = target
+    md = plan.descriptions.get(comp)
+    return next((x for x in md.modelVariables if x.name == var), None) if md is not None else None
+
+
+def check_start_target(key: str, plan, target: tuple[str, str], driven: dict) -> None:
+    """A start value set at ``key`` names a variable that takes it: one of its component,
+    a parameter or an input, and no input a connection or a scenario column drives (it
+    would overwrite the value at every step)."""
+    comp, var = target
+    x = _variable(plan, target)
+    if x is None:
+        raise SystemFileError(f"{key}: no variable {var!r} in component {comp!r}")
+    if x.causality not in ("parameter", "input"):
+        article = "an" if x.causality[:1] in "aeiou" else "a"
+        raise SystemFileError(
+            f"{key}: {comp}.{var} is {article} {x.causality}; only parameters and inputs take start values"
+        )
+    if target in driven:
+        raise SystemFileError(
+            f"{key}: {comp}.{var} is driven by {driven[target]}, which overwrites its start value at every step"
+        )
+
+
+def check_targets(spec, system, plan) -> None:
+    """Varied start values and scaled columns that cannot work, before anything runs."""
+    for ctrl in spec.controllers:  # they name the sweep's records
+        if ctrl is not None:
+            check_name(ctrl, f"{spec.path}: controllers: {ctrl!r}")
+    columns = scenario_columns(system, plan, spec.scenarios)
+    driven = driven_inputs(plan, columns)
     for v in spec.varied:
         key = f"{spec.path}: vary.{v.name}"
         if v.start is not None:
-            comp, var = v.start
-            x = next(x for x in plan.descriptions[comp].modelVariables if x.name == var)
-            if x.causality not in ("parameter", "input"):
-                raise SystemFileError(
-                    f"{key}: {comp}.{var} is an {x.causality}; only parameters and inputs take start values"
-                )
-            if v.start in driven:
-                raise SystemFileError(
-                    f"{key}: {comp}.{var} is driven by {driven[v.start]}, which overwrites its start "
-                    "value at every step"
-                )
+            check_start_target(key, plan, v.start, driven)
         for col in v.scale:
             missing = [s for s, cols in columns.items() if col not in cols]
             if missing:
