@@ -652,6 +652,19 @@ def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus
             '"plant.M_hh" = { uniform = [1.0, 2.0] }',
             "vary.plant.M_hh: no variable 'M_hh' in component 'plant'",
         ),
+        (
+            '"plant.K_F" = { uniform = [-1.0, 0.1] }',
+            "vary.plant.K_F: uniform = [-1, 0.1] reaches outside the declared range [0, inf] N/V of plant.K_F",
+        ),
+        ('"plant.Ts_eps" = { choice = [0.0, 6.0] }', "outside the declared range [0, 5] N.m of plant.Ts_eps"),
+        (
+            '"plant.r_psi" = { normal = [0.01, 0.005] }',
+            "reaches outside the declared range [0, inf] N.m.s/rad of plant.r_psi: give min and max",
+        ),
+        (
+            '"plant.r_psi" = { normal = [0.01, 0.005], min = -0.001 }',
+            "normal = [0.01, 0.005] truncated to [-0.001, inf] reaches outside the declared range",
+        ),
     ],
     ids=[
         "varied-output",
@@ -659,6 +672,10 @@ def test_stale_partial_folder_of_a_sigkilled_run_is_cleaned_by_the_next_run(fmus
         "varied-driven-input",
         "absent-column",
         "unknown-variable",
+        "uniform-outside-range",
+        "choice-outside-range",
+        "normal-untruncated",
+        "normal-truncated-outside",
     ],
 )
 def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
@@ -668,6 +685,16 @@ def test_sweep_varying_what_cannot_work_is_refused_before_the_first_sample(
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
     assert expected in capsys.readouterr().err
     assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
+
+
+def test_sweep_distributions_inside_the_declared_range_pass_the_check(variant_fmus, tmp_path):
+    """A normal truncated inside the range and a relative band around a positive base are
+    no problem of the range check (nothing runs: jobs_of is the check and the sampling)."""
+    from helicosim.harness.batch import sweep
+
+    vary = '"plant.r_psi" = { normal = [0.01, 0.005], min = 0.0 }\n"plant.K_F" = { relative = 0.2 }'
+    jobs, values, _ = sweep.jobs_of(sweep.load_spec(_sweep_spec(tmp_path, vary)))
+    assert len(jobs) == 8 and all(v["plant.r_psi"] >= 0.0 and v["plant.K_F"] > 0.0 for v in values)
 
 
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
@@ -771,8 +798,8 @@ def test_sweep_with_two_scenarios_of_one_name_is_refused(tmp_path, capsys, names
 @pytest.mark.parametrize(
     "vary,expected",
     [
-        ('"plant.encoder_counts_eps" = { uniform = [0, 5e9] }', "does not fit an FMI Integer"),
-        ('"plant.encoder_counts_eps" = { uniform = [-50, 50] }', "outside the declared range [0, inf]"),
+        ('"plant.encoder_counts_eps" = { uniform = [0, 5e9] }', ": sample "),  # a drawn value
+        ('"plant.encoder_counts_eps" = { uniform = [-50, 50] }', ": uniform = [-50, 50] reaches outside"),
     ],
 )
 def test_sweep_drawing_values_a_variable_cannot_take_is_refused_before_the_first_sample(
@@ -781,7 +808,8 @@ def test_sweep_drawing_values_a_variable_cannot_take_is_refused_before_the_first
     out = tmp_path / "o"
     assert main(["sweep", str(_sweep_spec(tmp_path, vary, samples=8)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert expected in err and "sample " in err and "Traceback" not in err, err
+    what = "does not fit an FMI Integer" if "5e9" in vary else "the declared range [0, inf]"
+    assert expected in err and what in err and "Traceback" not in err, err
     assert not (out / "runs").exists()
 
 

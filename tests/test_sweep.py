@@ -196,15 +196,18 @@ def test_ctrl_c_stops_at_once_and_keeps_the_finished_runs(variant_fmus, tmp_path
 
 
 def test_a_failing_sample_is_recorded_and_the_others_run(variant_fmus, tmp_path):
-    """J_psi drawn from [-0.5, 1.5]: samples below 0 are refused by the FMU's declared
-    range; they are recorded as failed with the reason, the rest complete."""
-    spec = write_spec(tmp_path, samples=8, sampling="random", j_psi="{ uniform = [-0.5, 1.5] }")
+    """Tc_psi and Ts_psi drawn apart, each inside its declared range: the plant refuses a
+    static friction below the Coulomb friction (Ts_psi >= Tc_psi) in those samples; they are
+    recorded as failed with the reason, the rest complete."""
+    spec = write_spec(tmp_path, samples=8, sampling="random")
+    friction = '"plant.Tc_psi" = { uniform = [0.0, 0.1] }\n"plant.Ts_psi" = { uniform = [0.0, 0.1] }\n'
+    spec.write_text(spec.read_text().replace("[vary]\n", "[vary]\n" + friction))
     assert sweep.run_sweep(spec, out=tmp_path / "f", jobs=2, progress=False) == 0
     t = pd.read_parquet(tmp_path / "f" / "sweep.parquet")
-    bad = t["plant.J_psi"] <= 0.0
+    bad = t["plant.Ts_psi"] < t["plant.Tc_psi"]
     assert bad.any() and (~bad).any()
     assert (t.loc[bad, "status"] == "failed").all() and not t.loc[bad, "passed"].any()
-    assert t.loc[bad, "message"].str.contains("J_psi").all()
+    assert t.loc[bad, "message"].str.contains("Ts_psi").all()
     assert (t.loc[~bad, "status"] == "complete").all()
 
 

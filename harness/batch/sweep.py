@@ -36,6 +36,13 @@ complete one)::
     compare = "mean_abs_e_psi_deg"           # paired comparison of the controllers
     protections = { robust = "clamp" }       # a line per option: what protects it
 
+Each controller is listed once. A varied start value names a parameter or an input that no
+connection and no column of the sweep's scenarios drives, and every value its distribution
+can draw lies in the variable's declared range (a uniform's [lo, hi], a relative band around
+the base value, every choice): both are checked before the first sample. A normal reaches
+every number: on a variable with a declared minimum or maximum it needs ``min`` and ``max``
+(its truncation) inside that range.
+
 Instead of ``[windows]``, ``window = [T0, T1]`` and ``[criteria]`` (``max``/``min`` tables)
 give one window named ``window``. Each window's metrics are the system's metrics over that
 span of the run (those of ``helicosim run --window T0 T1``; ``settling_time_*`` count from
@@ -793,6 +800,7 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
     sweep_checks.check_criteria(spec, system, rep.plan)
     _check_choices(spec, system)
     base = _base_values(spec, system, rep.plan)
+    sweep_checks.check_support(spec, rep.plan, base)
     _check_windows(spec, system)
     values = sample_values(spec, base, rep.plan.types)
     sweep_checks.check_sampled(spec, rep.plan, values)

@@ -2,7 +2,9 @@
 must find unchanged.
 
 - every varied start value names a parameter or an input that nothing drives (a connection
-  or a column of the sweep's scenarios would overwrite it at every step);
+  or a column of the sweep's scenarios would overwrite it at every step), and every value its
+  distribution can draw lies in the variable's declared range (a normal distribution on a
+  variable with a declared minimum or maximum needs its truncation ``min``/``max`` inside);
 - each controller is listed once;
 - every scaled column is a column of every scenario of the sweep;
 - every metric a criterion bounds is one the system computes;
@@ -26,6 +28,7 @@ from helicosim.harness.api import resolve_scenario
 from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.engine.scenario import read_scenario
 from helicosim.harness.fmi.types import INT_RANGES, INTEGER_RANGES, integer_problem
+from helicosim.harness.system.contract import declared_range
 from helicosim.harness.system.load import load_system
 from helicosim.pathrule import check_name
 
@@ -156,6 +159,19 @@ def check_start_target(key: str, plan, target: tuple[str, str], driven: dict) ->
         )
 
 
+def outside_declared_range(plan, target: tuple[str, str], lo: float, hi: float) -> str | None:
+    """Why values from ``lo`` to ``hi`` do not all lie in the declared range of the variable
+    ``target`` (None if they do, or if it declares none)."""
+    x = _variable(plan, target)
+    if x is None or x.type not in ("Real", "Float64", "Float32", *INTEGER_RANGES, *INT_RANGES):
+        return None
+    dlo, dhi = declared_range(x)
+    if dlo <= lo and hi <= dhi:
+        return None
+    unit = f" {x.unit}" if getattr(x, "unit", None) else ""
+    return f"outside the declared range [{dlo:g}, {dhi:g}]{unit} of {target[0]}.{target[1]}"
+
+
 def check_targets(spec, system, plan) -> None:
     """Varied start values and scaled columns that cannot work, before anything runs."""
     for ctrl in spec.controllers:  # they name the sweep's records
@@ -176,10 +192,53 @@ def check_targets(spec, system, plan) -> None:
                 )
 
 
+def _support(v, base) -> tuple[float, float, str] | None:
+    """(lowest, highest value a varied start value can draw, the distribution as written);
+    None for a choice of values that are not numbers."""
+    if v.dist == "uniform":
+        return v.args[0], v.args[1], f"uniform = [{v.args[0]:g}, {v.args[1]:g}]"
+    if v.dist == "relative":
+        (r,) = v.args
+        a, b = sorted((base * (1.0 - r), base * (1.0 + r)))
+        return a, b, f"relative = {r:g} of the base value {base:g} (from {a:g} to {b:g})"
+    if v.dist == "choice":
+        numbers = [x for x in v.args if isinstance(x, (int, float)) and not isinstance(x, bool)]
+        if len(numbers) != len(v.args):
+            return None
+        return min(numbers), max(numbers), f"choice = {list(v.args)!r}"
+    mean, sd = v.args
+    lo, hi = v.bounds
+    cut = "" if v.bounds == (-math.inf, math.inf) else f" truncated to [{lo:g}, {hi:g}]"
+    return lo, hi, f"normal = [{mean:g}, {sd:g}]{cut}"
+
+
+def check_support(spec, plan, base: dict) -> None:
+    """Every value a varied start value's distribution can draw lies in the variable's
+    declared range, before the first sample runs. A normal distribution reaches every
+    number: on a variable with a declared minimum or maximum it needs ``min``/``max`` (its
+    truncation) inside that range."""
+    for v in spec.varied:
+        if v.start is None:
+            continue
+        support = _support(v, base.get(v.start))
+        if support is None:
+            continue
+        lo, hi, written = support
+        problem = outside_declared_range(plan, v.start, lo, hi)
+        if problem is not None:
+            hint = (
+                "give min and max inside that range (the truncation)"
+                if v.dist == "normal"
+                else "narrow the distribution to values the variable takes"
+            )
+            raise SystemFileError(f"{spec.path}: vary.{v.name}: {written} reaches {problem}: {hint}")
+
+
 def check_sampled(spec, plan, values: list[dict]) -> None:
     """Every drawn integer start value fits its variable's type (an Integer: 32 bits) and
-    declared range, before the first sample runs (a Real out of its range is the FMU's to
-    refuse: that sample is recorded as failed, as any sample the FMU cannot run)."""
+    declared range, before the first sample runs (:func:`check_support` has held every
+    distribution's values to the declared range already; this is the check of the values
+    as rounded)."""
     for v in spec.varied:
         if v.start is None:
             continue
