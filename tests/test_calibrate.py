@@ -303,6 +303,17 @@ TIE = '[tied]\n"plant.Ts_eps" = {{ to = "plant.M_h", factor = {f} }}\n\n[runs.pi
             "no variable 'M_hh' in component 'plant'",
         ),
         (
+            M_H,
+            '"plant.K_F" = { start = 0.12, bounds = [-1.0, 0.14] }',
+            "physical.plant.K_F: bounds [-1, 0.14] reach outside the declared range [0, inf] N/V of plant.K_F",
+        ),
+        (
+            "[runs.pid]",
+            TIE.format(f=10.0),
+            "tied.plant.Ts_eps: 10 x plant.M_h (bounds [1.3, 1.7]) takes values from 13 to 17, "
+            "outside the declared range [0, 5] N.m of plant.Ts_eps",
+        ),
+        (
             "[runs.pid]",
             TIE.format(f=1.0).replace("plant.Ts_eps", "plant.theta"),
             "tied.plant.theta: plant.theta is an output",
@@ -313,6 +324,8 @@ TIE = '[tied]\n"plant.Ts_eps" = {{ to = "plant.M_h", factor = {f} }}\n\n[runs.pi
         "connected-input",
         "scenario-input",
         "unknown",
+        "bounds-outside-range",
+        "tied-outside-range",
         "tied-output",
     ],
 )

@@ -43,7 +43,8 @@ a complete one)::
     mean_abs_e_eps_deg = "mean_abs_e_eps_deg"
 
 Before the first run: each fitted or tied name is a Real parameter, or an input that no
-connection and no column of a run's scenario drives.
+connection and no column of a run's scenario drives, and its bounds (a tied value: its
+factor times the bounds of the value it follows) lie in the variable's declared range.
 
 Residuals: a metric cell gives ``w * ln(sim / target)`` (``log_ratio``: a factor k too high
 or too low costs the same, which suits a within-x2 criterion) or ``w * (sim / target - 1)``
@@ -574,7 +575,8 @@ def check_targets(spec: CalibrationSpec, system, plan) -> None:
     """Fitted and tied start values that cannot work, refused before any run (each run of
     them would fail and cost the penalty, and the fit "converge"): as a sweep's varied start
     values (:mod:`.sweep_checks`), each names a Real parameter or an input nothing drives in
-    any run's scenario."""
+    any run's scenario, and its bounds (a tied value: its factor times the bounds it
+    follows) lie in the variable's declared range."""
     columns = sweep_checks.scenario_columns(system, plan, [r.scenario for r in spec.runs])
     driven = sweep_checks.driven_inputs(plan, columns)
     named = [(f"{p.kind}.{p.name}", p.name) for p in spec.parameters] + [(f"tied.{n}", n) for n in spec.tied]
@@ -582,6 +584,21 @@ def check_targets(spec: CalibrationSpec, system, plan) -> None:
         sweep_checks.check_start_target(f"{spec.path}: {key}", plan, _pair(name), driven)
         if plan.types.get(name) != "Real":
             raise SystemFileError(f"{spec.path}: {key}: only Real parameters can be fitted or tied")
+    fitted = {p.name: p for p in spec.parameters}
+    for p in spec.parameters:
+        problem = sweep_checks.outside_declared_range(plan, p.target, p.lo, p.hi)
+        if problem is not None:
+            raise SystemFileError(
+                f"{spec.path}: {p.kind}.{p.name}: bounds [{p.lo:g}, {p.hi:g}] reach {problem}"
+            )
+    for name, (to, factor) in spec.tied.items():
+        lo, hi = sorted((factor * fitted[to].lo, factor * fitted[to].hi))
+        problem = sweep_checks.outside_declared_range(plan, _pair(name), lo, hi)
+        if problem is not None:
+            raise SystemFileError(
+                f"{spec.path}: tied.{name}: {factor:g} x {to} (bounds [{fitted[to].lo:g}, {fitted[to].hi:g}]) "
+                f"takes values from {lo:g} to {hi:g}, {problem}"
+            )
 
 
 # -- evaluations on the sweep engine -------------------------------------------------------
