@@ -344,6 +344,35 @@ def test_parameters_that_cannot_be_fitted_are_refused_before_any_run(
     assert not list(out.glob("cache/*.json")) and not (out / "calibrated.toml").exists(), "no run started"
 
 
+def test_a_trace_signal_that_is_not_a_recorded_column_is_refused_before_any_run(tmp_path, capsys):
+    from helicosim.harness.cli.main import main
+
+    (tmp_path / "trace.csv").write_text("time,eps,ref\n3.0,0.0,0.0\n4.0,0.1,0.0\n5.0,0.2,0.1\n")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        """
+fmus = "native"
+params = "rig"
+max_evaluations = 3
+stop_time = 6.0
+window = [3.0, 6.0]
+[physical]
+"plant.M_h" = { start = 1.426, bounds = [1.3, 1.7] }
+[runs.pid]
+scenario = "stabilization"
+controller = "pid"
+traces = "trace.csv"
+signals = { ref = "scenario.eps_ref", eps = "plant.nope" }
+"""
+    )
+    out = tmp_path / "o"
+    assert main(["calibrate", str(spec), "--out", str(out), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: runs.pid.signals.eps: 'plant.nope' is not a column of the run's record" in err, err
+    assert "plant.eps" in err and "scenario.eps_ref" in err, "the recorded columns are listed"
+    assert not list(out.glob("cache/*.json")) and not (out / "calibrated.toml").exists(), "no run started"
+
+
 def test_missing_scipy_is_a_clear_error(tmp_path, measured, monkeypatch):
     monkeypatch.setitem(sys.modules, "scipy", None)
     spec = write_spec(tmp_path, measured, n=3)

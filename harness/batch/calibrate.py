@@ -43,8 +43,9 @@ a complete one)::
     mean_abs_e_eps_deg = "mean_abs_e_eps_deg"
 
 Before the first run: each fitted or tied name is a Real parameter, or an input that no
-connection and no column of a run's scenario drives, and its bounds (a tied value: its
-factor times the bounds of the value it follows) lie in the variable's declared range.
+connection and no column of a run's scenario drives; its bounds (a tied value: its factor
+times the bounds of the value it follows) lie in the variable's declared range; and every
+trace signal is a column of its run's record (``time``, an output, ``scenario.<column>``).
 
 Residuals: a metric cell gives ``w * ln(sim / target)`` (``log_ratio``: a factor k too high
 or too low costs the same, which suits a within-x2 criterion) or ``w * (sim / target - 1)``
@@ -572,11 +573,12 @@ def _pair(name: str) -> tuple[str, str]:
 
 # -- what must hold before the first run ----------------------------------------------------
 def check_targets(spec: CalibrationSpec, system, plan) -> None:
-    """Fitted and tied start values that cannot work, refused before any run (each run of
-    them would fail and cost the penalty, and the fit "converge"): as a sweep's varied start
-    values (:mod:`.sweep_checks`), each names a Real parameter or an input nothing drives in
-    any run's scenario, and its bounds (a tied value: its factor times the bounds it
-    follows) lie in the variable's declared range."""
+    """Fitted and tied start values and trace signals that cannot work, refused before any
+    run (each run of them would fail and cost the penalty, and the fit "converge"): as a
+    sweep's varied start values (:mod:`.sweep_checks`), each names a Real parameter or an
+    input nothing drives in any run's scenario, and its bounds (a tied value: its factor
+    times the bounds it follows) lie in the variable's declared range; every trace signal is
+    a column of its run's record."""
     columns = sweep_checks.scenario_columns(system, plan, [r.scenario for r in spec.runs])
     driven = sweep_checks.driven_inputs(plan, columns)
     named = [(f"{p.kind}.{p.name}", p.name) for p in spec.parameters] + [(f"tied.{n}", n) for n in spec.tied]
@@ -599,6 +601,14 @@ def check_targets(spec: CalibrationSpec, system, plan) -> None:
                 f"{spec.path}: tied.{name}: {factor:g} x {to} (bounds [{fitted[to].lo:g}, {fitted[to].hi:g}]) "
                 f"takes values from {lo:g} to {hi:g}, {problem}"
             )
+    for r in spec.runs:
+        recorded = sweep_checks.recorded_columns(plan, columns[r.scenario])
+        for col, signal in r.signals:
+            if signal not in recorded:
+                raise SystemFileError(
+                    f"{spec.path}: runs.{r.name}.signals.{col}: {signal!r} is not a column of the run's "
+                    f"record (columns: {', '.join(recorded)})"
+                )
 
 
 # -- evaluations on the sweep engine -------------------------------------------------------

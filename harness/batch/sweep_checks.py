@@ -28,7 +28,7 @@ from helicosim.harness.api import resolve_scenario
 from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.engine.scenario import read_scenario
 from helicosim.harness.fmi.types import INT_RANGES, INTEGER_RANGES, integer_problem
-from helicosim.harness.system.contract import declared_range
+from helicosim.harness.system.contract import SUPPORTED_TYPES, declared_range
 from helicosim.harness.system.load import load_system
 from helicosim.pathrule import check_name
 
@@ -170,6 +170,17 @@ def outside_declared_range(plan, target: tuple[str, str], lo: float, hi: float) 
         return None
     unit = f" {x.unit}" if getattr(x, "unit", None) else ""
     return f"outside the declared range [{dlo:g}, {dhi:g}]{unit} of {target[0]}.{target[1]}"
+
+
+def recorded_columns(plan, scenario_columns: list[str]) -> list[str]:
+    """The numeric columns a run's record has: time, every output, its scenario's columns."""
+    outputs = [
+        f"{name}.{v.name}"
+        for name, md in plan.descriptions.items()
+        for v in md.modelVariables
+        if v.causality == "output" and v.type in SUPPORTED_TYPES
+    ]
+    return ["time", *outputs, *(f"scenario.{c}" for c in scenario_columns)]
 
 
 def check_targets(spec, system, plan) -> None:
