@@ -96,7 +96,7 @@ def test_second_run_into_a_complete_folder_needs_force(fmus, tmp_path, capsys):
     args = ["run", str(csv), "--window", "0", "2", "--out", str(out)]
     assert main(args) == 0
     before = (out / "results.csv").read_bytes()
-    assert main(args + ["--stop-time", "1"]) == 2
+    assert main(["run", str(csv), "--window", "0", "1", "--out", str(out), "--stop-time", "1"]) == 2
     assert "holds a complete run; pass --force to replace it" in capsys.readouterr().err
     assert (out / "results.csv").read_bytes() == before, "the complete run is untouched"
     assert main(args + ["--stop-time", "1", "--window", "0", "1", "--force"]) == 0
