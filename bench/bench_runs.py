@@ -18,6 +18,7 @@ run, the stepping CPU, their ratios.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import time
@@ -37,6 +38,15 @@ BLOCK = 8
 
 def _spec():
     return sweep.load_spec(package_dir("helicosim.scenarios") / "robustness.toml")
+
+
+def _inside(window, stop: float):
+    """``window`` inside a run that ends at ``stop`` [s] (a span past the run is refused): a
+    span that starts there or later becomes [0, stop], one that ends later ends there."""
+    if window.span is None:
+        return window
+    t0, t1 = window.span
+    return dataclasses.replace(window, span=(0.0, stop) if t0 >= stop else (t0, min(t1, stop)))
 
 
 def _one(job, bundle, saving: bool) -> float:
@@ -92,8 +102,10 @@ def main(runs: int) -> dict:
     out = {}
     spec = _spec()
     jobs, _values, _screens = sweep.jobs_of(spec)
+    shipped = list(spec.windows)
     for stop in (200.0, 20.0):
         spec.stop_time = stop
+        spec.windows = [_inside(w, stop) for w in shipped]
         bundle = sweep.make_bundle(spec)
         loop = []
         real_simulate = api.simulate
