@@ -341,7 +341,7 @@ def test_parameters_that_cannot_be_fitted_are_refused_before_any_run(
     assert main(["calibrate", str(spec), "--out", str(out), "--jobs", "1"]) == 2
     err = capsys.readouterr().err
     assert f"{spec}: " in err and expected in err and "Traceback" not in err, err
-    assert not list(out.glob("cache/*.json")) and not (out / "calibrated.toml").exists(), "no run started"
+    assert not out.exists(), "no run started, no folder made"
 
 
 def test_a_trace_signal_that_is_not_a_recorded_column_is_refused_before_any_run(tmp_path, capsys):
@@ -370,7 +370,7 @@ signals = { ref = "scenario.eps_ref", eps = "plant.nope" }
     err = capsys.readouterr().err
     assert f"{spec}: runs.pid.signals.eps: 'plant.nope' is not a column of the run's record" in err, err
     assert "plant.eps" in err and "scenario.eps_ref" in err, "the recorded columns are listed"
-    assert not list(out.glob("cache/*.json")) and not (out / "calibrated.toml").exists(), "no run started"
+    assert not out.exists(), "no run started, no folder made"
 
 
 def test_missing_scipy_is_a_clear_error(tmp_path, measured, monkeypatch):

@@ -84,6 +84,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -830,10 +831,18 @@ def _optimize(spec: CalibrationSpec, obj: _Objective, u0: np.ndarray) -> str:
         return f"stopped: the budget of {spec.max_evaluations} evaluations is spent"
 
 
-def fit(spec: CalibrationSpec, out: Path, jobs: int, scheduler: str | None, progress: bool) -> FitResult:
-    bar = _bar(spec.max_evaluations, progress)
+def fit(
+    spec: CalibrationSpec,
+    out: Path,
+    jobs: int,
+    scheduler: str | None,
+    progress: bool,
+    checked: Callable[[], None] | None = None,
+) -> FitResult:
+    """The fit; ``checked()`` is called once every check has passed, before the first run."""
+    ev = Evaluator(spec, out, jobs, scheduler)
+    bar = None
     try:
-        ev = Evaluator(spec, out, jobs, scheduler, bar)
         traces, cells = {}, []
         if spec.table is not None:
             cells += _metric_cells(spec)
@@ -845,6 +854,9 @@ def fit(spec: CalibrationSpec, out: Path, jobs: int, scheduler: str | None, prog
         obj = _Objective(spec, ev, cells, traces)
         if not obj.fit_cells:
             raise _err(spec.path, "targets", "no cell is fitted: every one is held out")
+        if checked is not None:
+            checked()
+        bar = ev.bar = _bar(spec.max_evaluations, progress)
         u0 = np.array([p.unit(p.start) for p in spec.parameters])
         stopped = _optimize(spec, obj, u0)  # Ctrl-C propagates: the cache keeps every finished run
         if bar is not None:
@@ -1162,16 +1174,19 @@ def run_calibration(
     marker = out / "calibration.json"
     if not marker.exists() and out.exists() and any(out.iterdir()):
         raise HelicosimError(f"{out} exists and is not a calibration folder: give another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    marker.write_text(strict_json({"spec": str(spec.path)}))
-    print(
-        f"calibrate: {len(spec.parameters)} parameter(s), {len(spec.runs)} run(s), {spec.method}, "
-        f"at most {spec.max_evaluations} evaluations",
-        file=sys.stderr,
-    )
+
+    def start() -> None:  # every check passed: the folder is made and marked
+        out.mkdir(parents=True, exist_ok=True)
+        marker.write_text(strict_json({"spec": str(spec.path)}))
+        print(
+            f"calibrate: {len(spec.parameters)} parameter(s), {len(spec.runs)} run(s), {spec.method}, "
+            f"at most {spec.max_evaluations} evaluations",
+            file=sys.stderr,
+        )
+
     t0 = time.perf_counter()
     try:
-        res = fit(spec, out, jobs or os.cpu_count() or 1, scheduler, progress)
+        res = fit(spec, out, jobs or os.cpu_count() or 1, scheduler, progress, checked=start)
     except KeyboardInterrupt:
         print(
             f"helicosim: calibration interrupted: the finished runs are cached in {out / 'cache'}; "
