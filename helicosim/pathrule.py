@@ -105,11 +105,13 @@ def _umask() -> int:
 
 
 def check_folder(folder: Path, what: str = "--out") -> None:
-    """Raise HelicosimError, naming ``what``, when ``folder`` is an existing file or lies below
-    one (a folder that does not exist yet is fine: its writer makes it)."""
+    """Raise HelicosimError, naming ``what``, when ``folder`` is an existing file, a symbolic
+    link or lies below a file (a folder that does not exist yet is fine: its writer makes it)."""
     for parent in reversed(folder.parents):
         if parent.exists() and not parent.is_dir():
             raise HelicosimError(f"{what} {folder}: {parent} is a file, not a folder")
+    if folder.is_symlink():  # one rule for every command: the folder itself is named
+        raise HelicosimError(f"{what} {folder}: is a symbolic link; name the folder itself")
     if folder.exists() and not folder.is_dir():
         raise HelicosimError(f"{what} {folder}: is an existing file, not a folder")
 
@@ -152,12 +154,23 @@ class FolderLock:
         except ImportError:  # no flock on this platform: the folder is written unlocked
             return self
         try:
-            return self._acquire(fcntl)
+            self._acquire(fcntl)
         except OSError as exc:  # the folder's parent cannot be made, or holds no files (/proc)
             self._remove_made()
             raise HelicosimError(
                 f"{self.what} {self.folder}: cannot write there: {exc.strerror or exc}"
             ) from None
+        if self.folder.is_dir():  # an existing folder where no file can be made (/proc itself)
+            try:
+                fd, name = tempfile.mkstemp(prefix=".probe.", dir=self.folder)
+                os.close(fd)
+                os.unlink(name)
+            except OSError as exc:
+                self.release()
+                raise HelicosimError(
+                    f"{self.what} {self.folder}: cannot write into it: {exc.strerror or exc}"
+                ) from None
+        return self
 
     def _acquire(self, fcntl) -> FolderLock:
         missing = [p for p in [self.folder.parent, *self.folder.parent.parents] if not p.exists()]

@@ -1112,20 +1112,29 @@ _FOLDER_COMMANDS = {
         ("file", "is an existing file, not a folder"),
         ("below-a-file", "is a file, not a folder"),
         ("proc", "cannot write there"),
+        ("proc-itself", "cannot write into it"),
+        ("dangling-link", "is a symbolic link; name the folder itself"),
     ],
 )
 def test_an_out_folder_that_cannot_be_written_is_one_line_for_every_command(
     tmp_path, capsys, command, where, expected
 ):
-    if where == "proc" and not Path("/proc/self").is_dir():
+    if where.startswith("proc") and not Path("/proc/self").is_dir():
         pytest.skip("no /proc here")
     afile = tmp_path / "afile"
     afile.write_text("mine")
-    out = {"file": afile, "below-a-file": afile / "x", "proc": Path("/proc/helicosim-out")}[where]
+    (tmp_path / "link").symlink_to(tmp_path / "nowhere")
+    out = {
+        "file": afile,
+        "below-a-file": afile / "x",
+        "proc": Path("/proc/helicosim-out"),
+        "proc-itself": Path("/proc"),
+        "dangling-link": tmp_path / "link",
+    }[where]
     assert main([*_FOLDER_COMMANDS[command], "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"--out {out}: " in err and expected in err and "Traceback" not in err, err
-    assert afile.read_text() == "mine"
+    assert afile.read_text() == "mine" and not (tmp_path / "nowhere").exists()
 
 
 def test_scenarios_replaces_csvs_of_the_same_names_only_with_force(tmp_path, capsys):

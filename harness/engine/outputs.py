@@ -71,9 +71,7 @@ def _holds_complete_run(folder: Path) -> bool:
 def prepare(out: Path, force: bool = False) -> Target:
     """Check ``out`` and create the temporary folder beside it; raises HelicosimError."""
     out = Path(out).absolute()
-    check_folder(out)
-    if out.is_symlink():
-        raise HelicosimError(f"--out {out}: is a symbolic link; name the folder itself")
+    check_folder(out)  # a file, a symbolic link, below a file
     try:
         lock = FolderLock(out).acquire()
     except OSError as exc:

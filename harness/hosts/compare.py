@@ -139,9 +139,7 @@ OUT_FILES = frozenset({"compare.json", "compare.png"})
 def _check_out(out: Path) -> None:
     """A comparison's folder: absent, or a folder (not a symbolic link) holding nothing but an
     earlier comparison's files; raises HelicosimError naming it."""
-    check_folder(out)
-    if out.is_symlink():
-        raise HelicosimError(f"--out {out}: is a symbolic link; name the folder itself")
+    check_folder(out)  # a file, a symbolic link, below a file
     if out.is_dir():
         foreign = sorted(p.name for p in out.iterdir() if p.name not in OUT_FILES or not p.is_file())
         if foreign:
