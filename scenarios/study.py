@@ -441,6 +441,9 @@ def _check_arguments(jobs: int | None, param_sets, fmus: str) -> None:
             f"--params {' '.join(unknown)}: not a parameter set of the shipped system "
             f"(known: {', '.join(known)})"
         )
+    twice = sorted({p for p in param_sets if list(param_sets).count(p) > 1})
+    if twice:
+        raise HelicosimError(f"--params: {' '.join(twice)} given twice")
 
 
 def _run_all(entries: list[Entry], runs: Path, jobs: int | None) -> list[dict] | int:

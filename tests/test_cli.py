@@ -202,6 +202,12 @@ CASES = [
         "--params moon: not a parameter set of the shipped system",
     ),
     (
+        "study-parameter-set-twice",
+        lambda c, t: ["study", "--params", "paper", "rig", "paper", "--out", str(t / "s")],
+        2,
+        "--params: paper given twice",
+    ),
+    (
         "study-jobs-zero",
         lambda c, t: ["study", "--jobs", "0", "--out", str(t / "s")],
         2,
