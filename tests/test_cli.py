@@ -502,3 +502,19 @@ def test_a_table_that_ends_off_the_grid_is_named_with_its_last_row(tmp_path, cap
 def test_an_empty_parameter_set_name_is_refused(tmp_path, capsys):
     assert main(["run", "tracking_gust", "--params", "", "--stop-time", "1", "--window", "0", "1"]) == 2
     assert "parameter set '' is not defined (known: calibrated, paper, rig)" in capsys.readouterr().err
+
+
+def test_metrics_json_names_the_span_measured_where_the_run_ends_inside_the_window(tmp_path):
+    import json
+
+    out = tmp_path / "o"
+    assert main(["run", "tracking_gust", "--fmus", "native", "--stop-time", "100", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["window"] == [80.0, 100.0] and metrics["window_requested"] == [80.0, 200.0]
+    assert metrics["samples"] == 2001
+    assert (
+        main(["run", "tracking_gust", "--fmus", "native", "--stop-time", "200", "--out", str(out), "--force"])
+        == 0
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["window"] == [80.0, 200.0] and "window_requested" not in metrics

@@ -116,14 +116,13 @@ def run(args, app: Composition) -> int:
         f"run {result.status}: {result.rows - 1} steps to t = {result.manifest['recorded_until']:g} s "
         f"in {result.manifest['wall_time_s']:.2f} s"
     )
-    print(summary(result.metrics, until=result.manifest["recorded_until"]))
+    print(summary(result.metrics))
     print(f"results in {result.out}: results.csv, metrics.json (all metrics), manifest.json")
     return EXIT_OK
 
 
-def summary(metrics: dict, limit: int = 12, until: float | None = None) -> str:
-    """A short table of the run's main metrics: the errors' means and maxima, then the rest
-    (``until``: the record's last time [s], where it ends inside the window)."""
+def summary(metrics: dict, limit: int = 12) -> str:
+    """A short table of the run's main metrics: the errors' means and maxima, then the rest."""
     keys = [k for k in metrics if k.startswith(("mean_abs_e_", "max_abs_e_"))]
     keys += [
         k
@@ -138,8 +137,9 @@ def summary(metrics: dict, limit: int = 12, until: float | None = None) -> str:
     width = max(len(k) for k in keys)
     w0, w1 = metrics["window"]
     line = f"  metrics over [{w0:g}, {w1:g}] s ({metrics['samples']} samples)"
-    if until is not None and w1 > until + 1e-9:  # the system's window, cut by a shorter run
-        line = f"  metrics over [{w0:g}, {until:g}] s ({metrics['samples']} samples; the window [{w0:g}, {w1:g}] s ends after the record)"
+    if "window_requested" in metrics:  # the system's window, cut by a shorter run
+        r0, r1 = metrics["window_requested"]
+        line = f"  metrics over [{w0:g}, {w1:g}] s ({metrics['samples']} samples; the window [{r0:g}, {r1:g}] s ends after the record)"
     lines = [line]
     for k in keys:
         v = metrics[k]

@@ -194,6 +194,13 @@ def compute_metrics(
     i0, i1 = _window_rows(rows, win[0] - 1e-9, win[1] + 1e-9)
     m = i1 - i0
     out: dict = {"window": [float(win[0]), float(win[1])], "samples": m}
+    last = float(rows.get(0, n - 1, n)[0]) if n else win[1]
+    if m and win[1] > last + 1e-9:  # a window the record ends inside: the span measured
+        out = {
+            "window": [float(win[0]), last],
+            "window_requested": [float(win[0]), float(win[1])],
+            "samples": m,
+        }
     if not m:
         out["note"] = "no recorded sample inside the window"
         return out
