@@ -4,7 +4,8 @@
 command line's parser and the harness behind it (the same line argparse's ``--version``
 prints); every other command goes to :func:`helicosim.app.main`. A Ctrl-C that no command
 handles (one while the program starts up) ends it with exit code 130 and one line; output
-into a pipe whose reader has left (``| head``) ends it quietly with 141, as SIGPIPE would.
+into a pipe whose reader has left (``| head``) ends it quietly with 141, as SIGPIPE would;
+output onto a full device, with one line and exit code 1.
 
 The commands run OpenBLAS (NumPy's and SciPy's linear algebra) on one thread unless
 ``OPENBLAS_NUM_THREADS`` says otherwise: the harness's arithmetic is element-wise, its
@@ -23,6 +24,7 @@ architectures) OpenBLAS keeps its own choice, and a calibration may then end at 
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 
@@ -52,7 +54,25 @@ def blas_kernel(flags: frozenset[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
+    try:
+        code = _command(sys.argv[1:] if argv is None else argv)
+        sys.stdout.flush()  # a reader that left is seen here, not in the interpreter's exit
+        return code
+    except KeyboardInterrupt:  # Ctrl-C where no command handles it (while it starts up)
+        print("helicosim: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # the reader of the output left (``helicosim scenarios | head``)
+        _drop_stdout()
+        return 128 + 13  # as a process the shell sees ended by SIGPIPE
+    except OSError as exc:  # the output's own device is full (``> /dev/full``); the commands
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):  # name every file they write themselves
+            raise
+        _drop_stdout()
+        print(f"helicosim: error: cannot write the output: {exc.strerror}", file=sys.stderr)
+        return 1
+
+
+def _command(args: list[str]) -> int:
     if args == ["--version"]:
         from helicosim import __version__  # noqa: PLC0415 (lazy: start-up)
 
@@ -63,19 +83,15 @@ def main(argv: list[str] | None = None) -> int:
         kernel = blas_kernel(cpu_flags())
         if kernel is not None:
             os.environ["OPENBLAS_CORETYPE"] = kernel
-    try:
-        from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
+    from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
 
-        code = app_main(argv)
-        sys.stdout.flush()  # a reader that left is seen here, not in the interpreter's exit
-        return code
-    except KeyboardInterrupt:  # Ctrl-C where no command handles it (while it starts up)
-        print("helicosim: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # the reader of the output left (``helicosim scenarios | head``)
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # Python's flush at exit finds nowhere to fail
-        return 128 + 13  # as a process the shell sees ended by SIGPIPE
+    return app_main(args)
+
+
+def _drop_stdout() -> None:
+    """Send what is left of the output nowhere: Python's flush at exit finds nothing to fail."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 if __name__ == "__main__":

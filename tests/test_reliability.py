@@ -1162,3 +1162,20 @@ def test_output_into_a_pipe_whose_reader_left_ends_quietly_with_141(tmp_path):
         os.close(write)
     assert proc.returncode == 141, proc.stderr
     assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+@pytest.mark.parametrize("args", [["--version"], ["scenarios"]])
+def test_output_onto_a_full_device_is_one_line_and_exit_1(args):
+    import subprocess
+
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run(
+            [sys.executable, "-m", "helicosim", *args],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr == "helicosim: error: cannot write the output: No space left on device\n", proc.stderr
