@@ -399,11 +399,11 @@ def prepare(
     values = start_values(sys_, choices, params, set_values)
     report = check(sys_)
     if report.problems:
-        raise ContractError(report.problems)
+        raise ContractError(report.problems, sys_.path)
     plan = report.plan
     problems = start_value_problems(plan, sys_, values)
     if problems:
-        raise ContractError(problems)
+        raise ContractError(problems, sys_.path)
     scen = None
     t0 = sys_.start_time
     if scenario is not None:
@@ -426,7 +426,7 @@ def prepare(
         source = f"{sys_.parameter_sets[pset]} (parameter set {pset!r}):"
         problems += _driven_override_problems(plan, load_parameter_set(sys_, pset), columns, source)
     if problems:
-        raise ContractError(problems)
+        raise ContractError(problems, sys_.path)
     n = _check_span(sys_, t0, t_stop, window) if metrics else step_count(t0, t_stop, sys_.step)
     if not stream:
         _check_record_size(plan, sys_, scen, t0, t_stop, n)

@@ -18,9 +18,10 @@ class SystemFileError(HelicosimError):
 class ContractError(HelicosimError):
     """The components do not fit together; ``problems`` lists every mismatch."""
 
-    def __init__(self, problems: list[str]):
+    def __init__(self, problems: list[str], system=None):
         self.problems = list(problems)
-        super().__init__(f"{len(self.problems)} contract problem(s):\n  " + "\n  ".join(self.problems))
+        where = f" in {system}" if system is not None else ""  # the system file they were found in
+        super().__init__(f"{len(self.problems)} contract problem(s){where}:\n  " + "\n  ".join(self.problems))
 
 
 class SimulationError(HelicosimError):

@@ -319,3 +319,12 @@ def test_what_is_wrong_inside_an_ssp_is_named_inside_it(variant_fmus, tmp_path, 
     err = capsys.readouterr().err
     assert f"{bad_ssv}: resources/rig.ssv: not a readable SSP parameter set" in err, err
     assert ".cache" not in err and "Traceback" not in err, err
+    corrupt = _edited_ssp(ssp, tmp_path / "corrupt.ssp", replace=("resources/Heli3Dof.fmu", b"not a zip"))
+    assert (
+        main(["run", "tracking_gust", "--system", str(corrupt), "--stop-time", "1", "--window", "0", "1"])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert f"contract problem(s) in {corrupt}:" in err, err
+    assert f"cannot read the model description of {corrupt}: resources/Heli3Dof.fmu" in err, err
+    assert ".cache" not in err, err

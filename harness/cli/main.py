@@ -18,6 +18,7 @@ from types import ModuleType
 from helicosim.errors import ContractError, HelicosimError, SimulationError
 from helicosim.harness import composition
 from helicosim.harness.composition import Composition
+from helicosim.harness.system.ssp_names import in_archives
 
 from . import calibrate, check, compare, doctor, export_fmu, export_ssp, run, suite, sweep
 from .options import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, Formatter
@@ -69,13 +70,13 @@ def main(argv: list[str] | None = None, app: Composition | None = None) -> int:
     try:
         return args.handler(args, app)
     except ContractError as exc:
-        print(f"{app.prog}: error: {exc}", file=sys.stderr)
+        print(f"{app.prog}: error: {in_archives(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except SimulationError as exc:
-        print(f"{app.prog}: run failed: {exc}", file=sys.stderr)
+        print(f"{app.prog}: run failed: {in_archives(str(exc))}", file=sys.stderr)
         return EXIT_FAILED
     except HelicosimError as exc:
-        print(f"{app.prog}: error: {exc}", file=sys.stderr)
+        print(f"{app.prog}: error: {in_archives(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"{app.prog}: interrupted", file=sys.stderr)

@@ -751,7 +751,7 @@ def require(system: System) -> Plan:
     """:func:`check`, raise :class:`ContractError` listing every problem, return the plan."""
     rep = check(system)
     if rep.problems:
-        raise ContractError(rep.problems)
+        raise ContractError(rep.problems, system.path)
     return rep.plan
 
 

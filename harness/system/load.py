@@ -28,13 +28,9 @@ def load_parameter_set(system: System, name: str) -> dict[tuple[str, str], objec
         known = ", ".join(sorted(system.parameter_sets)) or "none"
         raise SystemFileError(f"{system.path}: parameter set {name!r} is not defined (known: {known})")
     if system.parameter_sets[name].suffix.lower() == ".ssv":  # SSP: names are component.variable
-        from .ssp_read import read_ssv, shown  # noqa: PLC0415 (lazy: start-up, as load_ssp)
+        from .ssp_read import read_ssv  # noqa: PLC0415 (lazy: start-up, as load_ssp)
 
-        ssv = system.parameter_sets[name]
-        try:
-            values = read_ssv(ssv)
-        except SystemFileError as exc:  # named inside the SSP, not in its unpacked copy
-            raise SystemFileError(str(exc).replace(str(ssv), shown(system.path, ssv), 1)) from None
+        values = read_ssv(system.parameter_sets[name])
         bad = [k for k in values if "." not in k]
         if bad:
             raise SystemFileError(

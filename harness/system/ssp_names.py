@@ -3,6 +3,8 @@ OMSimulator annotations, qualified tags and the number format."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 NS = {
@@ -27,3 +29,15 @@ def q(tag: str) -> str:
 
 def fmt(x: float) -> str:
     return repr(float(x))
+
+
+#: the folders this process unpacked SSP archives into -> the archive of each
+UNPACKED: dict[str, Path] = {}
+
+
+def in_archives(text: str) -> str:
+    """``text`` (an error) with every path inside an unpacked archive of :data:`UNPACKED`
+    written as the archive and the member (``system.ssp: resources/rig.ssv``)."""
+    for folder, archive in UNPACKED.items():
+        text = text.replace(folder + os.sep, f"{archive}: ")
+    return text

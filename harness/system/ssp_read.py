@@ -41,7 +41,7 @@ from helicosim.pathrule import inside
 from helicosim.paths import cache_dir
 
 from .model import Component, Connection, MetricSpec, System, parse_metrics
-from .ssp_names import ANNOTATION
+from .ssp_names import ANNOTATION, UNPACKED
 from .ssp_names import q as _q
 
 #: the SSP 1.0 schemas, by the root element they check (fmpy ships the standard's v1.0.1 files)
@@ -84,16 +84,6 @@ def schema_problems(path: str | Path) -> list[str]:
 
 
 # -- reading into fmpy's SSD object model ------------------------------------------------------
-def shown(ssp: Path, path: Path) -> str:
-    """How errors name ``path``: inside the archive ``ssp`` (``system.ssp: resources/a.ssv``)
-    where it is a file of its unpacked folder, else the path itself."""
-    folder = cache_dir() / "ssp"
-    if ssp.suffix.lower() == ".ssp" and path.is_relative_to(folder):
-        inner = path.relative_to(folder)
-        return f"{ssp}: {Path(*inner.parts[1:])}"
-    return str(path)
-
-
 def read_ssv(path: Path, prefix: str = "") -> dict[str, object]:
     """{name: value} of an .ssv file (names with ``prefix`` removed)."""
     try:
@@ -354,6 +344,7 @@ def _unpacked(path: Path) -> Path:
                     tmp.replace(folder)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+    UNPACKED[str(folder)] = path  # errors name the archive, not this copy
     return folder
 
 
