@@ -43,7 +43,14 @@ from helicosim.harness.engine.recorder import format_csv_rows as format_csv_rows
 from helicosim.harness.engine.scenario import Scenario, read_scenario
 from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
 from helicosim.harness.fmi.types import value_range
-from helicosim.harness.system.contract import Plan, Report, check, declared_range, start_value_problems
+from helicosim.harness.system.contract import (
+    Plan,
+    Report,
+    check,
+    declared_range,
+    driven_start_problems,
+    start_value_problems,
+)
 from helicosim.harness.system.load import load_parameter_set, load_system
 from helicosim.harness.system.model import System
 
@@ -253,26 +260,6 @@ def parse_assignments(texts: list[str]) -> dict:
     return out
 
 
-def _driven_override_problems(
-    plan, overrides: dict, scenario_columns: list[str], source: str = "--set"
-) -> list[str]:
-    """--set (or a parameter set: ``source`` names it) on an input that a connection or a
-    present scenario column drives."""
-    driven = {
-        (ln.dst, ln.dst_var): f"connection {ln.src}.{ln.src_var} -> {ln.dst}.{ln.dst_var}"
-        for ln in plan.links
-    }
-    for col in scenario_columns:
-        for ln in plan.scenario_links.get(col, []):
-            driven[(ln.dst, ln.dst_var)] = f"scenario column '{col}'"
-    return [
-        f"{source} {c}.{v}: the input is driven by the {driven[(c, v)]}; its start value would be "
-        "overwritten at every step"
-        for (c, v) in overrides
-        if (c, v) in driven
-    ]
-
-
 def _scenario_range_problems(plan, scen) -> list[str]:
     """Scenario values outside the declared range of an input they drive (hard min/max)."""
     problems = []
@@ -420,11 +407,11 @@ def prepare(
     else:
         t_stop = _default_stop(plan, stop_time)
     columns = scen.columns if scen else []
-    problems = _driven_override_problems(plan, set_values or {}, columns)
+    problems = driven_start_problems(plan, set_values or {}, columns, "--set")
     pset = params if params is not None else sys_.default_parameter_set
     if pset is not None:
         source = f"{sys_.parameter_sets[pset]} (parameter set {pset!r}):"
-        problems += _driven_override_problems(plan, load_parameter_set(sys_, pset), columns, source)
+        problems += driven_start_problems(plan, load_parameter_set(sys_, pset), columns, source)
     if problems:
         raise ContractError(problems, sys_.path)
     n = _check_span(sys_, t0, t_stop, window) if metrics else step_count(t0, t_stop, sys_.step)

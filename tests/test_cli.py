@@ -472,7 +472,8 @@ def test_a_parameter_set_that_sets_a_driven_input_is_refused(variant_fmus, tmp_p
     ) in err
     assert "controller.eps_ref: the input is driven by the scenario column 'eps_ref'" in err
     assert not (tmp_path / "o").exists()
-    assert main([*args, "--out", str(tmp_path / "o")]) == 0  # the shipped set drives nothing
+    assert main(["check", str(system)]) == 2  # the system's check names it, as any bad set
+    assert "(parameter set 'bad'): plant.Vf: the input is driven by the connection" in capsys.readouterr().out
 
 
 def test_a_system_toml_with_a_byte_order_mark_is_read_as_without(tmp_path, capsys):

@@ -28,6 +28,7 @@ from helicosim.harness.api import resolve_scenario
 from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.engine.scenario import read_scenario
 from helicosim.harness.fmi.types import INT_RANGES, INTEGER_RANGES, integer_problem
+from helicosim.harness.system import contract
 from helicosim.harness.system.contract import SUPPORTED_TYPES, declared_range
 from helicosim.harness.system.load import load_system
 from helicosim.pathrule import check_name
@@ -126,12 +127,7 @@ def scenario_columns(system, plan, scenarios) -> dict[str, list[str]]:
 def driven_inputs(plan, columns: dict[str, list[str]]) -> dict[tuple[str, str], str]:
     """{(component, input): what drives it} in runs of scenarios of ``columns``: a
     connection, or a column any of those scenarios has."""
-    driven = {(ln.dst, ln.dst_var): f"the connection {ln.src}.{ln.src_var}" for ln in plan.links}
-    for col, links in plan.scenario_links.items():
-        for ln in links:
-            if any(col in cols for cols in columns.values()):
-                driven[(ln.dst, ln.dst_var)] = f"the scenario column '{col}'"
-    return driven
+    return contract.driven_inputs(plan, {c for cols in columns.values() for c in cols})
 
 
 def _variable(plan, target: tuple[str, str]):

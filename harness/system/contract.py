@@ -136,8 +136,34 @@ def _error_factor(mds: dict, unit: str) -> float | None:
     return None
 
 
+def driven_inputs(plan: Plan, columns) -> dict[tuple[str, str], str]:
+    """{(component, input): what drives it}: a connection, or one of the scenario ``columns``
+    present in a run (an input an absent optional column would drive keeps its start value)."""
+    driven = {
+        (ln.dst, ln.dst_var): f"the connection {ln.src}.{ln.src_var} -> {ln.dst}.{ln.dst_var}"
+        for ln in plan.links
+    }
+    for col in columns:
+        for ln in plan.scenario_links.get(col, []):
+            driven[(ln.dst, ln.dst_var)] = f"the scenario column '{col}'"
+    return driven
+
+
+def driven_start_problems(plan: Plan, values, columns, source: str) -> list[str]:
+    """Start values (``source`` names where they come from) of inputs a connection or a
+    present scenario column drives: overwritten at every step, they would do nothing."""
+    driven = driven_inputs(plan, columns)
+    return [
+        f"{source} {c}.{v}: the input is driven by {driven[(c, v)]}; its start value would be "
+        "overwritten at every step"
+        for (c, v) in values
+        if (c, v) in driven
+    ]
+
+
 def _parameter_set_problems(rep: Report, system: System) -> None:
-    """Every parameter set of the system: file, TOML, names, causality, type and range."""
+    """Every parameter set of the system: file, TOML, names, causality, type and range, and
+    no input a connection or a column every scenario has drives."""
     for name in system.parameter_sets:
         try:
             values = load_parameter_set(system, name)
@@ -145,6 +171,8 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
             rep.problems.append(f"parameter set '{name}': {exc}")
             continue
         rep.problems += start_value_problems(rep.plan, system, values, f"parameter set '{name}'")
+        source = f"{system.parameter_sets[name]} (parameter set {name!r}):"
+        rep.problems += driven_start_problems(rep.plan, values, system.required_columns, source)
 
 
 #: variable types the master records and drives
