@@ -133,3 +133,22 @@ def test_an_entry_id_that_is_the_baseline_folder_in_out_is_refused(variant_fmus,
     man = _suite(tmp_path, ENTRY.replace('"e"', '"bl"'), 'baselines = "o/bl"\n')
     message = f"{man}: entry[0] (bl).id = 'bl': --out {out} holds the baseline folder under that name"
     _refused(capsys, [man], out, message)
+
+
+@pytest.mark.parametrize(
+    ("entry_id", "options", "message"),
+    [
+        ("e", ["--junit", "{out}/e/results.csv"], "--junit {out}/e/results.csv: inside the run folder of entry 'e'"),
+        ("e", ["--html", "{tmp}/h", "--junit", "{tmp}/h/e.html"], "the dashboard (--html {tmp}/h) writes its page e.html there"),
+        ("e", ["--html", "{tmp}/h", "--junit", "{tmp}/h/index.html"], "writes its page index.html there"),
+        ("index", ["--html", "{tmp}/h"], ".id = 'index': the dashboard (--html {tmp}/h) writes its index as index.html"),
+    ],
+)  # fmt: skip
+def test_no_report_overwrites_another_or_a_run(variant_fmus, tmp_path, capsys, entry_id, options, message):
+    out = tmp_path / "o"
+    man = _suite(tmp_path, ENTRY.replace('id = "e"', f'id = "{entry_id}"'))
+    argv = [man, *(o.format(out=out, tmp=tmp_path) for o in options)]
+    assert main(["suite", *argv, "--fmus", "native", "--jobs", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message.format(out=out, tmp=tmp_path) in err and "Traceback" not in err, err
+    assert not (out / entry_id).exists(), "no run started"

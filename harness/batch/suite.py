@@ -575,6 +575,29 @@ def check_ids(
                 f"{man.path}: {e.key or 'entry ' + e.id}.id = {e.id!r}: --out {out} holds {taken[e.id]} "
                 "under that name; give the entry another id"
             )
+        if html is not None and e.id == "index":  # its page would be the dashboard's index
+            raise SystemFileError(
+                f"{man.path}: {e.key or 'entry ' + e.id}.id = 'index': the dashboard (--html {html}) "
+                "writes its index as index.html; give the entry another id"
+            )
+    _check_junit_place(entries, top, junit, html)
+
+
+def _check_junit_place(entries: list[Entry], top: Path, junit: Path | None, html: Path | None) -> None:
+    """The JUnit file is none of the files the suite writes itself: not in an entry's run
+    folder, not one of the dashboard's pages."""
+    if junit is None:
+        return
+    target = Path(junit).resolve()
+    for e in entries:
+        if target.is_relative_to(top / e.id):
+            raise HelicosimError(f"--junit {junit}: inside the run folder of entry {e.id!r} (--out {top})")
+    if html is not None and target.parent == Path(html).resolve():
+        pages = {"index.html", *(f"{e.id}.html" for e in entries)}
+        if target.name in pages:
+            raise HelicosimError(
+                f"--junit {junit}: the dashboard (--html {html}) writes its page {target.name} there"
+            )
 
 
 def check_targets(out: Path | None, junit: Path | None, html: Path | None) -> Path | None:
