@@ -393,6 +393,8 @@ def prepare(
         raise ContractError(problems, sys_.path)
     scen = None
     t0 = sys_.start_time
+    if stop_time is not None and not math.isfinite(stop_time):  # before the table is read against it
+        step_count(t0, stop_time, sys_.step)  # raises: "stop time inf s must be finite ..."
     if scenario is not None:
         scen = _scenario(plan, sys_, scenario, t0, stop_time, scenario_scale)
         t_stop = stop_time if stop_time is not None else float(scen.time[-1])

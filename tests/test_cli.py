@@ -271,6 +271,18 @@ CASES = [
         "the run [0, 1e-09] s is shorter than one communication step of 0.01 s",
     ),
     (
+        "stop-time-infinite",
+        lambda c, t: ["run", str(c), "--stop-time", "inf"],
+        2,
+        "stop time inf s must be finite and after the start time 0 s",
+    ),
+    (
+        "check-a-device",
+        lambda c, t: ["check", "/dev/null"],
+        2,
+        "/dev/null: is not a regular file (a system file is expected)",
+    ),
+    (
         "reversed-window",
         lambda c, t: ["run", str(c), "--window", "2", "1"],
         2,

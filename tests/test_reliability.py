@@ -1149,6 +1149,14 @@ def test_scenarios_replaces_csvs_of_the_same_names_only_with_force(tmp_path, cap
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
+def test_scenarios_refuses_a_folder_in_the_place_of_a_csv_before_writing_any(tmp_path, capsys):
+    out = tmp_path / "sc"
+    (out / "tracking.csv").mkdir(parents=True)
+    assert main(["scenarios", "--out", str(out), "--force"]) == 2
+    assert "tracking.csv is not a file; move it or choose another folder" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["tracking.csv"]
+
+
 def test_output_into_a_pipe_whose_reader_left_ends_quietly_with_141(tmp_path):
     import os
     import subprocess

@@ -122,9 +122,11 @@ def read_toml(path: Path, what: str) -> dict:
     A text parsed before in this process (a sweep's parameter set, once per run) is not
     parsed again: the caller gets its own copy of the document."""
     if not path.is_file():
-        raise SystemFileError(
-            f"{path}: is a folder, not a {what}" if path.is_dir() else f"{path}: no such {what}"
-        )
+        if path.is_dir():
+            raise SystemFileError(f"{path}: is a folder, not a {what}")
+        if path.exists():  # a device, a pipe
+            raise SystemFileError(f"{path}: is not a regular file (a {what} is expected)")
+        raise SystemFileError(f"{path}: no such {what}")
     try:
         text = path.read_text(encoding="utf-8").removeprefix("\ufeff")  # a byte-order mark, as in CSVs
         doc = _PARSED.get(text)

@@ -29,6 +29,11 @@ def run(args, app: Composition) -> int:
     out = Path(args.out).absolute()
     with FolderLock(out):  # refuses a file, a folder below one, a place where nothing is written
         targets = [out / f"{name}.csv" for name in library.names()]
+        odd = [t.name for t in targets if t.exists() and not t.is_file()]
+        if odd:  # found before any CSV is written
+            raise HelicosimError(
+                f"--out {out}: {', '.join(odd)} is not a file; move it or choose another folder"
+            )
         there = [t.name for t in targets if t.exists() or t.is_symlink()]
         if there and not args.force:
             raise HelicosimError(
