@@ -411,7 +411,8 @@ def _figure(path: Path, t, columns, runs, plot: Sequence[str] = ()) -> None:
     a.grid(alpha=0.3)
     b.set_ylabel(f"|{col} - helicosim|")
     b.set_xlabel("time [s]")
-    b.legend(fontsize=8)
+    if len(runs) > 1:  # one master alone: no difference drawn, no legend
+        b.legend(fontsize=8)
     b.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
