@@ -162,8 +162,8 @@ def _system_with_params(tmp_path, text: str):
 @pytest.mark.parametrize(
     "text, problem",
     [
-        ("[plant]\nM_h = -2.0\n", "parameter set 'bad': plant.M_h = -2.0 is outside its declared range"),
-        ("[plant]\nno_such = 1\n", "parameter set 'bad': plant has no variable 'no_such'"),
+        ("[plant]\nM_h = -2.0\n", "(parameter set 'bad'): plant.M_h = -2.0 is outside its declared range"),
+        ("[plant]\nno_such = 1\n", "(parameter set 'bad'): plant has no variable 'no_such'"),
         ("[plant\nM_h = 1\n", "not valid TOML"),
         ("M_h = 1.0\n", "'M_h' must be a table"),
     ],
@@ -171,7 +171,10 @@ def _system_with_params(tmp_path, text: str):
 )
 def test_check_validates_every_parameter_set(fmus, tmp_path, capsys, text, problem):
     assert main(["check", str(_system_with_params(tmp_path, text))]) == 2
-    assert problem in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert problem in out
+    if problem.startswith("(parameter set"):  # named with its file
+        assert f"bad.toml {problem}" in out, out
 
 
 def test_check_reports_a_missing_parameter_set_file(fmus, tmp_path, capsys):

@@ -170,9 +170,9 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
         except SystemFileError as exc:
             rep.problems.append(f"parameter set '{name}': {exc}")
             continue
-        rep.problems += start_value_problems(rep.plan, system, values, f"parameter set '{name}'")
-        source = f"{system.parameter_sets[name]} (parameter set {name!r}):"
-        rep.problems += driven_start_problems(rep.plan, values, system.required_columns, source)
+        source = f"{system.parameter_sets[name]} (parameter set {name!r})"  # the file, as the user wrote it
+        rep.problems += start_value_problems(rep.plan, system, values, source)
+        rep.problems += driven_start_problems(rep.plan, values, system.required_columns, source + ":")
 
 
 #: variable types the master records and drives
