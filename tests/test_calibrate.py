@@ -304,6 +304,11 @@ TIE = '[tied]\n"plant.Ts_eps" = {{ to = "plant.M_h", factor = {f} }}\n\n[runs.pi
         ),
         (
             M_H,
+            '"nope.K_F" = { start = 0.12, bounds = [0.1, 0.14] }',
+            "physical.nope.K_F: no component 'nope' (components: controller, plant)",
+        ),
+        (
+            M_H,
             '"plant.K_F" = { start = 0.12, bounds = [-1.0, 0.14] }',
             "physical.plant.K_F: bounds [-1, 0.14] reach outside the declared range [0, inf] N/V of plant.K_F",
         ),
@@ -324,6 +329,7 @@ TIE = '[tied]\n"plant.Ts_eps" = {{ to = "plant.M_h", factor = {f} }}\n\n[runs.pi
         "connected-input",
         "scenario-input",
         "unknown",
+        "unknown-component",
         "bounds-outside-range",
         "tied-outside-range",
         "tied-output",

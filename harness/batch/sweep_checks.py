@@ -141,6 +141,8 @@ def check_start_target(key: str, plan, target: tuple[str, str], driven: dict) ->
     a parameter or an input, and no input a connection or a scenario column drives (it
     would overwrite the value at every step)."""
     comp, var = target
+    if comp not in plan.descriptions:
+        raise SystemFileError(f"{key}: no component {comp!r} (components: {', '.join(plan.descriptions)})")
     x = _variable(plan, target)
     if x is None:
         raise SystemFileError(f"{key}: no variable {var!r} in component {comp!r}")
