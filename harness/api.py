@@ -218,28 +218,28 @@ def _check_span(system: System, t0: float, t_stop: float, window) -> int:
     returns the number of steps."""
     if math.isfinite(t_stop) and not math.isfinite((t_stop - t0) / system.step):
         raise HelicosimError(
-            f"the run [{t0:g}, {t_stop:g}] s has more steps of {system.step:g} s than can be counted"
+            f"the run [{t0:.10g}, {t_stop:.10g}] s has more steps of {system.step:.10g} s than can be counted"
         )
     n = step_count(t0, t_stop, system.step)
     if window is not None:
         w0, w1 = (float(x) for x in window)
         if not (math.isfinite(w0) and math.isfinite(w1) and w0 < w1):
-            raise HelicosimError(f"metric window [{w0:g}, {w1:g}] s: T0 must be below T1, both finite")
+            raise HelicosimError(f"metric window [{w0:.10g}, {w1:.10g}] s: T0 must be below T1, both finite")
     if window is not None and window[0] < t0 - 1e-9:
         raise HelicosimError(
-            f"metric window [{window[0]:g}, {window[1]:g}] s starts before the run "
-            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
+            f"metric window [{window[0]:.10g}, {window[1]:.10g}] s starts before the run "
+            f"[{t0:.10g}, {t_stop:.10g}] s: pass --window T0 T1 inside it"
         )
     if window is not None and window[1] > t_stop + 1e-9:  # the system's own window may be cut
         raise HelicosimError(
-            f"metric window [{window[0]:g}, {window[1]:g}] s ends after the run "
-            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 inside it"
+            f"metric window [{window[0]:.10g}, {window[1]:.10g}] s ends after the run "
+            f"[{t0:.10g}, {t_stop:.10g}] s: pass --window T0 T1 inside it"
         )
     win = window or system.metrics.window
     if win is not None and (win[0] > t_stop + 1e-9 or win[1] < t0 - 1e-9):
         raise HelicosimError(
-            f"metric window [{win[0]:g}, {win[1]:g}] s lies outside the run "
-            f"[{t0:g}, {t_stop:g}] s: pass --window T0 T1 (or window=) inside it"
+            f"metric window [{win[0]:.10g}, {win[1]:.10g}] s lies outside the run "
+            f"[{t0:.10g}, {t_stop:.10g}] s: pass --window T0 T1 (or window=) inside it"
         )
     return n
 

@@ -250,6 +250,12 @@ CASES = [
         "metric window [1, 3] s ends after the run [0, 2] s: pass --window T0 T1 inside it",
     ),
     (
+        "window-ends-just-after-run",
+        lambda c, t: ["run", str(c), "--window", "1", "2.0000001", "--out", str(t / "o")],
+        2,
+        "metric window [1, 2.0000001] s ends after the run [0, 2] s",
+    ),
+    (
         "system-window-cut-by-the-run",
         lambda c, t: [
             "run",
