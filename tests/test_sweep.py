@@ -244,6 +244,12 @@ def test_another_specification_into_the_same_folder_is_refused(variant_fmus, tmp
     assert proc.returncode == 2 and "holds a sweep of another specification" in proc.stderr
 
 
+def test_a_sample_named_twice_in_only_resumes_as_named_once(variant_fmus, tmp_path):
+    a = write_spec(tmp_path, samples=2, sampling="random", name="a.toml")
+    assert sweep.run_sweep(a, out=tmp_path / "o", jobs=1, progress=False, only=[0, 1]) == 0
+    assert sweep.run_sweep(a, out=tmp_path / "o", jobs=1, progress=False, only=[1, 0, 1]) == 0
+
+
 def test_the_same_specification_with_other_samples_is_refused_naming_the_samples(variant_fmus, tmp_path):
     a = write_spec(tmp_path, samples=2, sampling="random", name="a.toml")
     assert sweep.run_sweep(a, out=tmp_path / "o", jobs=1, progress=False, only=[0]) == 0

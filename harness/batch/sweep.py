@@ -987,7 +987,7 @@ def _sweep_folder(out: Path, spec: SweepSpec, only: list[int] | None) -> dict | 
                 f"{out} holds a sweep of another specification ({known.get('spec', '?')}): "
                 "give another --out, or remove that folder"
             )
-        wanted = sorted(only) if only else None
+        wanted = sorted(set(only)) if only else None
         if known.get("only") != wanted:
 
             def said(samples: list[int] | None) -> str:
@@ -1016,7 +1016,7 @@ def _mark(
             {
                 "spec": str(spec.path),
                 "digest": spec.digest,
-                "only": sorted(only) if only else None,
+                "only": sorted(set(only)) if only else None,
                 "inputs": inputs,
             }
         )
