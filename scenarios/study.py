@@ -32,6 +32,7 @@ from helicosim.harness.batch.report import Report
 from helicosim.harness.batch.suite import Entry, Interrupted, run_entries
 from helicosim.harness.batch.sweep import load_spec, run_sweep
 from helicosim.harness.batch.sweep_checks import StaleSweepError, check_jobs
+from helicosim.harness.engine.outputs import check_not_another_commands
 from helicosim.harness.system.load import load_system
 from helicosim.pathrule import holds_out_lock
 from helicosim.paths import default_system, package_dir
@@ -602,6 +603,7 @@ def run_study(
     out = Path(out)
     runs = out / "runs"
     _check_arguments(jobs, param_sets, fmus)
+    check_not_another_commands(out, None)
     entries = _entries(param_sets, fmus)
     print(
         f"study: {len(entries)} runs of 200 s (ASTW, PID x stabilization, tracking x "

@@ -1187,3 +1187,26 @@ def test_output_onto_a_full_device_is_one_line_and_exit_1(args):
         )
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr == "helicosim: error: cannot write the output: No space left on device\n", proc.stderr
+
+
+@pytest.mark.parametrize(
+    "command,marker",
+    [
+        (["suite", "--only", "astw-paper-stabilization"], "sweep.json"),
+        (["suite", "--only", "astw-paper-stabilization"], "manifest.json"),
+        (["study", "--no-robustness"], "suite.json"),
+        (["study", "--no-robustness"], "calibration.json"),
+    ],
+)
+def test_suite_and_study_refuse_a_folder_of_another_commands_results(tmp_path, capsys, command, marker):
+    from helicosim.harness.engine.outputs import MARKERS
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / marker).write_text("{}")
+    assert main([*command, "--out", str(out)]) == 2
+    assert (
+        f"--out {out}: holds {MARKERS[marker]} results ({marker}); choose another folder"
+        in capsys.readouterr().err
+    )
+    assert sorted(p.name for p in out.iterdir()) == [marker], "nothing was written into it"

@@ -44,7 +44,7 @@ from helicosim.harness.batch.sweep_checks import (
     run_columns,
 )
 from helicosim.harness.composition import current as application
-from helicosim.harness.engine import lifeline
+from helicosim.harness.engine import lifeline, outputs
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.toml import read_toml
 from helicosim.harness.system.typed import convert, finite_number
@@ -636,6 +636,8 @@ def run_suite(
     manifest's; ``set_values``: start values for every entry; ``only``: run these entries."""
     check_jobs(jobs)
     junit = check_targets(out, junit, html)
+    if out is not None:
+        outputs.check_not_another_commands(Path(out), "suite.json")
     man = load_manifest(manifest, fmus)
     if baselines is not None:
         man.baselines = Path(baselines).resolve()

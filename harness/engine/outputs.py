@@ -38,6 +38,24 @@ class Target:
     lock: FolderLock | None = None
 
 
+#: the file at the top of each command's folder that says whose results it holds
+MARKERS = {
+    "manifest.json": "a run's",
+    "sweep.json": "a sweep's",
+    "suite.json": "a suite's",
+    "calibration.json": "a calibration's",
+    "compare.json": "a comparison's",
+}
+
+
+def check_not_another_commands(out: Path, own: str | None) -> None:
+    """Raise HelicosimError when ``out`` holds another command's results (its marker of
+    :data:`MARKERS` other than ``own``): a suite or a study would mix its files into them."""
+    for name, whose in MARKERS.items():
+        if name != own and (out / name).is_file():
+            raise HelicosimError(f"--out {out}: holds {whose} results ({name}); choose another folder")
+
+
 def _foreign_files(folder: Path) -> list[str]:
     """What a folder holds besides a run's own files."""
     return sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES or not p.is_file())
