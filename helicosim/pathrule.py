@@ -124,9 +124,14 @@ def check_writable(target: Path, what: str = "--out") -> None:
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{Path(target).name}.", suffix=".probe", dir=parent)
+        _probe(parent)
     except OSError as exc:
         raise HelicosimError(f"{what} {target}: cannot write there: {exc.strerror or exc}") from None
+
+
+def _probe(folder: Path) -> None:
+    """Make a file in ``folder`` and remove it again; raises OSError where none can be made."""
+    fd, name = tempfile.mkstemp(prefix=".probe.", dir=folder)
     os.close(fd)
     os.unlink(name)
 
@@ -162,9 +167,7 @@ class FolderLock:
             ) from None
         if self.folder.is_dir():  # an existing folder where no file can be made (/proc itself)
             try:
-                fd, name = tempfile.mkstemp(prefix=".probe.", dir=self.folder)
-                os.close(fd)
-                os.unlink(name)
+                _probe(self.folder)
             except OSError as exc:
                 self.release()
                 raise HelicosimError(

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from helicosim.errors import HelicosimError, SimulationError
-from helicosim.pathrule import FolderLock, check_folder
+from helicosim.pathrule import FolderLock
 
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
 OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
@@ -89,11 +89,7 @@ def _holds_complete_run(folder: Path) -> bool:
 def prepare(out: Path, force: bool = False) -> Target:
     """Check ``out`` and create the temporary folder beside it; raises HelicosimError."""
     out = Path(out).absolute()
-    check_folder(out)  # a file, a symbolic link, below a file
-    try:
-        lock = FolderLock(out).acquire()
-    except OSError as exc:
-        raise HelicosimError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+    lock = FolderLock(out).acquire()  # refuses a file, a symbolic link, below a file, /proc
     try:
         if out.is_dir():
             if _holds_complete_run(out):

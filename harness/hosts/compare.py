@@ -54,7 +54,7 @@ from helicosim.harness.engine.semantics import FMPY_SSP
 from helicosim.harness.system.contract import Plan
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.model import System
-from helicosim.pathrule import check_folder, export, holds_out_lock
+from helicosim.pathrule import export, holds_out_lock
 
 SEMANTICS = {
     "helicosim": "the system's coupling as its file says (by default Gauss-Seidel in the declared order)",
@@ -137,9 +137,9 @@ OUT_FILES = frozenset({"compare.json", "compare.png"})
 
 
 def _check_out(out: Path) -> None:
-    """A comparison's folder: absent, or a folder (not a symbolic link) holding nothing but an
-    earlier comparison's files; raises HelicosimError naming it."""
-    check_folder(out)  # a file, a symbolic link, below a file
+    """A comparison's folder: absent, or a folder holding nothing but an earlier comparison's
+    files; raises HelicosimError naming it (the folder's lock has refused a file, a symbolic
+    link and a place where nothing can be written)."""
     if out.is_dir():
         foreign = sorted(p.name for p in out.iterdir() if p.name not in OUT_FILES or not p.is_file())
         if foreign:
