@@ -162,6 +162,23 @@ def test_differential_evolution_is_reproducible_and_improves(tmp_path, measured)
     assert abs(_fitted(a) - M_H_TRUE) < abs(1.426 - M_H_TRUE)
 
 
+#: a calibration of plant.M_h on the PID stabilization run's traces in trace.csv
+_TRACE_SPEC = """
+fmus = "native"
+params = "rig"
+max_evaluations = {evals}
+stop_time = 6.0
+window = [{t0}, 6.0]
+[physical]
+"plant.M_h" = {{ start = 1.426, bounds = [1.3, 1.7] }}
+[runs.pid]
+scenario = "stabilization"
+controller = "pid"
+traces = "trace.csv"
+signals = {signals}
+"""
+
+
 def test_traces_least_squares_on_trajectories(tmp_path):
     """Measured traces (time + signals) of one run: the fit recovers the mass from them."""
     res = _measure("pid")
@@ -177,21 +194,11 @@ def test_traces_least_squares_on_trajectories(tmp_path):
     (tmp_path / "trace.csv").write_text("\n".join(lines) + "\n")
     spec = tmp_path / "spec.toml"
     spec.write_text(
-        """
-fmus = "native"
-params = "rig"
-max_evaluations = 15
-stop_time = 6.0
-window = [1.0, 6.0]
-[physical]
-"plant.M_h" = { start = 1.426, bounds = [1.3, 1.7] }
-[runs.pid]
-scenario = "stabilization"
-controller = "pid"
-traces = "trace.csv"
-signals = { elevation = "plant.eps", pitch = "plant.theta" }
-scale = { pitch = 0.01 }
-"""
+        _TRACE_SPEC.format(
+            evals=15,
+            t0=1.0,
+            signals='{ elevation = "plant.eps", pitch = "plant.theta" }\nscale = { pitch = 0.01 }',
+        )
     )
     out = tmp_path / "out"
     assert calibrate.run_calibration(spec, out=out, jobs=2, progress=False) == 0
@@ -356,20 +363,7 @@ def test_a_trace_signal_that_is_not_a_recorded_column_is_refused_before_any_run(
     (tmp_path / "trace.csv").write_text("time,eps,ref\n3.0,0.0,0.0\n4.0,0.1,0.0\n5.0,0.2,0.1\n")
     spec = tmp_path / "spec.toml"
     spec.write_text(
-        """
-fmus = "native"
-params = "rig"
-max_evaluations = 3
-stop_time = 6.0
-window = [3.0, 6.0]
-[physical]
-"plant.M_h" = { start = 1.426, bounds = [1.3, 1.7] }
-[runs.pid]
-scenario = "stabilization"
-controller = "pid"
-traces = "trace.csv"
-signals = { ref = "scenario.eps_ref", eps = "plant.nope" }
-"""
+        _TRACE_SPEC.format(evals=3, t0=3.0, signals='{ ref = "scenario.eps_ref", eps = "plant.nope" }')
     )
     out = tmp_path / "o"
     assert main(["calibrate", str(spec), "--out", str(out), "--jobs", "1"]) == 2
