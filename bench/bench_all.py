@@ -399,7 +399,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rss-stops", type=float, nargs="+", default=[2000.0, 20000.0])
     ap.add_argument("--no-libcosim", action="store_true")
     ap.add_argument("--no-sweep", action="store_true", help="leave out the shipped sweep's CPU")
-    ap.add_argument("--sweeps", type=int, default=3, help="shipped sweeps (each against its own floor)")
+    ap.add_argument("--sweeps", type=int, default=5, help="shipped sweeps (each against its own floor)")
     a = ap.parse_args(argv)
     wall = time.perf_counter()
     pairs = {"native": a.seconds, "pythonfmu": a.pythonfmu_seconds}

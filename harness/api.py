@@ -93,10 +93,15 @@ class RunResult:
     @property
     def df(self):
         """The record as a pandas DataFrame (``time`` plus ``component.variable`` columns);
-        a streamed run's is read from its results.csv (bit for bit)."""
+        a streamed run's is read from its results.parquet or results.arrow when it wrote one,
+        else from its results.csv (each bit for bit)."""
         import pandas as pd  # noqa: PLC0415 (lazy: start-up, a run needs no pandas)
 
         if self.streamed_rows is not None and self.out is not None:
+            if (self.out / "results.parquet").is_file():
+                return pd.read_parquet(self.out / "results.parquet")
+            if (self.out / "results.arrow").is_file():
+                return pd.read_feather(self.out / "results.arrow")
             return pd.read_csv(self.out / "results.csv")
         return pd.DataFrame(self.data, columns=self.columns)
 
@@ -501,6 +506,7 @@ def run(
     measure: bool = True,
     stream: bool = False,
     output_interval: float | None = None,
+    formats: tuple[str, ...] | list[str] = (),
 ) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
@@ -521,7 +527,9 @@ def run(
     rows, ``df`` reads results.csv), and the run needs disk space, not memory, for its
     record. ``output_interval`` [s] (a whole multiple of the system's step; streamed runs)
     writes results.csv at that interval, and its last row: the metrics are still computed
-    from every step.
+    from every step. ``formats`` (with ``out``; ``"parquet"``, ``"arrow"``) also writes the
+    record as ``results.parquet`` or ``results.arrow`` (an Arrow IPC file) beside results.csv:
+    the same rows, the same doubles, each column's unit in its field's metadata.
     """
     wall0 = time.perf_counter()
     if stream and out is None:
@@ -530,16 +538,19 @@ def run(
         raise HelicosimError(
             "output_interval thins the results.csv of a streamed run: pass stream=True and out="
         )
+    formats = _record_formats(formats, out)
     prep = prepare(
         system, scenario, choices, params, set_values, stop_time, window, scenario_scale, stream=stream
     )
     every = _output_every(output_interval, prep.system.step)
     target = outputs.prepare(Path(out), force) if out is not None else None
-    rec, metrics = _simulate(prep, target, stream, progress, window, measure, every)
+    rec, metrics = _simulate(prep, target, stream, progress, window, measure, every, formats)
     warnings = _run_warnings(prep, rec)
     manifest = _manifest(prep, rec, choices, params, warnings)
     if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
         manifest["output_interval"] = output_interval
+    if formats:  # the record's files beside results.csv (absent: results.csv alone)
+        manifest["record_files"] = [recorder.RECORD_FORMATS[k] for k in formats]
     result = RunResult(
         columns=rec.columns,
         data=rec.data,
@@ -553,11 +564,26 @@ def run(
     )
     manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
     if target is not None:
-        outputs.commit(target, lambda folder: write_results(result, folder))
+        outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units))
         result.out = target.final
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
+
+
+def _record_formats(formats, out) -> tuple[str, ...]:
+    """The columnar formats asked for, each once, in their order; an unknown one, or one
+    without an output folder, is an error."""
+    if isinstance(formats, str):
+        formats = [formats]
+    kept = tuple(dict.fromkeys(formats))
+    for k in kept:
+        if k not in recorder.RECORD_FORMATS and k != "csv":
+            raise HelicosimError(f"record format {k!r}: not one of csv, {', '.join(recorder.RECORD_FORMATS)}")
+    kept = tuple(k for k in kept if k != "csv")  # results.csv is always written
+    if kept and out is None:
+        raise HelicosimError(f"formats={list(kept)!r} writes files into an output folder: pass out=")
+    return kept
 
 
 def _output_every(interval: float | None, step: float) -> int:
@@ -574,7 +600,14 @@ def _output_every(interval: float | None, step: float) -> int:
 
 
 def _simulate(
-    prep: Prepared, target, stream: bool, progress: bool, window, measure: bool = True, every: int = 1
+    prep: Prepared,
+    target,
+    stream: bool,
+    progress: bool,
+    window,
+    measure: bool = True,
+    every: int = 1,
+    formats: tuple[str, ...] = (),
 ) -> tuple[RunRecord, dict]:
     """The run's record and metrics; a streamed record goes into ``target``'s temporary
     folder as it is made (after the disk-space check). ``target`` is discarded on any error."""
@@ -583,8 +616,8 @@ def _simulate(
     try:
         if stream and target is not None:
             span = f"the run [{prep.t0:g}, {prep.t_stop:g}] s needs {prep.n:.4g} steps of {sys_.step:g} s: its record"
-            outputs.check_space(target, _stream_bytes(prep, every), span)
-            sink = RecordFile(target.temporary, columns_read(sys_.metrics), every)
+            outputs.check_space(target, _stream_bytes(prep, every, formats), span)
+            sink = RecordFile(target.temporary, columns_read(sys_.metrics), every, formats, plan.units)
         rec: RunRecord = simulate(sys_, plan, scen, prep.n, prep.values, progress=progress, sink=sink)
         if rec.sink is None:
             _end_at_non_finite(rec, len(scen.columns) if scen else 0)
@@ -621,27 +654,32 @@ def _metrics(prep: Prepared, rec: RunRecord, window) -> dict:
         )
 
 
-def _stream_bytes(prep: Prepared, every: int = 1) -> int:
+def _stream_bytes(prep: Prepared, every: int = 1, formats: tuple[str, ...] = ()) -> int:
     """An upper bound of the bytes a streamed record takes on disk while the run goes:
-    results.csv (every value at its longest; every ``every``-th row and the last) and the
-    spool of the metrics' columns."""
+    results.csv (every value at its longest; every ``every``-th row and the last), the
+    columnar files of ``formats`` (their doubles and each block's metadata) and the spool of
+    the metrics' columns."""
     n_cols = _record_columns(prep.plan, prep.scenario)
     spooled = 1 + len(columns_read(prep.system.metrics))
     rows = prep.n + 1
     csv_rows = rows if every == 1 else rows // every + 2
-    return csv_rows * n_cols * recorder.CSV_VALUE_BYTES + rows * spooled * 8 + 64 * n_cols
+    blocks = rows // recorder.chunk_rows() + 2
+    columnar = len(formats) * n_cols * (csv_rows * 8 + blocks * recorder.COLUMNAR_BLOCK_BYTES + 1024)
+    return csv_rows * n_cols * recorder.CSV_VALUE_BYTES + rows * spooled * 8 + 64 * n_cols + columnar
 
 
 def _end_at_non_finite(rec: RunRecord, n_scenario: int) -> None:
     """A non-finite output from finite inputs (start values and scenario cells are checked
     finite) ends the run with status ``error`` naming the component and variable; the
     record keeps the rows before the first such one."""
-    outs = rec.data[:, 1 : rec.data.shape[1] - n_scenario]
     with np.errstate(over="ignore", invalid="ignore"):
         # a finite sum has only finite terms (a NaN or an infinity makes it non-finite; so may
-        # an overflow of finite ones: then the rows are looked at one by one): a third of the time
-        if np.isfinite(outs.sum()):
+        # an overflow of finite ones: then the rows are looked at one by one). The sum runs
+        # over the whole record, whose rows lie one after another in memory (twice as fast
+        # as over the output columns alone): its time and scenario cells are finite already.
+        if np.isfinite(rec.data.sum()):
             return
+    outs = rec.data[:, 1 : rec.data.shape[1] - n_scenario]
     bad = np.nonzero(~np.isfinite(outs).all(axis=1))[0]
     if not len(bad):
         return
@@ -691,14 +729,17 @@ def strict_json(obj) -> str:
     return json.dumps(clean(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
-def write_results(result: RunResult, out: Path) -> None:
-    """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json, manifest.json."""
+def write_results(result: RunResult, out: Path, formats: tuple[str, ...] = (), units=None) -> None:
+    """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json,
+    manifest.json; the columnar files of ``formats`` (``units``: the columns' units)."""
     out.mkdir(parents=True, exist_ok=True)
     if result.streamed_rows is None:  # a streamed record's results.csv is written already
         with open(out / "results.csv", "wb") as f:
             f.write(csv_header(result.columns))
             # in blocks of rows: the text of one block exists at a time, not the whole file's
             write_csv_rows(f, result.data, CSV_BLOCK_ROWS)
+        if formats:
+            recorder.write_columnar(out, formats, result.columns, result.data, units)
     if result.text:
         with open(out / "strings.csv", "w", newline="") as f:
             w = csv.writer(f)

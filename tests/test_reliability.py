@@ -1032,14 +1032,16 @@ def test_compare_readme_example_on_tracking_is_not_flagged_for_last_bit_voltage_
 
 
 def test_run_files_are_the_files_write_results_writes(tmp_path):
-    """The files a replaced run may lose are exactly those a run writes (strings.csv too)."""
+    """The files a replaced run may lose are exactly those a run writes (strings.csv and the
+    columnar record files too)."""
     import inspect
 
     from helicosim.harness import api
     from helicosim.harness.engine.outputs import RUN_FILES
+    from helicosim.harness.engine.recorder import RECORD_FORMATS
 
     written = set(re.findall(r'out / "([^"]+)"', inspect.getsource(api.write_results)))
-    assert written == set(RUN_FILES)
+    assert written | set(RECORD_FORMATS.values()) == set(RUN_FILES)
 
 
 @pytest.mark.parametrize("variant", ["python", "native"])

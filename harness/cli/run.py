@@ -72,6 +72,16 @@ def add_arguments(p, app: Composition) -> None:
         "end; the metrics still use every step (default: every step)",
     )
     p.add_argument(
+        "--format",
+        dest="formats",
+        action="append",
+        choices=["csv", "parquet", "arrow"],
+        default=[],
+        help="also write the record as results.parquet (Parquet) or results.arrow (Arrow IPC "
+        "file, pandas.read_feather) beside results.csv: the same rows and doubles, each "
+        "column's unit in its metadata (repeatable; csv: results.csv alone, the default)",
+    )
+    p.add_argument(
         "--window",
         type=decimal,
         nargs=2,
@@ -98,6 +108,7 @@ def run(args, app: Composition) -> int:
         force=args.force,
         stream=True,
         output_interval=args.output_interval,
+        formats=args.formats,
     )
     for w in result.warnings[:5]:
         print(f"warning: {w}", file=sys.stderr)
@@ -117,7 +128,8 @@ def run(args, app: Composition) -> int:
         f"in {result.manifest['wall_time_s']:.2f} s"
     )
     print(summary(result.metrics))
-    print(f"results in {result.out}: results.csv, metrics.json (all metrics), manifest.json")
+    files = ["results.csv", *result.manifest.get("record_files", [])]
+    print(f"results in {result.out}: {', '.join(files)}, metrics.json (all metrics), manifest.json")
     return EXIT_OK
 
 

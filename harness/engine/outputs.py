@@ -25,8 +25,11 @@ from helicosim.pathrule import FolderLock
 
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
 OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
-#: the files a run writes (:func:`helicosim.harness.api.write_results`): the only ones deleted
-RUN_FILES = frozenset({"results.csv", "strings.csv", "metrics.json", "manifest.json"})
+#: the files a run writes (:func:`helicosim.harness.api.write_results`, and the columnar
+#: record files of ``recorder.RECORD_FORMATS``): the only ones deleted
+RUN_FILES = frozenset(
+    {"results.csv", "strings.csv", "metrics.json", "manifest.json", "results.parquet", "results.arrow"}
+)
 #: what a streamed run keeps in its temporary folder while it runs (removed before the move)
 SCRATCH_FILES = frozenset({"record.spool"})
 

@@ -1,6 +1,7 @@
 """The record of a run: :class:`Recorder` (rows filled by the loop), :class:`RecordFile`
 (a streamed record: ``results.csv`` written as the rows come, the columns the metrics read
-in a spool file) and :class:`RunRecord` (what a run returns).
+in a spool file, and on request ``results.parquet`` or ``results.arrow``: :class:`ColumnarFile`)
+and :class:`RunRecord` (what a run returns).
 
 A recorder holds either the whole record (``sink=None``: the rows of every step, as the
 step-by-step API, sweeps and suites use it) or a buffer of :func:`chunk_rows` rows that the
@@ -85,6 +86,95 @@ class RecordWriteError(Exception):
     """A streamed record's files could not be written (its text: the system's reason)."""
 
 
+#: the record's columnar formats beside results.csv: name -> file name
+RECORD_FORMATS = {"parquet": "results.parquet", "arrow": "results.arrow"}
+#: upper bound of the bytes a columnar file takes beyond its doubles, per block written
+#: (a Parquet row group's or an Arrow record batch's metadata) and per column
+COLUMNAR_BLOCK_BYTES = 512
+
+
+class ColumnarFile:
+    """The record as ``results.parquet`` (Parquet, Snappy-compressed) or ``results.arrow``
+    (an Arrow IPC file, as pandas' ``read_feather`` reads it): the columns of results.csv as
+    float64 columns, each field carrying its unit (``unit`` in its metadata, where the record
+    has one); each block of rows written is a row group or record batch. Doubles are stored
+    as they are: pandas reads back the record bit for bit."""
+
+    def __init__(self, path: Path, kind: str, units: dict[str, str] | None = None):
+        self.path, self.kind, self.units = Path(path), kind, units or {}
+        self._writer = None
+        self._schema = None
+
+    def open(self, columns: list[str]) -> None:
+        import pyarrow as pa  # noqa: PLC0415 (lazy: only a run that asks for the format loads Arrow)
+
+        fields = []
+        for c in columns:
+            unit = "s" if c == "time" else self.units.get(c, "")
+            fields.append(pa.field(c, pa.float64(), metadata={"unit": unit} if unit else None))
+        self._schema = pa.schema(fields)
+        try:
+            if self.kind == "parquet":
+                import pyarrow.parquet as pq  # noqa: PLC0415 (lazy: as above)
+
+                self._writer = pq.ParquetWriter(str(self.path), self._schema, compression="snappy")
+            else:
+                import pyarrow.ipc  # noqa: PLC0415 (lazy: as above)
+
+                self._writer = pa.ipc.new_file(str(self.path), self._schema)
+        except OSError as exc:
+            raise RecordWriteError(exc.strerror or str(exc)) from None
+
+    def write(self, block: np.ndarray) -> None:
+        """Append the rows ``block`` (one row group or record batch)."""
+        if not len(block):
+            return
+        import pyarrow as pa  # noqa: PLC0415 (lazy: as above)
+
+        assert self._writer is not None and self._schema is not None, "open() comes first"
+        arrays = [
+            pa.array(np.ascontiguousarray(block[:, j], dtype=np.float64)) for j in range(block.shape[1])
+        ]
+        batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
+        try:
+            self._writer.write_batch(batch)
+        except OSError as exc:
+            raise RecordWriteError(exc.strerror or str(exc)) from None
+
+    @property
+    def is_open(self) -> bool:
+        return self._writer is not None
+
+    def close(self) -> None:
+        if self._writer is None:
+            return
+        try:
+            self._writer.close()
+        except OSError as exc:
+            raise RecordWriteError(exc.strerror or str(exc)) from None
+        finally:
+            self._writer = None
+
+
+def write_columnar(
+    folder: Path,
+    formats,
+    columns: list[str],
+    data: np.ndarray,
+    units=None,
+    block_rows: int = CSV_BLOCK_ROWS * 2,
+) -> None:
+    """A whole record (``data``) as each of ``formats`` into ``folder``, a block of rows at a time."""
+    for kind in formats:
+        f = ColumnarFile(Path(folder) / RECORD_FORMATS[kind], kind, units)
+        f.open(columns)
+        try:
+            for i in range(0, len(data), block_rows):
+                f.write(data[i : i + block_rows])
+        finally:
+            f.close()
+
+
 @dataclass
 class Cut:
     """The first row of a streamed record with a non-finite output: the record ends before it."""
@@ -108,9 +198,18 @@ class RecordFile:
     row kept (the spool, and so the metrics, every row).
     """
 
-    def __init__(self, folder: Path, spooled: list[str], every: int = 1):
+    def __init__(
+        self,
+        folder: Path,
+        spooled: list[str],
+        every: int = 1,
+        formats=(),
+        units: dict[str, str] | None = None,
+    ):
         self.folder = Path(folder)
         self.every = every
+        #: the record's columnar files beside results.csv (``formats``: keys of RECORD_FORMATS)
+        self.columnar = [ColumnarFile(self.folder / RECORD_FORMATS[k], k, units) for k in formats]
         self._last: np.ndarray | None = None  # the last row kept, when results.csv does not hold it
         self.wanted = list(spooled)
         self.columns: list[str] = []
@@ -137,6 +236,8 @@ class RecordFile:
             self._spool = open(self.folder / SPOOL, "w+b")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
+        for f in self.columnar:
+            f.open(self.columns)
 
     def write(self, block: np.ndarray) -> None:
         """Append the record rows ``block`` (after the rows written before)."""
@@ -155,10 +256,12 @@ class RecordFile:
                 return
         assert self._csv is not None and self._spool is not None, "open() comes first"
         try:
-            if self.every == 1:
-                write_csv_rows(self._csv, block)
-            else:  # the rows whose index is a multiple of every
-                write_csv_rows(self._csv, block[(-self.rows) % self.every :: self.every])
+            # every row, or the rows whose index is a multiple of every
+            kept = block if self.every == 1 else block[(-self.rows) % self.every :: self.every]
+            write_csv_rows(self._csv, kept)
+            for f in self.columnar:
+                f.write(kept)
+            if self.every != 1:
                 last = self.rows + len(block) - 1
                 self._last = None if last % self.every == 0 else block[-1].copy()
             np.ascontiguousarray(block[:, self.spooled].T).tofile(self._spool)
@@ -199,23 +302,36 @@ class RecordFile:
 
     @property
     def is_open(self) -> bool:
-        return self._csv is not None or self._spool is not None
+        return self._csv is not None or self._spool is not None or any(c.is_open for c in self.columnar)
 
     def close(self) -> None:
-        """Write the last row kept into results.csv if it holds only every n-th row and not
-        that one; close results.csv and remove the spool."""
+        """Write the last row kept into results.csv (and the columnar files) if it holds only
+        every n-th row and not that one; close results.csv and the columnar files and remove
+        the spool."""
+        error: RecordWriteError | None = None
         try:
             if self._csv is not None and self._last is not None:
                 self._csv.write(csv_bytes(self._last[None, :]))
+                for c in self.columnar:
+                    c.write(self._last[None, :])
                 self._last = None
             for f in (self._csv, self._spool):
                 if f is not None:
                     f.close()
         except OSError as exc:  # results.csv's last text could not be written
-            raise RecordWriteError(exc.strerror or str(exc)) from None
+            error = RecordWriteError(exc.strerror or str(exc))
+        except RecordWriteError as exc:  # nor a columnar file's last row
+            error = exc
         finally:
             self._csv = self._spool = None
             (self.folder / SPOOL).unlink(missing_ok=True)
+        for c in self.columnar:  # each closed, whatever happened before
+            try:
+                c.close()
+            except RecordWriteError as exc:
+                error = error or exc
+        if error is not None:
+            raise error
 
 
 class Columns:
