@@ -314,30 +314,6 @@ def protections(spec) -> list[str]:
     return lines
 
 
-def sensitivity(table: pd.DataFrame, varied: list[str], metric: str) -> pd.DataFrame:
-    """Over the feasible samples: Spearman rank correlation of each varied quantity with
-    ``metric`` (a ``<window>/<metric>`` column), and the failure rate (every window) in the
-    lower and upper half of its sampled values, per controller."""
-    fe = feasible(table)
-    rows = []
-    for (scen, ctrl), g in fe.groupby(["scenario", "controller"], sort=False):
-        for v in varied:
-            x = pd.to_numeric(g[v], errors="coerce")
-            row = {"scenario": scen, "controller": ctrl, "varied": v}
-            if metric in g and x.nunique() > 1:
-                row[f"rank corr. with {metric}"] = float(x.rank().corr(g[metric].rank()))
-            median = x.median()
-            low, high = g[x <= median], g[x > median]
-            row["fail rate, lower half"] = (
-                float(1 - low["passed"].astype(float).mean()) if len(low) else math.nan
-            )
-            row["fail rate, upper half"] = (
-                float(1 - high["passed"].astype(float).mean()) if len(high) else math.nan
-            )
-            rows.append(row)
-    return pd.DataFrame(rows)
-
-
 def sensitivity_ranking(table: pd.DataFrame, varied: list[str], metrics: list[str]) -> pd.DataFrame:
     """Spearman rank correlation of every metric (``<window>/<metric>`` columns) with every
     varied quantity over the feasible samples, per controller, ranked by |correlation|."""
@@ -366,7 +342,25 @@ def _wide(values: pd.Series) -> bool:
     return len(x) > 1 and x.max() / x.min() > 100
 
 
-def _figures(spec, table: pd.DataFrame, out: Path, prefix: str = "") -> list[tuple[Path, str]]:
+def _strongest(ranking: pd.DataFrame, varied: list[str], metric: str) -> str | None:
+    """The varied quantity whose rank correlation with ``metric`` is the strongest in any
+    scenario and controller of :func:`sensitivity_ranking` (the first of equals; None: none)."""
+    best, top = -1.0, None
+    rows = ranking[ranking["metric"] == metric] if not ranking.empty else ranking
+    for _, r in rows.iterrows():
+        for v in varied:
+            rho = r.get(v)
+            if rho is not None and not math.isnan(rho) and abs(rho) > best:
+                best, top = abs(rho), v
+    return top
+
+
+def _figures(
+    spec, table: pd.DataFrame, out: Path, prefix: str = "", ranking: pd.DataFrame | None = None
+) -> list[tuple[Path, str]]:
+    """The distribution of the compared metric per controller and window, and that metric
+    in the last window against the varied quantity it follows most (``ranking``: the
+    sweep's :func:`sensitivity_ranking`, computed here when not given)."""
     import matplotlib  # noqa: PLC0415 (lazy: matplotlib, only for the figures)
 
     matplotlib.use("Agg")
@@ -377,6 +371,8 @@ def _figures(spec, table: pd.DataFrame, out: Path, prefix: str = "") -> list[tup
     wins = [w for w in windows_of(table) if f"{w}/{metric}" in table]
     if metric is None or not wins:
         return figs
+    if ranking is None:
+        ranking = sensitivity_ranking(table, [v.name for v in spec.varied], _ranked_metrics(spec, table))
     fe = feasible(table)
     ctrls = list(dict.fromkeys(table["controller"]))
     fig, axes = plt.subplots(1, len(wins), figsize=(4.2 * len(wins) + 1, 3.8), squeeze=False)
@@ -402,10 +398,8 @@ def _figures(spec, table: pd.DataFrame, out: Path, prefix: str = "") -> list[tup
         )
     )
     col = f"{wins[-1]}/{metric}"
-    sens = sensitivity(table, [v.name for v in spec.varied], col)
-    rc = f"rank corr. with {col}"
-    if rc in sens and sens[rc].notna().any():
-        top = sens.assign(strength=sens[rc].abs()).sort_values("strength", ascending=False).iloc[0]["varied"]
+    top = _strongest(ranking, [v.name for v in spec.varied], col)
+    if top is not None:
         fig, ax = plt.subplots(figsize=(7, 3.6))
         for c, marker in zip(ctrls, "os^vD"):
             g = fe[fe.controller == c]
@@ -491,8 +485,9 @@ def write_sections(
         return
     _outcome_sections(rep, spec, table, level)
     _worst_section(rep, spec, table, level)
-    _sensitivity_section(rep, spec, table, level)
-    for path, caption in _figures(spec, table, out, prefix):
+    ranking = sensitivity_ranking(table, [v.name for v in spec.varied], _ranked_metrics(spec, table))
+    _sensitivity_section(rep, ranking, level)
+    for path, caption in _figures(spec, table, out, prefix, ranking):
         rep.figure(path, caption)
 
 
@@ -588,11 +583,14 @@ def _worst_section(rep: Report, spec, table: pd.DataFrame, h: int) -> None:
                 )
 
 
-def _sensitivity_section(rep: Report, spec, table: pd.DataFrame, h: int) -> None:
-    varied = [v.name for v in spec.varied]
+def _ranked_metrics(spec, table: pd.DataFrame) -> list[str]:
+    """The ``<window>/<metric>`` columns the sensitivity ranking covers: the compared and the
+    worst-case metric in every window."""
     main = list(dict.fromkeys(m for m in (spec.compare, spec.worst) if m))
-    metrics = [f"{w}/{m}" for w in windows_of(table) for m in main]
-    ranking = sensitivity_ranking(table, varied, metrics)
+    return [f"{w}/{m}" for w in windows_of(table) for m in main]
+
+
+def _sensitivity_section(rep: Report, ranking: pd.DataFrame, h: int) -> None:
     if not ranking.empty:
         rep.heading(h, "Sensitivity ranking (Spearman rank correlation, feasible plants)")
         rep.para(
