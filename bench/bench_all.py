@@ -394,7 +394,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=200.0, help="native pair's run length [s]")
     ap.add_argument("--pythonfmu-seconds", type=float, default=40.0, help="pythonfmu pair's run length [s]")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=9,
+        help="rounds of the interleaved measurements (medians of their values and ratios)",
+    )
     ap.add_argument("--sweep-runs", type=int, default=16, help="sweep runs per length (bench_runs)")
     ap.add_argument("--rss-stops", type=float, nargs="+", default=[2000.0, 20000.0])
     ap.add_argument("--no-libcosim", action="store_true")
