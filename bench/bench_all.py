@@ -1,8 +1,9 @@
 """Benchmark of issue 22 (``make bench``): every throughput figure in one run, in a few
 minutes on two cores, as a short table and then ONE JSON line.
 
-    python bench/bench_all.py [--seconds 200] [--pythonfmu-seconds 40] [--repeats 5]
+    python bench/bench_all.py [--seconds 200] [--pythonfmu-seconds 40] [--repeats 9]
                               [--sweep-runs 16] [--rss-stops 2000 20000] [--no-libcosim]
+                              [--sweeps 5] [--no-sweep]
 
 Stepping (CPU time of the loop alone, per pair, tracking_gust, 10 ms Gauss-Seidel):
 
@@ -22,8 +23,10 @@ savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim run tracking_gust --fmus native --stop-time T``; the CPU time of
 ``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
 of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, ``--sweeps`` times),
-each against its floor: its runs' steps at the pure C loop's speed measured just before and
-after it (the issue's 7 s for 128 runs was 1.38x that floor then; the median ratio counts); the
+each against its floor: the same runs of the same steps in the pure C loop, two processes at
+a time as the sweep's two workers (``c_loop ... RUNS``), their loops' CPU measured just
+before and just after it (the issue's 7 s for 128 runs was 1.38x that floor then; the median
+ratio counts); the
 CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
 command's CPU); the 20k-row scenario's parse (:mod:`bench_scenario`).
 Each command runs in a fresh Python process that runs it as its only child and reports
@@ -110,13 +113,43 @@ class CLoop:
         np.ascontiguousarray(bench_loop.scenario_grid(seconds)[: self.n], dtype="<f8").tofile(self.scenario)
         self.record = tmp / f"{pair}_record.bin"
 
+    def command(self, record: Path | None = None, runs: int = 1) -> list[str]:
+        cmd = [
+            str(self.exe),
+            *self.args,
+            self.vrs,
+            str(self.scenario),
+            str(self.n),
+            str(record or self.record),
+        ]
+        return cmd + ([str(runs)] if runs != 1 else [])
+
+    @staticmethod
+    def _us_per_step(proc) -> float:
+        out, err = (
+            proc.communicate(timeout=600)
+            if isinstance(proc, subprocess.Popen)
+            else (proc.stdout, proc.stderr)
+        )
+        if proc.returncode != 0 or not out.startswith("us_per_step "):
+            raise RuntimeError(f"c_loop failed (exit {proc.returncode}): {err[-2000:]}")
+        return float(out.split()[1])
+
     def run(self) -> float:
         """µs per step of the C loop (raises RuntimeError with its complaint)."""
-        cmd = [str(self.exe), *self.args, self.vrs, str(self.scenario), str(self.n), str(self.record)]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-        if proc.returncode != 0 or not proc.stdout.startswith("us_per_step "):
-            raise RuntimeError(f"c_loop failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
-        return float(proc.stdout.split()[1])
+        return self._us_per_step(subprocess.run(self.command(), capture_output=True, text=True, timeout=600))
+
+    def runs_in_parallel(self, runs: int, jobs: int) -> float:
+        """CPU seconds of the loops of ``runs`` runs of the C loop, ``jobs`` processes at a
+        time (each its share of the runs one after another), as a sweep's workers run them."""
+        shares = [runs // jobs + (1 if i < runs % jobs else 0) for i in range(jobs)]
+        procs = [
+            (k, subprocess.Popen(
+                self.command(self.tmp / f"record_{i}.bin", k), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            ))
+            for i, k in enumerate(shares) if k
+        ]  # fmt: skip
+        return sum(self._us_per_step(p) * 1e-6 * self.n * k for k, p in procs)
 
     def identical_to_harness(self, pair: str, seconds: float) -> bool:
         """The C loop's record equals ``harness.run``'s columns bit for bit (rows 1 .. n)."""
@@ -268,40 +301,53 @@ def peak_rss(stops: list[float], tmp: Path) -> dict[str, dict]:
 SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
 
 
-def shipped_sweep(tmp: Path, c_loop: CLoop, sweeps: int, around: int = 3) -> dict:
+def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
     """CPU [s] of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``: the
     parent's and its workers' CPU, summary and figures included), ``sweeps`` times, each
-    against its own floor: its steps at the native pure C loop's speed, the median of
-    ``around`` timings just before and ``around`` just after it (this machine's speed drifts
-    within minutes). Reports each sweep's CPU, floor and ratio and their medians."""
+    against its own floor: the same number of runs of the same steps in the pure C loop, two
+    processes at a time as the sweep's workers, their loops' CPU, measured just before and
+    just after the sweep (the mean of the two; this machine's speed drifts within seconds, a
+    few short C loops around a sweep of several seconds did not follow it: ratios from 0.88
+    to 1.62 in one bench). Reports each sweep's CPU, floor and ratio and their medians, and
+    the floors' speed per step."""
     from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
     from helicosim.paths import package_dir  # noqa: PLC0415
 
     spec_path = package_dir("helicosim.scenarios") / "robustness.toml"
     spec = sweep.load_spec(spec_path)
-    jobs, _values, _screens = sweep.jobs_of(spec)
+    runs, _values, _screens = sweep.jobs_of(spec)
     system = sweep.make_bundle(spec).system
     stop = spec.stop_time if spec.stop_time is not None else _last_time(spec.scenarios[0])
     steps = int(round((stop - system.start_time) / system.step))
-    cpus, floors, c_us = [], [], []
+    (tmp / "sweep_floor").mkdir(exist_ok=True)
+    c_loop = CLoop("native", steps * bench_loop.H, tmp / "sweep_floor")
+    floors = [c_loop.runs_in_parallel(len(runs), jobs)]
+    cpus = []
     for _ in range(sweeps):
-        bracket = [c_loop.run() for _ in range(around)]
         cpu, _rss = usage(
-            [str(BIN / "helicosim"), "sweep", str(spec_path), "--jobs", "2", "--out", str(tmp / "sweep")]
+            [
+                str(BIN / "helicosim"),
+                "sweep",
+                str(spec_path),
+                "--jobs",
+                str(jobs),
+                "--out",
+                str(tmp / "sweep"),
+            ]
         )
-        bracket += [c_loop.run() for _ in range(around)]
         shutil.rmtree(tmp / "sweep", ignore_errors=True)
-        c_us.append(statistics.median(bracket))
         cpus.append(cpu)
-        floors.append(len(jobs) * steps * c_us[-1] * 1e-6)
-    ratios = [c / f for c, f in zip(cpus, floors, strict=True)]
+        floors.append(c_loop.runs_in_parallel(len(runs), jobs))
+    around = [(floors[i] + floors[i + 1]) / 2 for i in range(sweeps)]
+    ratios = [c / f for c, f in zip(cpus, around, strict=True)]
     return {
-        "runs": len(jobs),
+        "runs": len(runs),
         "steps_per_run": steps,
         "sweeps": sweeps,
+        "jobs": jobs,
         "cpu_s": round(statistics.median(cpus), 2),
-        "c_loop_us_per_step": round(statistics.median(c_us), 3),
-        "floor_s": round(statistics.median(floors), 2),
+        "floor_s": round(statistics.median(around), 2),
+        "floor_us_per_step": round(statistics.median(floors) * 1e6 / (len(runs) * steps), 3),
         "ratio": round(statistics.median(ratios), 3),
         "ratios": [round(r, 3) for r in ratios],
     }
@@ -377,7 +423,8 @@ def table(result: dict) -> str:
     if sw:
         lines.append(
             f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
-            f" (floor: {sw['c_loop_us_per_step']} us/step of the pure C loop, {sw['floor_s']} s; medians"
+            f" (floor: the same runs in the pure C loop, {sw['jobs']} at a time, {sw['floor_us_per_step']} us/step,"
+            f" {sw['floor_s']} s; medians"
             f" of {sw['sweeps']}, ratios {', '.join(map(str, sw['ratios']))})"
         )
     p = result["scenario_parse"]
@@ -417,7 +464,7 @@ def main(argv=None) -> int:
         measured = interleaved(tasks, a.repeats)
         runs = bench_runs.main(a.sweep_runs)
         rss = peak_rss(a.rss_stops, tmp)
-        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp, loops["native"], a.sweeps)
+        sweep_cpu = {} if a.no_sweep else shipped_sweep(tmp, a.sweeps)
         parse = bench_scenario.main(a.repeats)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

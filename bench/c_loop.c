@@ -3,7 +3,7 @@
  * the process and nothing but the FMI calls in the loop: the measuring floor the harness's
  * C loop is compared with.
  *
- *     c_loop CTRL_SO CTRL_GUID CTRL_RESOURCES PLANT_SO PLANT_GUID PLANT_RESOURCES VRS SCENARIO N RECORD
+ *     c_loop CTRL_SO CTRL_GUID CTRL_RESOURCES PLANT_SO PLANT_GUID PLANT_RESOURCES VRS SCENARIO N RECORD [RUNS]
  *
  * VRS: 25 value references, comma-separated: the plant's 6 measured outputs (eps_meas,
  * theta_meas, psi_meas, eps_dot, theta_dot, psi_dot), the controller's 12 inputs (those 6,
@@ -16,7 +16,10 @@
  * Steps N steps of h = 0.01 s, Gauss-Seidel (controller, then plant, as `order` says),
  * checking every status; keeps the 8 exchanged values (the plant's 6 outputs, then Vf, Vb)
  * of every step in memory and writes them to RECORD (N rows of 8 doubles) after the loop.
- * Only the loop is timed (CLOCK_THREAD_CPUTIME_ID); prints "us_per_step <value>".
+ * Only the loop is timed (CLOCK_THREAD_CPUTIME_ID); prints "us_per_step <value>". RUNS
+ * (default 1): that many runs one after another, each with both components instantiated,
+ * initialized, stepped N steps, terminated and freed (the record is the last run's); the
+ * value printed is their loops' CPU over all their steps (the floor of a sweep's runs).
  * Exit 2: usage, 3: dlopen/dlsym, 4: an FMI call, 5: a file. C99, POSIX.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -93,7 +96,9 @@ static double cpu_now(void) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 11) { fprintf(stderr, "usage: see bench/c_loop.c\n"); return 2; }
+    if (argc != 11 && argc != 12) { fprintf(stderr, "usage: see bench/c_loop.c\n"); return 2; }
+    long runs = argc == 12 ? strtol(argv[11], NULL, 10) : 1;
+    if (runs <= 0) { fprintf(stderr, "RUNS: expected a positive run count\n"); return 2; }
     fmi2ValueReference vr[N_VR];
     if (!parse_vrs(argv[7], vr)) { fprintf(stderr, "VRS: expected %d value references\n", N_VR); return 2; }
     long n = strtol(argv[9], NULL, 10);
@@ -108,41 +113,44 @@ int main(int argc, char **argv) {
         return 5;
     }
     fclose(fp);
-    Fmu ctrl, plant;
-    int rc = load(&ctrl, "controller", argv[1], argv[2], argv[3]);
-    if (!rc) rc = load(&plant, "plant", argv[4], argv[5], argv[6]);
-    if (rc) return rc;
-    double y[6], cin[12], u[2], pin[5];
-    CALL("plant fmi2GetReal", plant.get(plant.c, p_out, 6, y));
-    double t0 = cpu_now();
-    for (long k = 0; k < n; k++) {
-        double t = (double)k * H;
-        const double *row = scen + k * 9;
-        memcpy(cin, y, sizeof y);
-        memcpy(cin + 6, row, 6 * sizeof(double));
-        CALL("controller fmi2SetReal", ctrl.set(ctrl.c, c_in, 12, cin));
-        CALL("controller fmi2DoStep", ctrl.step(ctrl.c, t, H, fmi2True));
-        CALL("controller fmi2GetReal", ctrl.get(ctrl.c, c_out, 2, u));
-        pin[0] = u[0], pin[1] = u[1];
-        memcpy(pin + 2, row + 6, 3 * sizeof(double));
-        CALL("plant fmi2SetReal", plant.set(plant.c, p_in, 5, pin));
-        CALL("plant fmi2DoStep", plant.step(plant.c, t, H, fmi2True));
+    double cpu = 0.0;
+    for (long run = 0; run < runs; run++) {
+        Fmu ctrl, plant;
+        int rc = load(&ctrl, "controller", argv[1], argv[2], argv[3]);
+        if (!rc) rc = load(&plant, "plant", argv[4], argv[5], argv[6]);
+        if (rc) return rc;
+        double y[6], cin[12], u[2], pin[5];
         CALL("plant fmi2GetReal", plant.get(plant.c, p_out, 6, y));
-        double *r = rec + k * 8;
-        memcpy(r, y, sizeof y);
-        r[6] = u[0], r[7] = u[1];
+        double t0 = cpu_now();
+        for (long k = 0; k < n; k++) {
+            double t = (double)k * H;
+            const double *row = scen + k * 9;
+            memcpy(cin, y, sizeof y);
+            memcpy(cin + 6, row, 6 * sizeof(double));
+            CALL("controller fmi2SetReal", ctrl.set(ctrl.c, c_in, 12, cin));
+            CALL("controller fmi2DoStep", ctrl.step(ctrl.c, t, H, fmi2True));
+            CALL("controller fmi2GetReal", ctrl.get(ctrl.c, c_out, 2, u));
+            pin[0] = u[0], pin[1] = u[1];
+            memcpy(pin + 2, row + 6, 3 * sizeof(double));
+            CALL("plant fmi2SetReal", plant.set(plant.c, p_in, 5, pin));
+            CALL("plant fmi2DoStep", plant.step(plant.c, t, H, fmi2True));
+            CALL("plant fmi2GetReal", plant.get(plant.c, p_out, 6, y));
+            double *r = rec + k * 8;
+            memcpy(r, y, sizeof y);
+            r[6] = u[0], r[7] = u[1];
+        }
+        cpu += cpu_now() - t0;
+        CALL("controller fmi2Terminate", ctrl.term(ctrl.c));
+        CALL("plant fmi2Terminate", plant.term(plant.c));
+        ctrl.freei(ctrl.c);
+        plant.freei(plant.c);
     }
-    double cpu = cpu_now() - t0;
-    CALL("controller fmi2Terminate", ctrl.term(ctrl.c));
-    CALL("plant fmi2Terminate", plant.term(plant.c));
-    ctrl.freei(ctrl.c);
-    plant.freei(plant.c);
     fp = fopen(argv[10], "wb");
     if (!fp || fwrite(rec, sizeof(double), (size_t)n * 8, fp) != (size_t)n * 8) {
         fprintf(stderr, "%s: cannot write the record\n", argv[10]);
         return 5;
     }
     fclose(fp);
-    printf("us_per_step %.6f\n", cpu * 1e6 / (double)n);
+    printf("us_per_step %.6f\n", cpu * 1e6 / ((double)n * (double)runs));
     return 0;
 }
