@@ -564,22 +564,38 @@ def run(
     )
     manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
     if target is not None:
-        outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units))
+        outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units, every))
         result.out = target.final
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
 
 
+def _written_rows(n: int, every: int) -> np.ndarray | None:
+    """The rows of a record of n rows written at ``every`` (0, every, 2 every, ... and the
+    last; None: every row)."""
+    if every == 1 or n == 0:
+        return None
+    rows = np.arange(0, n, every)
+    return rows if rows[-1] == n - 1 else np.append(rows, n - 1)
+
+
 def _record_formats(formats, out) -> tuple[str, ...]:
     """The columnar formats asked for, each once, in their order; an unknown one, or one
     without an output folder, is an error."""
+    if formats is None:
+        return ()
     if isinstance(formats, str):
         formats = [formats]
-    kept = tuple(dict.fromkeys(formats))
-    for k in kept:
-        if k not in recorder.RECORD_FORMATS and k != "csv":
-            raise HelicosimError(f"record format {k!r}: not one of csv, {', '.join(recorder.RECORD_FORMATS)}")
+    choices = f"csv, {', '.join(recorder.RECORD_FORMATS)}"
+    try:
+        asked = list(formats)
+    except TypeError:
+        raise HelicosimError(f"formats={formats!r}: expected a list of record formats ({choices})") from None
+    for k in asked:
+        if not isinstance(k, str) or (k not in recorder.RECORD_FORMATS and k != "csv"):
+            raise HelicosimError(f"record format {k!r}: not one of {choices}")
+    kept = tuple(dict.fromkeys(asked))
     kept = tuple(k for k in kept if k != "csv")  # results.csv is always written
     if kept and out is None:
         raise HelicosimError(f"formats={list(kept)!r} writes files into an output folder: pass out=")
@@ -616,7 +632,9 @@ def _simulate(
     try:
         if stream and target is not None:
             span = f"the run [{prep.t0:g}, {prep.t_stop:g}] s needs {prep.n:.4g} steps of {sys_.step:g} s: its record"
-            outputs.check_space(target, _stream_bytes(prep, every, formats), span)
+            files = ", ".join(["results.csv", *(recorder.RECORD_FORMATS[k] for k in formats)])
+            files += " and the spool of the metrics' columns"
+            outputs.check_space(target, _stream_bytes(prep, every, formats), span, files)
             sink = RecordFile(target.temporary, columns_read(sys_.metrics), every, formats, plan.units)
         rec: RunRecord = simulate(sys_, plan, scen, prep.n, prep.values, progress=progress, sink=sink)
         if rec.sink is None:
@@ -729,22 +747,31 @@ def strict_json(obj) -> str:
     return json.dumps(clean(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
-def write_results(result: RunResult, out: Path, formats: tuple[str, ...] = (), units=None) -> None:
+def write_results(
+    result: RunResult, out: Path, formats: tuple[str, ...] = (), units=None, every: int = 1
+) -> None:
     """results.csv (FMI cross-check CSV, readable by fmpy.util.read_csv), metrics.json,
-    manifest.json; the columnar files of ``formats`` (``units``: the columns' units)."""
+    manifest.json; the columnar files of ``formats`` (``units``: the columns' units). A
+    record held whole (not streamed) is written at ``every`` rows (and its last row), as a
+    streamed record's RecordFile writes it."""
     out.mkdir(parents=True, exist_ok=True)
+    rows = _written_rows(len(result.data), every)
+    data = result.data if rows is None else result.data[rows]
     if result.streamed_rows is None:  # a streamed record's results.csv is written already
         with open(out / "results.csv", "wb") as f:
             f.write(csv_header(result.columns))
             # in blocks of rows: the text of one block exists at a time, not the whole file's
-            write_csv_rows(f, result.data, CSV_BLOCK_ROWS)
+            write_csv_rows(f, data, CSV_BLOCK_ROWS)
         if formats:
-            recorder.write_columnar(out, formats, result.columns, result.data, units)
+            try:
+                recorder.write_columnar(out, formats, result.columns, data, units)
+            except RecordWriteError as exc:  # as a failed write of results.csv: the caller's OSError
+                raise OSError(str(exc)) from None
     if result.text:
         with open(out / "strings.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["time", *result.text])
-            for i in range(len(result.data)):
+            for i in range(len(result.data)) if rows is None else rows.tolist():
                 w.writerow([repr(float(result.data[i, 0])), *(v[i] for v in result.text.values())])
     (out / "metrics.json").write_text(strict_json(result.metrics))
     (out / "manifest.json").write_text(strict_json(result.manifest))

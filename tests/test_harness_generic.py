@@ -110,3 +110,14 @@ def test_connected_integer_and_boolean_ports_carry_values(counter_fmu, tmp_path)
     # Gauss-Seidel a -> b: b adds a's new count once a is high (count > 10)
     expected = np.cumsum(np.where(a > 10, a, 0))
     assert np.array_equal(b, expected), (a[:15], b[:15])
+
+
+def test_a_component_named_scenario_is_refused(counter_fmu, tmp_path):
+    """The record's scenario columns are scenario.<column>: a component of that name would
+    give two columns of one name (and [metrics] could not tell them apart)."""
+    p = tmp_path / "named.toml"
+    p.write_text(f'step = 0.01\n[components.scenario]\nfmu = "{counter_fmu}"\n')
+    rep = harness.check_system(p)
+    assert any("components.scenario: the name is reserved" in x for x in rep.problems), rep.problems
+    with pytest.raises(ContractError, match="components.scenario: the name is reserved"):
+        harness.run(None, system=p, stop_time=1.0)

@@ -183,3 +183,27 @@ def test_a_scenario_value_outside_its_integer_type_names_row_and_column(fmu, tmp
     csv.write_text(f"{header}\n0,{row}\n1,{row.replace('250', '256', 1)}\n")
     with pytest.raises(ScenarioError, match=r"row 3, column 'u_uint8'.*does not fit an UInt8"):
         harness.run(csv, system=_system(tmp_path, fmu), stop_time=1.0)
+
+
+def test_a_record_with_text_outputs_is_thinned_by_the_output_interval(fmu, tmp_path):
+    """Text outputs keep the record whole (not streamed): results.csv, strings.csv and the
+    columnar file still hold rows 0, n, 2n, ... and the last, and the metrics every step."""
+    import pandas as pd
+
+    kw = {"system": _system(tmp_path, fmu), "stop_time": 0.5, "window": (0, 0.5)}
+    whole = harness.run(_csv(tmp_path), out=tmp_path / "whole", **kw)
+    thin = harness.run(
+        _csv(tmp_path), out=tmp_path / "thin", stream=True, output_interval=0.07, formats=["parquet"], **kw
+    )
+    rows = [*range(0, 51, 7), 50]
+    full = (tmp_path / "whole" / "results.csv").read_text().splitlines()
+    assert (tmp_path / "thin" / "results.csv").read_text().splitlines() == [full[0]] + [
+        full[1 + r] for r in rows
+    ]
+    text = (tmp_path / "whole" / "strings.csv").read_text().splitlines()
+    assert (tmp_path / "thin" / "strings.csv").read_text().splitlines() == [text[0]] + [
+        text[1 + r] for r in rows
+    ]
+    got = pd.read_parquet(tmp_path / "thin" / "results.parquet").to_numpy()
+    assert np.array_equal(got.view(np.uint64), whole.data[rows].view(np.uint64))
+    assert thin.metrics == whole.metrics

@@ -137,3 +137,94 @@ def test_force_replaces_a_run_that_wrote_columnar_files(fmus, tmp_path):
     harness.run("tracking_gust", formats=["parquet", "arrow"], **kw)
     harness.run("tracking_gust", force=True, **kw)
     assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "metrics.json", "results.csv"]
+
+
+def test_a_full_disk_while_a_whole_record_is_written_is_one_error_and_no_leftover(
+    fmus, tmp_path, monkeypatch
+):
+    """A record held in memory is written at the end: a columnar file that cannot be written
+    fails the run as results.csv would (SimulationError naming the folder), the temporary
+    folder is removed and the folder keeps the run it held."""
+    from helicosim.harness.engine import recorder
+
+    out = tmp_path / "o"
+    harness.run("tracking_gust", out=out, stop_time=1.0, window=(0, 1))
+    before = (out / "results.csv").read_bytes()
+
+    def full(self, block):
+        raise recorder.RecordWriteError("No space left on device")
+
+    monkeypatch.setattr(recorder.ColumnarFile, "write", full)
+    with pytest.raises(
+        harness.SimulationError, match=r"could not write the results into .*No space left on device"
+    ):
+        harness.run("tracking_gust", out=out, stop_time=2.0, window=(0, 2), force=True, formats=["arrow"])
+    assert (out / "results.csv").read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["o"]  # no temporary folder left
+
+
+def test_a_full_disk_under_the_spool_names_the_reason(fmus, tmp_path, monkeypatch):
+    from helicosim.harness.engine import recorder
+
+    opened = recorder.RecordFile.open
+
+    def open_on_a_full_device(self, columns, n_scenario):
+        opened(self, columns, n_scenario)
+        self._spool.close()
+        self._spool = open("/dev/full", "w+b")  # noqa: SIM115 - closed by the record file
+
+    monkeypatch.setattr(recorder.RecordFile, "open", open_on_a_full_device)
+    with pytest.raises(harness.SimulationError, match="No space left on device"):
+        harness.run("tracking_gust", out=tmp_path / "o", stop_time=100.0, window=(0, 100), stream=True)
+
+
+def test_force_keeps_a_results_parquet_the_run_did_not_write(fmus, tmp_path):
+    """A results.parquet in a run folder whose manifest does not list it is someone else's:
+    replacing the run would delete it, so the folder is refused (as for any other file)."""
+    out = tmp_path / "o"
+    kw = {"out": out, "stop_time": 1.0, "window": (0, 1), "stream": True}
+    harness.run("tracking_gust", **kw)
+    pd.read_csv(out / "results.csv").to_parquet(out / "results.parquet")
+    with pytest.raises(harness.HelicosimError, match=r"holds files that are not a run's \(results.parquet\)"):
+        harness.run("tracking_gust", force=True, **kw)
+    assert (out / "results.parquet").is_file()
+
+
+@pytest.mark.parametrize("bad", [3, [["parquet"]], [None], ["Parquet"], "parquet,arrow"])
+def test_bad_formats_are_one_error(fmus, tmp_path, bad):
+    with pytest.raises(harness.HelicosimError, match="record format|expected a list of record formats"):
+        harness.run("tracking_gust", out=tmp_path / "o", stop_time=1.0, window=(0, 1), formats=bad)
+    assert not (tmp_path / "o").exists()
+
+
+def test_formats_none_is_the_default(fmus, tmp_path):
+    res = harness.run("tracking_gust", out=tmp_path / "o", stop_time=1.0, window=(0, 1), formats=None)
+    assert "record_files" not in res.manifest
+
+
+def test_the_disk_space_refusal_names_the_columnar_files(fmus, tmp_path, monkeypatch):
+    import collections
+
+    from helicosim.harness.engine import outputs
+
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(outputs.shutil, "disk_usage", lambda path: usage(10**6, 10**6 - 1000, 1000))
+    with pytest.raises(harness.HelicosimError, match=r"\(results.csv, results.arrow and the spool"):
+        harness.run(
+            "tracking_gust", out=tmp_path / "o", stop_time=1.0, window=(0, 1), stream=True, formats=["arrow"]
+        )
+
+
+def test_a_run_with_a_columnar_format_imports_no_pandas(fmus, tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from helicosim.app import main\n"
+        f"assert main(['run', 'tracking_gust', '--out', {str(tmp_path / 'o')!r}, '--stop-time', '1',"
+        " '--window', '0', '1', '--format', 'parquet', '--format', 'arrow']) == 0\n"
+        "print('pandas' in sys.modules, 'pyarrow' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.splitlines()[-1] == "False True"

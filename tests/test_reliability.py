@@ -1037,11 +1037,11 @@ def test_run_files_are_the_files_write_results_writes(tmp_path):
     import inspect
 
     from helicosim.harness import api
-    from helicosim.harness.engine.outputs import RUN_FILES
+    from helicosim.harness.engine.outputs import COLUMNAR_FILES, RUN_FILES
     from helicosim.harness.engine.recorder import RECORD_FORMATS
 
     written = set(re.findall(r'out / "([^"]+)"', inspect.getsource(api.write_results)))
-    assert written | set(RECORD_FORMATS.values()) == set(RUN_FILES)
+    assert written == set(RUN_FILES) and set(RECORD_FORMATS.values()) == set(COLUMNAR_FILES)
 
 
 @pytest.mark.parametrize("variant", ["python", "native"])

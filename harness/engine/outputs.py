@@ -25,13 +25,25 @@ from helicosim.pathrule import FolderLock
 
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
 OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
-#: the files a run writes (:func:`helicosim.harness.api.write_results`, and the columnar
-#: record files of ``recorder.RECORD_FORMATS``): the only ones deleted
-RUN_FILES = frozenset(
-    {"results.csv", "strings.csv", "metrics.json", "manifest.json", "results.parquet", "results.arrow"}
-)
+#: the files a run writes (:func:`helicosim.harness.api.write_results`): the only ones deleted
+RUN_FILES = frozenset({"results.csv", "strings.csv", "metrics.json", "manifest.json"})
+#: the columnar record files a run writes on request (``recorder.RECORD_FORMATS``): a run's
+#: own, and so deleted with it, only where its manifest lists them (``record_files``)
+COLUMNAR_FILES = frozenset({"results.parquet", "results.arrow"})
 #: what a streamed run keeps in its temporary folder while it runs (removed before the move)
 SCRATCH_FILES = frozenset({"record.spool"})
+
+
+def own_files(folder: Path) -> frozenset[str]:
+    """The files of a run folder that its run wrote: :data:`RUN_FILES` and the columnar
+    files its manifest lists (a results.parquet put there by anyone else is not the run's)."""
+    try:
+        listed = json.loads((folder / "manifest.json").read_text()).get("record_files")
+    except (OSError, ValueError, AttributeError):
+        listed = None
+    if not isinstance(listed, list):
+        return RUN_FILES
+    return RUN_FILES | (COLUMNAR_FILES & {x for x in listed if isinstance(x, str)})
 
 
 @dataclass(frozen=True)
@@ -61,7 +73,8 @@ def check_not_another_commands(out: Path, own: str | None) -> None:
 
 def _foreign_files(folder: Path) -> list[str]:
     """What a folder holds besides a run's own files."""
-    return sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES or not p.is_file())
+    own = own_files(folder)
+    return sorted(p.name for p in folder.iterdir() if p.name not in own or not p.is_file())
 
 
 def _remove_stale(out: Path) -> None:
@@ -77,7 +90,7 @@ def _remove_stale(out: Path) -> None:
         if (
             p.is_dir()
             and not p.is_symlink()
-            and all(x.name in RUN_FILES | SCRATCH_FILES for x in p.iterdir())
+            and all(x.name in RUN_FILES | COLUMNAR_FILES | SCRATCH_FILES for x in p.iterdir())
         ):
             shutil.rmtree(p, ignore_errors=True)
 
@@ -121,7 +134,12 @@ def prepare(out: Path, force: bool = False) -> Target:
     return Target(out, tmp, lock)
 
 
-def check_space(target: Target, needed: int, what: str = "the run's record") -> None:
+def check_space(
+    target: Target,
+    needed: int,
+    what: str = "the run's record",
+    files: str = "results.csv and the spool of the metrics' columns",
+) -> None:
     """Refuse a streamed run whose record may need more than the free space of the target's
     file system (``needed``: an upper bound, in bytes; ``what`` says whose), before it
     starts; raises HelicosimError naming the folder, the bytes needed and the bytes free
@@ -135,7 +153,7 @@ def check_space(target: Target, needed: int, what: str = "the run's record") -> 
     if needed > free:
         raise HelicosimError(
             f"--out {target.final}: {what} needs up to {_bytes(needed)} there "
-            f"(results.csv and the spool of the metrics' columns), {_bytes(free)} are free: "
+            f"({files}), {_bytes(free)} are free: "
             "free space, choose another folder or shorten the run"
         )
 
@@ -176,7 +194,7 @@ def commit(target: Target, write: Callable[[Path], None]) -> None:
             os.replace(final, old)
         os.replace(target.temporary, final)
         if old is not None:
-            for name in RUN_FILES:  # a run's own files only (prepare refused anything else)
+            for name in own_files(old):  # a run's own files only (prepare refused anything else)
                 (old / name).unlink(missing_ok=True)
             try:
                 old.rmdir()

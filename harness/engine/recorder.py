@@ -132,8 +132,10 @@ class ColumnarFile:
         import pyarrow as pa  # noqa: PLC0415 (lazy: as above)
 
         assert self._writer is not None and self._schema is not None, "open() comes first"
+        # each column's doubles as the array's buffer (pa.array of a NumPy array would import pandas)
         arrays = [
-            pa.array(np.ascontiguousarray(block[:, j], dtype=np.float64)) for j in range(block.shape[1])
+            pa.Array.from_buffers(pa.float64(), len(block), [None, pa.py_buffer(_column(block, j))])
+            for j in range(block.shape[1])
         ]
         batch = pa.RecordBatch.from_arrays(arrays, schema=self._schema)
         try:
@@ -154,6 +156,10 @@ class ColumnarFile:
             raise RecordWriteError(exc.strerror or str(exc)) from None
         finally:
             self._writer = None
+
+
+def _column(block: np.ndarray, j: int) -> np.ndarray:
+    return np.ascontiguousarray(block[:, j], dtype=np.float64)
 
 
 def write_columnar(
@@ -264,7 +270,8 @@ class RecordFile:
             if self.every != 1:
                 last = self.rows + len(block) - 1
                 self._last = None if last % self.every == 0 else block[-1].copy()
-            np.ascontiguousarray(block[:, self.spooled].T).tofile(self._spool)
+            # through the file object, whose error names the reason (ndarray.tofile's does not)
+            self._spool.write(np.ascontiguousarray(block[:, self.spooled].T).data)
         except OSError as exc:
             raise RecordWriteError(exc.strerror or str(exc)) from None
         self.blocks.append(len(block))

@@ -323,12 +323,21 @@ def _check_key(system: System, load_binaries: bool) -> tuple | None:
         return None
 
 
+#: the component name the record's scenario columns take (``scenario.<column>``)
+RESERVED_COMPONENT = "scenario"
+
+
 def _check(system: System, load_binaries: bool) -> Report:
     """The passes of the check, in the order their problems are reported: the model
     descriptions, the plan (variables, connections, scenario inputs, the metrics' unit),
     the start values, metrics columns and parameter sets, the binaries (a probe in a child
     process, on request), the algebraic loops; then what is listed for information."""
     problems: list[str] = []
+    if RESERVED_COMPONENT in system.components:
+        problems.append(
+            f"components.{RESERVED_COMPONENT}: the name is reserved: the record's scenario columns are "
+            f"'{RESERVED_COMPONENT}.<column>' (and [metrics] reads them by that name); rename the component"
+        )
     mds = _descriptions(system, problems)
     problems += [f"{system.path}: {text}" for text in system.unsupported]
     plan = Plan(descriptions=mds)
