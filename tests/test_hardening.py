@@ -111,7 +111,7 @@ def test_failed_write_keeps_the_previous_run(fmus, tmp_path, monkeypatch):
     harness.run(csv, out=out, window=(0, 2))
     before = (out / "results.csv").read_bytes()
 
-    def full_disk(result, folder):
+    def full_disk(result, folder, *more):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(api, "write_results", full_disk)
