@@ -126,7 +126,12 @@ static int push(Loop *L, int ci, int64_t k) {
     for (int gi = 0; gi < c->n_in; gi++) {
         const Group *g = &c->in[gi];
         const double *row = g->scen + (k - L->scen_row0) * g->n_scen;
-        for (int i = 0; i < g->n_scen; i++) write_double(g->elem, g->val, i, row[i]);
+        if (g->elem == E_DOUBLE) { /* Real inputs: the row's doubles as they are */
+            double *v = (double *)g->val;
+            for (int i = 0; i < g->n_scen; i++) v[i] = row[i];
+        } else {
+            for (int i = 0; i < g->n_scen; i++) write_double(g->elem, g->val, i, row[i]);
+        }
         for (int l = 0; l < g->n_links; l++) {
             const Link *ln = &g->links[l];
             if (ln->scaled) {
@@ -191,7 +196,12 @@ static void record(Loop *L, int64_t row) {
         const Comp *c = &L->comps[ci];
         for (int gi = 0; gi < c->n_out; gi++) {
             const Group *g = &c->out[gi];
-            for (int i = 0; i < g->n; i++) r[g->record_at + i] = read_as_double(g->elem, g->val, i);
+            if (g->elem == E_DOUBLE) { /* Real outputs: their doubles as they are */
+                const double *v = (const double *)g->val;
+                for (int i = 0; i < g->n; i++) r[g->record_at + i] = v[i];
+            } else {
+                for (int i = 0; i < g->n; i++) r[g->record_at + i] = read_as_double(g->elem, g->val, i);
+            }
         }
     }
 }
