@@ -22,6 +22,7 @@ interpreter, which joins that thread at exit, with it. A signal during the stop 
 
 from __future__ import annotations
 
+import gc
 import importlib
 import multiprocessing
 import queue
@@ -72,6 +73,10 @@ def _worker_init(stop, preload: tuple[str, ...], setup: Callable | None, setup_a
         importlib.import_module(name)
     if setup is not None:
         setup(*setup_args)
+    # what the worker holds now (the parent's modules and objects, the job's bundle) stays:
+    # the cyclic collector leaves it alone (a full collection walked it once per about 128
+    # runs, 30 ms of the worker's CPU), and it is not written to for that (copy-on-write)
+    gc.freeze()
 
 
 def _call(fn: Callable, item: Any) -> Any:
