@@ -11,7 +11,9 @@ The commands run OpenBLAS (NumPy's and SciPy's linear algebra) on one thread unl
 ``OPENBLAS_NUM_THREADS`` says otherwise: the harness's arithmetic is element-wise, its
 parallel work is one process per core (sweeps, suites), and starting a BLAS thread per core
 costs every command about 0.1 s of CPU at its ``import numpy``. The figures do not depend on
-it (the shipped calibration is reproduced bit for bit either way).
+it (the shipped calibration is reproduced bit for bit either way). A command's cyclic garbage
+collector runs at higher thresholds than CPython's (:data:`GC_THRESHOLDS`): its objects
+are freed by their reference counts, and most live as long as the process.
 
 They also run OpenBLAS's SkylakeX kernels on every x86-64 CPU with the AVX-512 subsets those
 use, unless ``OPENBLAS_CORETYPE`` says otherwise. OpenBLAS picks its kernels by CPU model
@@ -25,9 +27,12 @@ architectures) OpenBLAS keeps its own choice, and a calibration may then end at 
 from __future__ import annotations
 
 import errno
+import gc
 import os
 import sys
 
+#: the cyclic garbage collector's thresholds in a command (generations 0, 1, 2)
+GC_THRESHOLDS = (100_000, 50, 100)
 #: OpenBLAS threads of a command (set before NumPy loads; an environment's value is kept)
 BLAS_THREADS = "1"
 #: OpenBLAS's kernels where the CPU runs them (set before NumPy loads; as above)
@@ -83,6 +88,11 @@ def _command(args: list[str]) -> int:
         kernel = blas_kernel(cpu_flags())
         if kernel is not None:
             os.environ["OPENBLAS_CORETYPE"] = kernel
+    # a command is one short process whose objects mostly live as long as it does (modules,
+    # the system, the record's arrays are freed by their reference counts): the cyclic
+    # collector runs less often (CPython's default 700 objects: a sweep's parent ran 370
+    # collections, 0.12 s)
+    gc.set_threshold(*GC_THRESHOLDS)
     from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
 
     return app_main(args)
