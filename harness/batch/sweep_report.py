@@ -149,6 +149,7 @@ def criterion_failures(table: pd.DataFrame) -> pd.DataFrame:
     ctrls = list(dict.fromkeys(table["controller"]))
     rows = []
     for scen, g in fe.groupby("scenario", sort=False):
+        by_ctrl = {ctrl: g[g["controller"] == ctrl] for ctrl in ctrls}
         for c in cols:
             name = c.removeprefix("pass ")
             window, crit = name.split("/", 1)
@@ -159,8 +160,7 @@ def criterion_failures(table: pd.DataFrame) -> pd.DataFrame:
                 "criterion": crit,
             }
             for ctrl in ctrls:
-                x = g[g["controller"] == ctrl][c]
-                row[ctrl] = int((~x.astype(bool)).sum())
+                row[ctrl] = int((~by_ctrl[ctrl][c].astype(bool)).sum())
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -424,8 +424,12 @@ def _figures(
     return figs
 
 
-def findings(spec, table: pd.DataFrame) -> list[str]:
-    """Plain statements of what the numbers say (for the report's text)."""
+def findings(
+    spec, table: pd.DataFrame, rates: pd.DataFrame | None = None, po: pd.DataFrame | None = None
+) -> list[str]:
+    """Plain statements of what the numbers say (for the report's text); ``rates`` and ``po``:
+    the table's :func:`pass_rates` and :func:`paired_outcomes` of its controllers, where the
+    caller has them (computed here otherwise)."""
     out = []
     n_samples = table[["sample", "scenario"]].drop_duplicates()
     if "feasible" in table:
@@ -439,7 +443,7 @@ def findings(spec, table: pd.DataFrame) -> list[str]:
                 else "; no sample is left out of the pass rates."
             )
         )
-    for _, r in pass_rates(table).iterrows():
+    for _, r in (pass_rates(table) if rates is None else rates).iterrows():
         if r["feasible runs"] == 0:
             continue
         out.append(
@@ -448,7 +452,8 @@ def findings(spec, table: pd.DataFrame) -> list[str]:
             f"{100 * r['95% CI low']:.0f}-{100 * r['95% CI high']:.0f} %)."
         )
     ctrls = list(dict.fromkeys(table["controller"]))
-    po = paired_outcomes(table, ctrls)
+    if po is None:
+        po = paired_outcomes(table, ctrls)
     for _, r in po[po["window"] == "all windows"].iterrows() if not po.empty else []:
         out.append(
             f"Paired on {r['samples']} feasible plants ({r['window']}): only {r['first']} passes on "
@@ -524,12 +529,14 @@ def _outcome_sections(rep: Report, spec, table: pd.DataFrame, h: int) -> None:
     """Findings, pass rates, the screen's quantities, infeasible samples, paired comparisons,
     failures per criterion and percentiles."""
     varied = [v.name for v in spec.varied]
+    ctrls = list(dict.fromkeys(table["controller"]))
+    rates, po = pass_rates(table), paired_outcomes(table, ctrls)
     rep.heading(h, "Findings")
-    for line in findings(spec, table):
+    for line in findings(spec, table, rates, po):
         rep.para("- " + line)
     rep.heading(h, "Pass rate per controller and window (feasible plants, 95 % Wilson interval)")
     rep.table(pass_rate_matrix(table))
-    rep.table(pass_rates(table), ".3f")
+    rep.table(rates, ".3f")
     quantities = screen_quantities(table)
     if not quantities.empty:
         rep.heading(h, "Quantities the screen computed, over the samples")
@@ -538,14 +545,13 @@ def _outcome_sections(rep: Report, spec, table: pd.DataFrame, h: int) -> None:
     if not inf.empty:
         rep.heading(h, f"Infeasible samples ({len(inf)})")
         rep.table(inf, ".4g")
-    ctrls = list(dict.fromkeys(table["controller"]))
     if len(ctrls) > 1:
         rep.heading(h, "Paired comparison (same plants)")
         rep.para(
             "Pass/fail of each pair of controllers on the same feasible plants; the sign test asks whether the "
             "discordant plants (one passes, the other not) lean to one side more than chance would."
         )
-        rep.table(paired_outcomes(table, ctrls), ".3g")
+        rep.table(po, ".3g")
         if spec.compare:
             rep.para(f"`{spec.compare}`: on how many feasible plants the first of each pair is lower.")
             rep.table(paired(table, spec.compare, ctrls), ".3g")
