@@ -23,10 +23,12 @@ savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim run tracking_gust --fmus native --stop-time T``; the CPU time of
 ``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
 of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, ``--sweeps`` times),
-each against its floor: the same runs of the same steps in the pure C loop, two processes at
-a time as the sweep's two workers (``c_loop ... RUNS``), their loops' CPU measured just
-before and just after it (the issue's 7 s for 128 runs was 1.38x that floor then; the median
-ratio counts); the
+each against its floor: as many runs of as many steps in the pure C loop (tracking_gust at
+the components' own start values, as the stepping measurement runs it), two processes at a
+time as the sweep's two workers (``c_loop ... RUNS``), their loops' CPU measured just before
+and just after it; the median ratio counts. The issue's 7 s for 128 runs was 1.38x the
+floor of then, 128 runs at one C loop's 1.98 us/step; two C loops at a time run at the speed
+of one within this machine's noise (four alternations: 0.90x to 1.23x, median 1.01x); the
 CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
 command's CPU); the 20k-row scenario's parse (:mod:`bench_scenario`).
 Each command runs in a fresh Python process that runs it as its only child and reports
@@ -297,7 +299,8 @@ def peak_rss(stops: list[float], tmp: Path) -> dict[str, dict]:
 
 
 #: the issue's sweep target: the shipped 128-run sweep in 7 s of CPU, when its stepping floor
-#: (128 runs x 20,000 steps x the pure C loop's 1.98 us/step) was 5.07 s: CPU / floor <= 1.38
+#: (128 runs x 20,000 steps x the pure C loop's 1.98 us/step) was 5.07 s: CPU / floor <= 1.38,
+#: kept as a ratio to the floor measured here (the sweep now has 256 runs)
 SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
 
 
@@ -423,7 +426,7 @@ def table(result: dict) -> str:
     if sw:
         lines.append(
             f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
-            f" (floor: the same runs in the pure C loop, {sw['jobs']} at a time, {sw['floor_us_per_step']} us/step,"
+            f" (floor: as many runs in the pure C loop, {sw['jobs']} at a time, {sw['floor_us_per_step']} us/step,"
             f" {sw['floor_s']} s; medians"
             f" of {sw['sweeps']}, ratios {', '.join(map(str, sw['ratios']))})"
         )

@@ -19,7 +19,7 @@ import logging
 import math
 import platform
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -506,7 +506,7 @@ def run(
     measure: bool = True,
     stream: bool = False,
     output_interval: float | None = None,
-    formats: tuple[str, ...] | list[str] = (),
+    formats: Sequence[str] | None = None,
 ) -> RunResult:
     """Run a scenario CSV through a system; write results if ``out`` is given.
 
@@ -569,15 +569,6 @@ def run(
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
-
-
-def _written_rows(n: int, every: int) -> np.ndarray | None:
-    """The rows of a record of n rows written at ``every`` (0, every, 2 every, ... and the
-    last; None: every row)."""
-    if every == 1 or n == 0:
-        return None
-    rows = np.arange(0, n, every)
-    return rows if rows[-1] == n - 1 else np.append(rows, n - 1)
 
 
 def _record_formats(formats, out) -> tuple[str, ...]:
@@ -755,7 +746,7 @@ def write_results(
     record held whole (not streamed) is written at ``every`` rows (and its last row), as a
     streamed record's RecordFile writes it."""
     out.mkdir(parents=True, exist_ok=True)
-    rows = _written_rows(len(result.data), every)
+    rows = recorder.kept_rows(len(result.data), every)
     data = result.data if rows is None else result.data[rows]
     if result.streamed_rows is None:  # a streamed record's results.csv is written already
         with open(out / "results.csv", "wb") as f:

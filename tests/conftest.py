@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import sys
 from pathlib import Path
 
@@ -21,6 +22,16 @@ def _no_child_outlives_its_test():
     started) when the test ends, whether it passed or failed."""
     yield
     reap()
+
+
+@pytest.fixture(autouse=True)
+def _gc_as_it_was():
+    """The collector's thresholds as before the test (a command run in-process, through
+    ``helicosim.__main__.main``, raises them for the process: the rest of the session keeps
+    CPython's)."""
+    thresholds = gc.get_threshold()
+    yield
+    gc.set_threshold(*thresholds)
 
 
 #: FMU variant -> its folder under the FMU folder (pythonfmu; native C FMI 2.0 and 3.0)

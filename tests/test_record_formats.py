@@ -46,8 +46,8 @@ def test_the_columnar_files_hold_the_records_doubles(fmus, tmp_path, monkeypatch
         assert list(got.columns) == whole.columns, kind
         assert np.array_equal(_bits(got), whole.data.view(np.uint64)), kind
     assert np.array_equal(_bits(_csv(out / "results.csv")), whole.data.view(np.uint64))
+    assert pq.ParquetFile(out / "results.parquet").num_row_groups == 5  # 3001 rows, 700 a group
     if stream:
-        assert pq.ParquetFile(out / "results.parquet").num_row_groups > 3
         assert np.array_equal(_bits(res.df), whole.data.view(np.uint64))  # df reads the Parquet file
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["record_files"] == ["results.parquet", "results.arrow"]
@@ -228,3 +228,24 @@ def test_a_run_with_a_columnar_format_imports_no_pandas(fmus, tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.splitlines()[-1] == "False True"
+
+
+def test_a_failed_last_row_still_closes_every_file(tmp_path):
+    """RecordFile.close writes a thinned record's last row into every file; when a columnar
+    file refuses it, results.csv, the spool and the columnar files are closed all the same and
+    the first error is raised."""
+    from helicosim.harness.engine import recorder
+
+    rf = recorder.RecordFile(tmp_path, ["a.x"], every=3, formats=["parquet"])
+    rf.open(["time", "a.x"], 0)
+    rf.write(np.array([[0.0, 1.0], [0.1, 2.0], [0.2, 3.0], [0.3, 4.0], [0.4, 5.0]]))  # row 4 is the last
+    csv_file, spool, (columnar,) = rf._csv, rf._spool, rf.columnar
+
+    def refuse(block):
+        raise recorder.RecordWriteError("No space left on device")
+
+    columnar.write = refuse
+    with pytest.raises(recorder.RecordWriteError, match="No space left on device"):
+        rf.close()
+    assert csv_file.closed and spool.closed and not columnar.is_open and not rf.is_open
+    assert not (tmp_path / recorder.SPOOL).exists()

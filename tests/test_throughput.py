@@ -282,11 +282,22 @@ def test_pool_workers_keep_freed_memory(monkeypatch):
     from helicosim.harness.batch import pool
 
     calls = []
-    monkeypatch.setattr(pool.heap, "keep_freed_memory", lambda: calls.append(1))
+    monkeypatch.setattr(pool.heap, "keep_freed_memory", lambda: calls.append("heap"))
+    monkeypatch.setattr(pool.gc, "freeze", lambda: calls.append("freeze"))  # not this process's
     monkeypatch.setattr(pool.lifeline, "die_with_parent", lambda parent=None: None)
     monkeypatch.setattr(pool.signal, "signal", lambda *a: None)
-    pool._worker_init(None, (), None, ())
-    assert calls == [1]
+    pool._worker_init(None, (), lambda: calls.append("setup"), ())
+    assert calls == ["heap", "setup", "freeze"]  # what the setup made is frozen with the rest
+
+
+def test_a_command_raises_the_collectors_thresholds(capsys):
+    import gc
+
+    from helicosim.__main__ import GC_THRESHOLDS, main
+
+    assert gc.get_threshold() != GC_THRESHOLDS  # CPython's, restored after each test
+    assert main(["scenarios"]) == 0
+    assert gc.get_threshold() == GC_THRESHOLDS
 
 
 def test_a_c_chunk_doubles_or_halves_towards_its_time():

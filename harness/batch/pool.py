@@ -73,9 +73,10 @@ def _worker_init(stop, preload: tuple[str, ...], setup: Callable | None, setup_a
         importlib.import_module(name)
     if setup is not None:
         setup(*setup_args)
-    # what the worker holds now (the parent's modules and objects, the job's bundle) stays:
-    # the cyclic collector leaves it alone (a full collection walked it once per about 128
-    # runs, 30 ms of the worker's CPU), and it is not written to for that (copy-on-write)
+    # what the worker holds now stays: its modules, the job's setup and, in a forked worker,
+    # the parent's objects. The cyclic collector leaves it alone (a full collection walked it
+    # about every 128 runs, 30 ms of the worker's CPU) and so does not write to the pages a
+    # fork shares with the parent (copy-on-write)
     gc.freeze()
 
 

@@ -94,7 +94,7 @@ COLUMNAR_BLOCK_BYTES = 512
 
 
 class ColumnarFile:
-    """The record as ``results.parquet`` (Parquet, Snappy-compressed) or ``results.arrow``
+    """The record as ``results.parquet`` (Parquet, plain-encoded, Snappy-compressed) or ``results.arrow``
     (an Arrow IPC file, as pandas' ``read_feather`` reads it): the columns of results.csv as
     float64 columns, each field carrying its unit (``unit`` in its metadata, where the record
     has one); each block of rows written is a row group or record batch. Doubles are stored
@@ -117,7 +117,11 @@ class ColumnarFile:
             if self.kind == "parquet":
                 import pyarrow.parquet as pq  # noqa: PLC0415 (lazy: as above)
 
-                self._writer = pq.ParquetWriter(str(self.path), self._schema, compression="snappy")
+                # plain encoding: a column of distinct doubles takes 8 bytes a value (a dictionary
+                # over a row group's values would add its indices to them)
+                self._writer = pq.ParquetWriter(
+                    str(self.path), self._schema, compression="snappy", use_dictionary=False
+                )
             else:
                 import pyarrow.ipc  # noqa: PLC0415 (lazy: as above)
 
@@ -158,6 +162,16 @@ class ColumnarFile:
             self._writer = None
 
 
+def kept_rows(n: int, every: int) -> np.ndarray | None:
+    """The rows of a record of n rows that results.csv holds at ``every``: 0, every, 2 every,
+    ... and the last (None: every row). A record held whole is written at these rows;
+    :class:`RecordFile` keeps the same ones block by block."""
+    if every == 1 or n == 0:
+        return None
+    rows = np.arange(0, n, every)
+    return rows if rows[-1] == n - 1 else np.append(rows, n - 1)
+
+
 def _column(block: np.ndarray, j: int) -> np.ndarray:
     return np.ascontiguousarray(block[:, j], dtype=np.float64)
 
@@ -168,9 +182,11 @@ def write_columnar(
     columns: list[str],
     data: np.ndarray,
     units=None,
-    block_rows: int = CSV_BLOCK_ROWS * 2,
+    block_rows: int | None = None,
 ) -> None:
-    """A whole record (``data``) as each of ``formats`` into ``folder``, a block of rows at a time."""
+    """A whole record (``data``) as each of ``formats`` into ``folder``, a block of rows at a
+    time (a row group or record batch each; default: :func:`chunk_rows`, a streamed record's)."""
+    block_rows = block_rows or chunk_rows()
     for kind in formats:
         f = ColumnarFile(Path(folder) / RECORD_FORMATS[kind], kind, units)
         f.open(columns)
@@ -200,8 +216,9 @@ class RecordFile:
     Rows from the first one with a non-finite output on are not kept (:attr:`cut`): a run
     that produces one ends with status ``error`` and the rows before it.
 
-    With ``every`` > 1, ``results.csv`` holds the rows k = 0, every, 2 every, ... and the last
-    row kept (the spool, and so the metrics, every row).
+    With ``every`` > 1, ``results.csv`` and the columnar files hold the rows k = 0, every,
+    2 every, ... and the last row kept (:func:`kept_rows`; the spool, and so the metrics, every
+    row).
     """
 
     def __init__(
@@ -317,26 +334,30 @@ class RecordFile:
         the spool."""
         error: RecordWriteError | None = None
         try:
-            if self._csv is not None and self._last is not None:
-                self._csv.write(csv_bytes(self._last[None, :]))
-                for c in self.columnar:
-                    c.write(self._last[None, :])
-                self._last = None
+            try:
+                if self._csv is not None and self._last is not None:
+                    self._csv.write(csv_bytes(self._last[None, :]))
+                    for c in self.columnar:
+                        c.write(self._last[None, :])
+                    self._last = None
+            except OSError as exc:  # results.csv's last text could not be written
+                error = RecordWriteError(exc.strerror or str(exc))
+            except RecordWriteError as exc:  # nor a columnar file's last row
+                error = exc
+        finally:  # every file closed, whatever happened before (the first error is raised)
             for f in (self._csv, self._spool):
-                if f is not None:
-                    f.close()
-        except OSError as exc:  # results.csv's last text could not be written
-            error = RecordWriteError(exc.strerror or str(exc))
-        except RecordWriteError as exc:  # nor a columnar file's last row
-            error = exc
-        finally:
+                try:
+                    if f is not None:
+                        f.close()
+                except OSError as exc:
+                    error = error or RecordWriteError(exc.strerror or str(exc))
             self._csv = self._spool = None
             (self.folder / SPOOL).unlink(missing_ok=True)
-        for c in self.columnar:  # each closed, whatever happened before
-            try:
-                c.close()
-            except RecordWriteError as exc:
-                error = error or exc
+            for c in self.columnar:
+                try:
+                    c.close()
+                except RecordWriteError as exc:
+                    error = error or exc
         if error is not None:
             raise error
 
