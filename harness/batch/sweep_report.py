@@ -411,7 +411,9 @@ def _figures(
         if _wide(fe[col]):
             ax.set_yscale("log")
         ax.set_ylabel(col)
-        ax.legend(fontsize=7)
+        ax.legend(
+            fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0
+        )  # beside: no point hidden
         ax.grid(alpha=0.3)
         ax.set_title(f"{col} against the quantity it follows most ({top})", fontsize=9)
         path = out / f"{prefix}sweep_sensitivity.png"
