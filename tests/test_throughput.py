@@ -129,8 +129,11 @@ def test_pythonfmu_folders_are_not_kept(variant_fmus):
     from helicosim.harness.fmi import unpacked
 
     unpacked._remove_all()
+    # what earlier tests of this worker keep (instances of native FMUs kept for reuse hold
+    # their folders) is not this run's
+    taken = set(unpacked._TAKEN)
     res = harness.run("tracking_gust", system=default_system("python"), stop_time=1.0, window=(0.0, 1.0))
-    assert res.ok and not any(unpacked._FREE.values()) and not unpacked._TAKEN
+    assert res.ok and not any(unpacked._FREE.values()) and set(unpacked._TAKEN) == taken
 
 
 def test_a_loaded_library_is_seen_as_loaded(variant_fmus, tmp_path):
