@@ -220,7 +220,9 @@ def _time_figure(plt, d, c: str, s: str, num: int, params: str, save) -> None:
     labels = ("elevation [deg]", "pitch [deg]", "travel [deg]", "front V_f [V]", "back V_b [V]")
     for ax, lab in zip(axes, labels):
         ax.set_ylabel(lab)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(
+            loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0, fontsize=8
+        )  # beside the trace
         ax.grid(alpha=0.3)
         _mark(ax)
     axes[-1].set_xlabel("time [s]")
