@@ -78,10 +78,23 @@ def test_an_entry_mistake_exits_2_naming_the_entry_before_any_run(
     _refused(capsys, [man], tmp_path / "o", f"{man}: " + message.format(tmp=tmp_path))
 
 
-def test_a_bad_set_value_for_every_entry_exits_2_before_any_run(variant_fmus, tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("plant.M_h=abc", "--set: plant.M_h = 'abc' is not a valid Real"),
+        ("plant.nope=1", "--set: plant has no variable 'nope' (model Heli3Dof)"),
+        ("plant.M_h=-5", "--set: plant.M_h = -5 is outside its declared range [0, inf] kg"),
+        ("nope.x=1", "--set: nope.x: no component named 'nope' (components: controller, plant)"),
+    ],
+)
+def test_a_bad_set_value_for_every_entry_exits_2_naming_set_before_any_run(
+    variant_fmus, tmp_path, capsys, value, message
+):
+    """A --set value goes to every entry: its error names --set, not the first entry it was
+    merged into (an entry's own ``set`` is named by the entry: see above)."""
     man = _suite(tmp_path)
-    message = f"{man}: entry[0] (e): start value: plant.M_h = 'abc' is not a valid Real"
-    _refused(capsys, [man, "--set", "plant.M_h=abc"], tmp_path / "o", message)
+    err = _refused(capsys, [man, "--set", value], tmp_path / "o", message)
+    assert "entry[0]" not in err
 
 
 @pytest.mark.parametrize(

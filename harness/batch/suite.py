@@ -32,7 +32,7 @@ from typing import Annotated, Any
 import msgspec
 
 from helicosim.errors import ContractError, HelicosimError, SystemFileError
-from helicosim.harness.api import parse_assignment, prepare, run, strict_json
+from helicosim.harness.api import parse_assignment, parse_assignments, prepare, run, strict_json
 from helicosim.harness.batch import baseline as baselines_
 from helicosim.harness.batch import criteria, pool
 from helicosim.harness.batch.dashboard import write_dashboard
@@ -45,6 +45,7 @@ from helicosim.harness.batch.sweep_checks import (
 )
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline, outputs
+from helicosim.harness.system.contract import check, start_value_problems
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.toml import read_toml
 from helicosim.harness.system.typed import convert, finite_number
@@ -481,6 +482,26 @@ def override(entries: list[Entry], set_values: list[str] | None) -> list[Entry]:
     return [dataclasses.replace(e, set={**e.set, **extra}) for e in entries]
 
 
+def check_set_values(entries: list[Entry], set_values: list[str] | None) -> None:
+    """``--set`` values against the system of every entry they go to, before the entries'
+    own checks: an error in one names ``--set`` (merged into each entry's ``set``, the
+    entry's check would name the first entry). A system whose check fails is left to it."""
+    if not set_values:
+        return
+    values = parse_assignments(set_values)
+    seen: set[Path] = set()
+    for e in entries:
+        if e.system in seen:
+            continue
+        seen.add(e.system)
+        system = load_system(e.system)
+        rep = check(system)
+        problems = [] if rep.problems else start_value_problems(rep.plan, system, values, "--set")
+        if problems:
+            where = f" (system {system.path})" if len({x.system for x in entries}) > 1 else ""
+            raise HelicosimError("; ".join(problems) + where)
+
+
 def check_units(entries: list[Entry]) -> None:
     """Every criterion's ``unit`` is a unit of its signal (from the FMUs' model descriptions),
     found before anything runs; systems whose FMUs are missing are left to the run's check."""
@@ -643,6 +664,7 @@ def run_suite(
         man.baselines = Path(baselines).resolve()
         man.entries = [dataclasses.replace(e, baselines=man.baselines) for e in man.entries]
     entries = override(select(man, only, accept), set_values)
+    check_set_values(entries, set_values)
     if diff:
         entries = [dataclasses.replace(e, diff=True) for e in entries]
     check_units(entries)
