@@ -706,6 +706,19 @@ def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_sweep_controller_the_system_does_not_offer_is_named_in_the_specification(
+    variant_fmus, tmp_path, capsys
+):
+    """An unknown controller is the specification's mistake: the error names its file and
+    key (it named the system file, as if a choice were missing there)."""
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "ASTW"]')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: controllers: 'ASTW' is not a [choices.controller] option of " in err, err
+    assert "(known: astw, astw-retuned, astw-robust, pid)" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
 def test_sweep_criterion_on_an_unknown_metric_is_refused(variant_fmus, tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }')
     spec.write_text(spec.read_text() + "\n[criteria]\nmax = { max_abs_e_nope_deg = 5.0 }\n")

@@ -743,8 +743,17 @@ def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict])
 
 
 def _check_choices(spec: SweepSpec, system: System) -> None:
-    """No varied start value is also set by a chosen controller."""
-    group = system.choices.get(application().choice_group or "", {})
+    """Every controller is an option of the system's choice group (named as the
+    specification's), and no varied start value is also set by a chosen controller."""
+    name = application().choice_group or ""
+    group = system.choices.get(name, {})
+    for ctrl in spec.controllers if application().choice_group is not None else []:
+        if ctrl is not None and ctrl not in group:
+            known = ", ".join(sorted(group)) or "none"
+            raise SystemFileError(
+                f"{spec.path}: controllers: {ctrl!r} is not a [choices.{name}] option of {system.path} "
+                f"(known: {known})"
+            )
     for v in spec.varied:
         for ctrl in spec.controllers:
             chosen = group.get(ctrl, {}) if ctrl is not None else {}
