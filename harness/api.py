@@ -49,6 +49,7 @@ from helicosim.harness.system.contract import (
     check,
     declared_range,
     driven_start_problems,
+    record_columns,
     start_value_problems,
 )
 from helicosim.harness.system.load import load_parameter_set, load_system
@@ -344,17 +345,8 @@ def _default_stop(plan, stop_time):
 
 
 def _record_columns(plan, scen) -> int:
-    """Columns of a run's record: time, every non-text output, the scenario's."""
-    return (
-        1
-        + sum(
-            1
-            for md in plan.descriptions.values()
-            for v in md.modelVariables
-            if v.causality == "output" and v.type != "String"
-        )
-        + (len(scen.columns) if scen else 0)
-    )
+    """Columns of a run's record: time, every recorded output, the scenario's."""
+    return len(record_columns(plan, scen.columns if scen else []))
 
 
 def _check_record_size(plan, sys_: System, scen, t0: float, t_stop: float, n: int) -> None:

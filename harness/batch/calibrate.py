@@ -603,7 +603,7 @@ def check_targets(spec: CalibrationSpec, system, plan) -> None:
                 f"takes values from {lo:g} to {hi:g}, {problem}"
             )
     for r in spec.runs:
-        recorded = sweep_checks.recorded_columns(plan, columns[r.scenario])
+        recorded = sweep_checks.run_columns(system, plan, columns[r.scenario])
         for col, signal in r.signals:
             if signal not in recorded:
                 raise SystemFileError(

@@ -45,6 +45,7 @@ from helicosim.harness.batch.sweep_checks import (
 )
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline, outputs
+from helicosim.harness.engine.recorder import kept_rows
 from helicosim.harness.system.contract import check, start_value_problems
 from helicosim.harness.system.load import load_system
 from helicosim.harness.system.toml import read_toml
@@ -215,11 +216,8 @@ def _thin(entry: Entry, data, step: float):
     (a multiple of the system step), and the last."""
     if entry.baseline_interval is None or len(data) == 0:
         return data
-    k = _thinning(entry, step, f"entry {entry.id}: baseline_interval")
-    rows = list(range(0, len(data), k))
-    if rows[-1] != len(data) - 1:
-        rows.append(len(data) - 1)
-    return data[rows]
+    rows = kept_rows(len(data), _thinning(entry, step, f"entry {entry.id}: baseline_interval"))
+    return data if rows is None else data[rows]
 
 
 def _thinning(entry: Entry, step: float, where: str) -> int:

@@ -29,7 +29,7 @@ from helicosim.harness.engine.metrics import compute_metrics
 from helicosim.harness.engine.scenario import read_scenario
 from helicosim.harness.fmi.types import INT_RANGES, INTEGER_RANGES, integer_problem
 from helicosim.harness.system import contract
-from helicosim.harness.system.contract import SUPPORTED_TYPES, declared_range
+from helicosim.harness.system.contract import declared_range
 from helicosim.harness.system.load import load_system
 from helicosim.pathrule import check_name
 
@@ -170,17 +170,6 @@ def outside_declared_range(plan, target: tuple[str, str], lo: float, hi: float) 
     return f"outside the declared range [{dlo:g}, {dhi:g}]{unit} of {target[0]}.{target[1]}"
 
 
-def recorded_columns(plan, scenario_columns: list[str]) -> list[str]:
-    """The numeric columns a run's record has: time, every output, its scenario's columns."""
-    outputs = [
-        f"{name}.{v.name}"
-        for name, md in plan.descriptions.items()
-        for v in md.modelVariables
-        if v.causality == "output" and v.type in SUPPORTED_TYPES
-    ]
-    return ["time", *outputs, *(f"scenario.{c}" for c in scenario_columns)]
-
-
 def check_targets(spec, system, plan) -> None:
     """Varied start values and scaled columns that cannot work, before anything runs."""
     for ctrl in spec.controllers:  # they name the sweep's records
@@ -272,17 +261,11 @@ def check_sampled(spec, plan, values: list[dict]) -> None:
 
 
 def run_columns(system, plan, scenario_columns=None) -> list[str]:
-    """The columns of a run's record: time, every non-text output, the scenario's columns
-    (``scenario_columns``; None: every column the system reads)."""
-    outputs = [
-        f"{name}.{v.name}"
-        for name, md in plan.descriptions.items()
-        for v in md.modelVariables
-        if v.causality == "output" and v.type != "String"
-    ]
+    """The columns of a run's record (:func:`~..system.contract.record_columns`) with the
+    scenario's columns ``scenario_columns`` (None: every column the system reads)."""
     if scenario_columns is None:
         scenario_columns = (*system.required_columns, *system.optional_columns)
-    return ["time", *outputs, *(f"scenario.{c}" for c in scenario_columns)]
+    return contract.record_columns(plan, scenario_columns)
 
 
 def metric_names(system, plan, windowed: bool = True) -> set[str] | None:

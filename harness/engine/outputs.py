@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from helicosim.errors import HelicosimError, SimulationError
+from helicosim.harness.engine.recorder import RECORD_FORMATS
 from helicosim.pathrule import FolderLock
 
 PARTIAL = ".partial-"  # temporary folders: .<name>.partial-XXXX beside the target
@@ -29,7 +30,7 @@ OLD = ".old-"  # a replaced run while its successor moves in: .<name>.old-XXXX
 RUN_FILES = frozenset({"results.csv", "strings.csv", "metrics.json", "manifest.json"})
 #: the columnar record files a run writes on request (``recorder.RECORD_FORMATS``): a run's
 #: own, and so deleted with it, only where its manifest lists them (``record_files``)
-COLUMNAR_FILES = frozenset({"results.parquet", "results.arrow"})
+COLUMNAR_FILES = frozenset(RECORD_FORMATS.values())
 #: what a streamed run keeps in its temporary folder while it runs (removed before the move)
 SCRATCH_FILES = frozenset({"record.spool"})
 
@@ -71,9 +72,10 @@ def check_not_another_commands(out: Path, own: str | None) -> None:
             raise HelicosimError(f"--out {out}: holds {whose} results ({name}); choose another folder")
 
 
-def _foreign_files(folder: Path) -> list[str]:
-    """What a folder holds besides a run's own files."""
-    own = own_files(folder)
+def foreign_files(folder: Path, own: frozenset[str] | None = None) -> list[str]:
+    """What a folder holds besides the files ``own`` names (default: a run's own files,
+    :func:`own_files`) and besides files at all (a folder or a link to one is foreign)."""
+    own = own_files(folder) if own is None else own
     return sorted(p.name for p in folder.iterdir() if p.name not in own or not p.is_file())
 
 
@@ -116,7 +118,7 @@ def prepare(out: Path, force: bool = False) -> Target:
                     f"--out {out}: exists and is not a helicosim run folder (no manifest.json); "
                     "choose another folder"
                 )
-            foreign = _foreign_files(out)
+            foreign = foreign_files(out)
             if foreign:
                 raise HelicosimError(
                     f"--out {out}: holds files that are not a run's ({', '.join(foreign[:5])}); "

@@ -49,6 +49,7 @@ import numpy as np
 from helicosim.errors import HelicosimError
 from helicosim.harness import composition
 from helicosim.harness.api import Prepared, RunResult, prepare, run
+from helicosim.harness.engine import outputs
 from helicosim.harness.engine.loop import simulate
 from helicosim.harness.engine.semantics import FMPY_SSP
 from helicosim.harness.system.contract import Plan
@@ -141,7 +142,7 @@ def _check_out(out: Path) -> None:
     files; raises HelicosimError naming it (the folder's lock has refused a file, a symbolic
     link and a place where nothing can be written)."""
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUT_FILES or not p.is_file())
+        foreign = outputs.foreign_files(out, OUT_FILES)
         if foreign:
             raise HelicosimError(
                 f"--out {out}: holds files that are not a comparison's ({', '.join(foreign[:5])}); "

@@ -179,6 +179,19 @@ def _parameter_set_problems(rep: Report, system: System) -> None:
 SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean", *FMI3_NUMERIC)
 
 
+def record_columns(plan: Plan, scenario_columns) -> list[str]:
+    """The columns of a run's record: time, every output of a type the master records
+    (:data:`SUPPORTED_TYPES`; String and Binary outputs go to strings.csv), then
+    ``scenario.<column>`` for each of ``scenario_columns``."""
+    outputs = [
+        f"{name}.{v.name}"
+        for name, md in plan.descriptions.items()
+        for v in md.modelVariables
+        if v.causality == "output" and v.type in SUPPORTED_TYPES
+    ]
+    return ["time", *outputs, *(f"scenario.{c}" for c in scenario_columns)]
+
+
 def _shown(md, fmi_type: str) -> str:
     """A variable type by the name its FMU's FMI version gives it (FMI 3.0: Float64, Int32)."""
     if str(md.fmiVersion).startswith("3"):
