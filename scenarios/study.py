@@ -26,6 +26,7 @@ import pandas as pd
 from helicosim.core.autopilot import ControllerParams
 from helicosim.core.plant import PlantParams
 from helicosim.errors import HelicosimError
+from helicosim.figures import subplots
 from helicosim.harness.api import strict_json
 from helicosim.harness.batch import sweep_report as sr
 from helicosim.harness.batch.report import Report
@@ -178,10 +179,10 @@ def _mark(ax) -> None:
     ax.axvline(T_GUST, color="tab:red", ls=":", lw=1.0)
 
 
-def _figure5(plt, dfs: dict, params: str, save) -> None:
+def _figure5(dfs: dict, params: str, save) -> None:
     """Figure 5: the figure-8 in the (psi, eps) plane."""
     deg = np.degrees
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = subplots(figsize=(6, 4.5))
     ref = dfs[("astw", "tracking")]
     w = ref["time"] >= T_FIG5
     ax.plot(
@@ -204,11 +205,11 @@ def _figure5(plt, dfs: dict, params: str, save) -> None:
     )
 
 
-def _time_figure(plt, d, c: str, s: str, num: int, params: str, save) -> None:
+def _time_figure(d, c: str, s: str, num: int, params: str, save) -> None:
     """Figures 6, 7, 9, 10: the angles against their references and the two voltages."""
     deg = np.degrees
     t = d["time"]
-    fig, axes = plt.subplots(5, 1, figsize=(8, 10.5), sharex=True)
+    fig, axes = subplots(5, 1, figsize=(8, 10.5), sharex=True)
     axes[0].plot(t, deg(d["scenario.eps_ref"]), "k--", lw=1, label="eps_d")
     axes[0].plot(t, deg(d["plant.eps"]), lw=0.8, label="eps")
     axes[1].plot(t, deg(d["controller.theta_d"]), "k--", lw=1, label="theta_d")
@@ -236,9 +237,9 @@ def _time_figure(plt, d, c: str, s: str, num: int, params: str, save) -> None:
     )
 
 
-def _figure8(plt, d, params: str, save) -> None:
+def _figure8(d, params: str, save) -> None:
     """Figure 8: the ASTW's adaptive gains during tracking."""
-    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(8, 6), sharex=True)
     for ax, gain in zip(axes, ("alpha_psi", "alpha_eps", "alpha_theta")):
         ax.plot(d["time"], d[f"controller.{gain}"], lw=0.8)
         ax.set_ylabel(gain)
@@ -264,11 +265,6 @@ FIGURE_NUMBERS = {
 
 def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]]:
     """Figures 5-10 for one parameter set; returns (file, caption) pairs."""
-    import matplotlib  # noqa: PLC0415 (lazy: the plotting backend is chosen when figures are drawn)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (lazy: after the backend)
-
     dfs = {
         (r["controller"], LABEL[r["scenario"]]): pd.read_csv(Path(r["out"]) / "results.csv")
         for r in results
@@ -279,13 +275,12 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     def save(fig, name, caption):
         fig.tight_layout()
         fig.savefig(out / name, dpi=100)
-        plt.close(fig)
         made.append((name, caption))
 
-    _figure5(plt, dfs, params, save)
+    _figure5(dfs, params, save)
     for (c, s), num in FIGURE_NUMBERS.items():
-        _time_figure(plt, dfs[(c, s)], c, s, num, params, save)
-    _figure8(plt, dfs[("astw", "tracking")], params, save)
+        _time_figure(dfs[(c, s)], c, s, num, params, save)
+    _figure8(dfs[("astw", "tracking")], params, save)
     return made
 
 

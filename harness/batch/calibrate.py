@@ -92,6 +92,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 import numpy as np
 
+from helicosim import figures
 from helicosim.errors import HelicosimError, SystemFileError
 from helicosim.harness.api import resolve_scenario, start_values, strict_json
 from helicosim.harness.batch import pool, sweep, sweep_checks
@@ -1012,14 +1013,9 @@ def counts(spec: CalibrationSpec, table) -> list[dict]:
 
 
 def _convergence_png(res: FitResult, path: Path) -> None:
-    import matplotlib  # noqa: PLC0415 (lazy: matplotlib, only for the report's figure)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (lazy: as above)
-
     n = [h[0] for h in res.history]
     c = np.array([h[1] for h in res.history])
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = figures.subplots(figsize=(7, 3.6))
     ax.semilogy(n, c, ".", color="0.6", label="each evaluation")
     ax.semilogy(n, np.minimum.accumulate(c), "-", color="C0", label="best so far")
     ax.set_xlabel("evaluation")
@@ -1028,7 +1024,6 @@ def _convergence_png(res: FitResult, path: Path) -> None:
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata={"Software": None})
-    plt.close(fig)
 
 
 def _fmt(x: float) -> str:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from helicosim import figures
 from helicosim.harness.batch import baseline as baselines_
 from helicosim.harness.batch import criteria, tubes
 
@@ -165,10 +166,6 @@ def _entry_page(r: dict, entry, manifest) -> str:
 
 
 def _figures(r: dict, entry, base) -> list[str]:
-    import matplotlib  # noqa: PLC0415 (lazy: matplotlib, only for the figures)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (lazy: as above)
     import pandas as pd  # noqa: PLC0415 (lazy: pandas, only for the figures)
 
     csv = Path(r["out"]) / "results.csv"
@@ -194,7 +191,7 @@ def _figures(r: dict, entry, base) -> list[str]:
         t = base.time
         ref = factor * base.signal(name) + offset
         y = factor * tubes.on_grid(t, t_run, run[name].to_numpy()) + offset
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True, height_ratios=[2, 1])
+        fig, (ax1, ax2) = figures.subplots(2, 1, figsize=(9, 5), sharex=True, height_ratios=[2, 1])
         ax1.plot(t, ref, color="0.55", lw=2.2, label="baseline")
         ax1.plot(t, y, color="tab:blue", lw=0.9, label="run")
         caption = f"{name} [{unit}]: the run over its baseline"
@@ -234,7 +231,6 @@ def _figures(r: dict, entry, base) -> list[str]:
         fig.tight_layout()
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=90)
-        plt.close(fig)
         data = base64.b64encode(buf.getvalue()).decode("ascii")
         out.append(
             f'<figure><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'

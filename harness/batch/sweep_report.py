@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from helicosim import figures
 from helicosim.harness.batch.report import Report
 from helicosim.harness.batch.sweep import criterion_kind
 from helicosim.harness.composition import current as application
@@ -361,11 +362,6 @@ def _figures(
     """The distribution of the compared metric per controller and window, and that metric
     in the last window against the varied quantity it follows most (``ranking``: the
     sweep's :func:`sensitivity_ranking`, computed here when not given)."""
-    import matplotlib  # noqa: PLC0415 (lazy: matplotlib, only for the figures)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (lazy: as above)
-
     figs: list[tuple[Path, str]] = []
     metric = spec.compare or spec.worst
     wins = [w for w in windows_of(table) if f"{w}/{metric}" in table]
@@ -375,7 +371,7 @@ def _figures(
         ranking = sensitivity_ranking(table, [v.name for v in spec.varied], _ranked_metrics(spec, table))
     fe = feasible(table)
     ctrls = list(dict.fromkeys(table["controller"]))
-    fig, axes = plt.subplots(1, len(wins), figsize=(4.2 * len(wins) + 1, 3.8), squeeze=False)
+    fig, axes = figures.subplots(1, len(wins), figsize=(4.2 * len(wins) + 1, 3.8), squeeze=False)
     for ax, w in zip(axes[0], wins):
         col = f"{w}/{metric}"
         data = [fe[fe.controller == c][col].dropna().to_numpy(float) for c in ctrls]
@@ -390,7 +386,6 @@ def _figures(
     path = out / f"{prefix}sweep_distribution.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     figs.append(
         (
             path,
@@ -400,7 +395,7 @@ def _figures(
     col = f"{wins[-1]}/{metric}"
     top = _strongest(ranking, [v.name for v in spec.varied], col)
     if top is not None:
-        fig, ax = plt.subplots(figsize=(7, 3.6))
+        fig, ax = figures.subplots(figsize=(7, 3.6))
         for c, marker in zip(ctrls, "os^vD"):
             g = fe[fe.controller == c]
             ok = g["passed"].astype(bool).to_numpy()
@@ -419,7 +414,6 @@ def _figures(
         path = out / f"{prefix}sweep_sensitivity.png"
         fig.tight_layout()
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         figs.append(
             (path, f"`{col}` against `{top}` (feasible samples); red rings: the run fails a criterion.")
         )

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from helicosim import figures
 from helicosim.errors import HelicosimError
 from helicosim.harness import composition
 from helicosim.harness.api import Prepared, RunResult, prepare, run
@@ -394,14 +395,9 @@ def plotted(columns: list[str], plot: Sequence[str]) -> str:
 
 
 def _figure(path: Path, t, columns, runs, plot: Sequence[str] = ()) -> None:
-    import matplotlib  # noqa: PLC0415 (lazy: matplotlib only when a figure is written)
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (lazy: as above)
-
     col = plotted(columns, plot)
     j = columns.index(col)
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig, (a, b) = figures.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, (m, data) in enumerate(runs.items()):
         a.plot(t, data[:, j], label=m, lw=1, color=f"C{i}")
         if m != "helicosim":
@@ -417,7 +413,6 @@ def _figure(path: Path, t, columns, runs, plot: Sequence[str] = ()) -> None:
     b.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def text(result: dict) -> str:

@@ -1,0 +1,25 @@
+"""Figures for files: a matplotlib :class:`~matplotlib.figure.Figure` and its axes, drawn by the
+Agg renderer when saved, without :mod:`matplotlib.pyplot`.
+
+pyplot is matplotlib's interactive state machine: its import selects and loads a backend
+and registers the colormaps and figure managers (about 0.1 to 0.2 s of CPU a process, more
+than drawing one figure), and it holds every figure it made until it is closed. A
+``Figure`` made directly is an ordinary object, freed with its last reference, and
+``Figure.savefig`` renders a PNG on the same Agg canvas as pyplot's ``Agg`` backend: the
+same pixels and the same bytes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None, **kw: Any):
+    """``(figure, axes)`` as ``pyplot.subplots(nrows, ncols, figsize=..., **kw)`` returns
+    them (``sharex``, ``squeeze``, ``height_ratios``, ...), on no pyplot state."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415 (lazy: matplotlib, only where a figure is drawn)
+    from matplotlib.figure import Figure  # noqa: PLC0415 (lazy: as above)
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)  # its canvas: the Agg renderer (tight_layout measures text with it)
+    return fig, fig.subplots(nrows, ncols, **kw)
