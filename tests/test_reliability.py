@@ -467,15 +467,16 @@ def summary(*args, **kwargs):
     return real_summary(*args, **kwargs)
 
 real_run_todo = sweep._run_todo
-def run_todo(out, spec, todo, *args):
+def run_todo(paths, spec, todo, *args):
     # the first signal once two runs are recorded (the pool stops, the sweep is interrupted)
     import threading, time
+    runs = next(iter(paths.values())).parent
     def watch():
-        while len(list((out / "runs").glob("*.json"))) < 2:
+        while len(list(runs.glob("*.json"))) < 2:
             time.sleep(0.01)
         os.kill(os.getpid(), first)
     threading.Thread(target=watch, daemon=True).start()
-    return real_run_todo(out, spec, todo, *args)
+    return real_run_todo(paths, spec, todo, *args)
 
 sweep._run_todo, sweep.build_table, sweep_report.write_summary = run_todo, table, summary
 sys.exit(main(sys.argv[3:]))

@@ -941,7 +941,8 @@ def run_sweep(
     if only:
         all_jobs = [j for j in all_jobs if j.sample in set(only)]
     _mark(out, spec, only, known, all_jobs)
-    todo = [j for j in all_jobs if not _record_path(out, j.key).is_file()]
+    paths = {j.key: _record_path(out, j.key) for j in all_jobs}  # each checked once
+    todo = [j for j in all_jobs if not paths[j.key].is_file()]
     skipped = len(all_jobs) - len(todo)
     print(
         f"sweep: {spec.samples} samples x {len(spec.scenarios)} scenario(s) x {len(spec.controllers)} "
@@ -951,16 +952,12 @@ def run_sweep(
         file=sys.stderr,
     )
     t0 = time.perf_counter()
-    failed, interrupted = _run_todo(out, spec, todo, scheduler, n_jobs, progress)
+    failed, interrupted = _run_todo(paths, spec, todo, scheduler, n_jobs, progress)
     seconds = time.perf_counter() - t0
     # Ctrl-C or SIGTERM now (a second one, after the runs stopped) waits for the table and
     # the summary: they are written whole, then the sweep ends as interrupted
     with pool.Finishing() as finishing:
-        records = [
-            json.loads(_record_path(out, j.key).read_text())
-            for j in all_jobs
-            if _record_path(out, j.key).is_file()
-        ]
+        records = [json.loads(paths[j.key].read_text()) for j in all_jobs if paths[j.key].is_file()]
         table = build_table(spec, records, values, screens, only)
         write_table(table, out)
         from helicosim.harness.batch.sweep_report import write_summary  # noqa: PLC0415 (lazy: the summary brings pandas, which a worker never needs)
@@ -1033,16 +1030,15 @@ def _mark(
 
 
 def _run_todo(
-    out: Path, spec: SweepSpec, todo: list[Job], scheduler: str | None, n_jobs: int, progress: bool
+    paths: dict[str, Path], spec: SweepSpec, todo: list[Job], scheduler: str | None, n_jobs: int, progress: bool
 ) -> tuple[list[dict], bool]:
-    """Run the jobs not yet recorded, each record written as it ends; returns the records
-    that did not complete and whether the sweep was interrupted."""
+    """Run the jobs not yet recorded, each record written as it ends (at ``paths[job key]``);
+    returns the records that did not complete and whether the sweep was interrupted."""
     bar = _bar(len(todo), progress)
     failed: list[dict] = []
 
     def done(r: dict) -> None:
-        job_key = Job(r["sample"], r["scenario"], r["controller"], (), ()).key
-        path = _record_path(out, job_key)
+        path = paths[Job(r["sample"], r["scenario"], r["controller"], (), ()).key]
         tmp = path.with_suffix(".part")
         tmp.write_text(strict_json(r))
         os.replace(tmp, path)  # a record is either complete or absent
