@@ -26,7 +26,8 @@ of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, ``--sweeps`
 each against its floor: as many runs of as many steps in the pure C loop (tracking_gust at
 the components' own start values, as the stepping measurement runs it), two processes at a
 time as the sweep's two workers (``c_loop ... RUNS``), their loops' CPU measured just before
-and just after it; the median ratio counts. The issue's 7 s for 128 runs was 1.38x the
+and just after it; the median ratio counts; one more sweep with timers inside says where
+its CPU went (:mod:`sweep_parts`). The issue's 7 s for 128 runs was 1.38x the
 floor of then, 128 runs at one C loop's 1.98 us/step; two C loops at a time run at the speed
 of one within this machine's noise (four alternations: 0.90x to 1.23x, median 1.01x); the
 CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
@@ -311,8 +312,9 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
     processes at a time as the sweep's workers, their loops' CPU, measured just before and
     just after the sweep (the mean of the two; this machine's speed drifts within seconds, a
     few short C loops around a sweep of several seconds did not follow it: ratios from 0.88
-    to 1.62 in one bench). Reports each sweep's CPU, floor and ratio and their medians, and
-    the floors' speed per step."""
+    to 1.62 in one bench). Reports each sweep's CPU, floor and ratio and their medians, the
+    floors' speed per step, and where one more sweep's CPU went (``parts_over_floor``:
+    :mod:`sweep_parts`, each part over that sweep's own floor)."""
     from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
     from helicosim.paths import package_dir  # noqa: PLC0415
 
@@ -343,6 +345,21 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
         floors.append(c_loop.runs_in_parallel(len(runs), jobs))
     around = [(floors[i] + floors[i + 1]) / 2 for i in range(sweeps)]
     ratios = [c / f for c, f in zip(cpus, around, strict=True)]
+    # one more sweep with timers inside (bench/sweep_parts.py), each part over its own floor
+    proc = subprocess.run(
+        [sys.executable, str(HERE / "sweep_parts.py"), str(spec_path), str(tmp / "sweep_parts"), str(jobs)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"sweep_parts failed: {proc.stderr[-2000:]}")
+    floors.append(c_loop.runs_in_parallel(len(runs), jobs))
+    shutil.rmtree(tmp / "sweep_parts", ignore_errors=True)
+    parts = json.loads(proc.stdout.strip().splitlines()[-1])
+    floor = (floors[-2] + floors[-1]) / 2
+    over = {k: round(v / floor, 3) for k, v in parts.items() if k != "runs"}
+    over["total"] = round((parts["parent"] + parts["workers"]) / floor, 3)
     return {
         "runs": len(runs),
         "steps_per_run": steps,
@@ -353,6 +370,7 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
         "floor_us_per_step": round(statistics.median(floors) * 1e6 / (len(runs) * steps), 3),
         "ratio": round(statistics.median(ratios), 3),
         "ratios": [round(r, 3) for r in ratios],
+        "parts_over_floor": over,
     }
 
 
@@ -430,6 +448,8 @@ def table(result: dict) -> str:
             f" {sw['floor_s']} s; medians"
             f" of {sw['sweeps']}, ratios {', '.join(map(str, sw['ratios']))})"
         )
+        parts = ", ".join(f"{k} {v}" for k, v in sw["parts_over_floor"].items())
+        lines.append(f"shipped sweep, one more with timers, over its floor: {parts}")
     p = result["scenario_parse"]
     lines.append(
         f"scenario parse, {p['scenario_rows']} rows: {p['parse_ms']} ms CPU (cell walk {p['cell_walk_ms']} ms)"

@@ -1030,7 +1030,12 @@ def _mark(
 
 
 def _run_todo(
-    paths: dict[str, Path], spec: SweepSpec, todo: list[Job], scheduler: str | None, n_jobs: int, progress: bool
+    paths: dict[str, Path],
+    spec: SweepSpec,
+    todo: list[Job],
+    scheduler: str | None,
+    n_jobs: int,
+    progress: bool,
 ) -> tuple[list[dict], bool]:
     """Run the jobs not yet recorded, each record written as it ends (at ``paths[job key]``);
     returns the records that did not complete and whether the sweep was interrupted."""
