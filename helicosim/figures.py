@@ -2,8 +2,8 @@
 Agg renderer when saved, without :mod:`matplotlib.pyplot`.
 
 pyplot is matplotlib's interactive state machine: its import selects and loads a backend
-and registers the colormaps and figure managers (about 0.1 to 0.2 s of CPU a process, more
-than drawing one figure), and it holds every figure it made until it is closed. A
+and its figure managers (0.05 to 0.1 s of CPU a process beyond ``matplotlib.figure``, as
+measured for the sweep summary), and it holds every figure it made until it is closed. A
 ``Figure`` made directly is an ordinary object, freed with its last reference, and
 ``Figure.savefig`` renders a PNG on the same Agg canvas as pyplot's ``Agg`` backend: the
 same pixels and the same bytes.
