@@ -99,10 +99,11 @@ class RunResult:
         import pandas as pd  # noqa: PLC0415 (lazy: start-up, a run needs no pandas)
 
         if self.streamed_rows is not None and self.out is not None:
-            if (self.out / "results.parquet").is_file():
-                return pd.read_parquet(self.out / "results.parquet")
-            if (self.out / "results.arrow").is_file():
-                return pd.read_feather(self.out / "results.arrow")
+            written = self.manifest.get("record_files", [])  # the columnar files this run wrote
+            if recorder.RECORD_FORMATS["parquet"] in written:
+                return pd.read_parquet(self.out / recorder.RECORD_FORMATS["parquet"])
+            if recorder.RECORD_FORMATS["arrow"] in written:
+                return pd.read_feather(self.out / recorder.RECORD_FORMATS["arrow"])
             return pd.read_csv(self.out / "results.csv")
         return pd.DataFrame(self.data, columns=self.columns)
 
@@ -578,8 +579,7 @@ def _record_formats(formats, out) -> tuple[str, ...]:
     for k in asked:
         if not isinstance(k, str) or (k not in recorder.RECORD_FORMATS and k != "csv"):
             raise HelicosimError(f"record format {k!r}: not one of {choices}")
-    kept = tuple(dict.fromkeys(asked))
-    kept = tuple(k for k in kept if k != "csv")  # results.csv is always written
+    kept = tuple(k for k in dict.fromkeys(asked) if k != "csv")  # results.csv is always written
     if kept and out is None:
         raise HelicosimError(f"formats={list(kept)!r} writes files into an output folder: pass out=")
     return kept
