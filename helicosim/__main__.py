@@ -13,7 +13,10 @@ parallel work is one process per core (sweeps, suites), and starting a BLAS thre
 costs every command about 0.1 s of CPU at its ``import numpy``. The figures do not depend on
 it (the shipped calibration is reproduced bit for bit either way). A command's cyclic garbage
 collector runs at higher thresholds than CPython's (:data:`GC_THRESHOLDS`): its objects
-are freed by their reference counts, and most live as long as the process.
+are freed by their reference counts, and most live as long as the process. When the
+command is the process's own (the console script, ``python -m helicosim``), what it made is
+frozen as it returns, so that the interpreter's shutdown does not walk it again
+(:func:`_end_of_process`).
 
 They also run OpenBLAS's SkylakeX kernels on every x86-64 CPU with the AVX-512 subsets those
 use, unless ``OPENBLAS_CORETYPE`` says otherwise. OpenBLAS picks its kernels by CPU model
@@ -62,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = _command(sys.argv[1:] if argv is None else argv)
         sys.stdout.flush()  # a reader that left is seen here, not in the interpreter's exit
+        if argv is None:  # the process's own command line: it ends now
+            _end_of_process()
         return code
     except KeyboardInterrupt:  # Ctrl-C where no command handles it (while it starts up)
         print("helicosim: interrupted", file=sys.stderr)
@@ -96,6 +101,16 @@ def _command(args: list[str]) -> int:
     from helicosim.app import main as app_main  # noqa: PLC0415 (lazy: start-up)
 
     return app_main(args)
+
+
+def _end_of_process() -> None:
+    """Leave the objects the command made to the end of the process: the interpreter's
+    shutdown runs full cyclic collections over every object (0.2 to 0.3 s of CPU once pandas
+    and matplotlib are loaded, 0.05 s with them frozen, measured). Frozen objects are still
+    freed by their reference counts and ``atexit`` handlers still run; only cyclic garbage is
+    left unfinalized, and none of it holds output: every file a command writes is closed
+    before it returns. Not done for ``main(argv)`` called in a longer-lived process (tests)."""
+    gc.freeze()
 
 
 def _drop_stdout() -> None:

@@ -90,3 +90,41 @@ def test_a_run_of_a_toml_system_loads_no_metadata_reader_masked_arrays_or_ssp_re
 
     assert manifest["versions"]["numpy"] == metadata.version("numpy")
     assert manifest["versions"]["fmpy"] == metadata.version("fmpy")
+
+
+EXIT_PROBE = r"""
+import atexit, gc, sys
+from helicosim.__main__ import main
+sys.argv = ["helicosim", *sys.argv[1:]]
+atexit.register(lambda: print("frozen", gc.get_freeze_count(), file=sys.stderr))
+sys.exit(main())
+"""
+
+
+def test_the_process_command_leaves_its_objects_to_the_end_of_the_process(tmp_path):
+    """The console script's command freezes what it made (the interpreter's shutdown does not
+    walk it); its output is complete and the exit code kept."""
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-c", EXIT_PROBE, "run", "tracking_gust", "--fmus", "native", "--stop-time", "1",
+         "--window", "0", "1", "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    frozen = int(proc.stderr.split("frozen ")[-1].split()[0])
+    assert frozen > 10_000  # the modules and the command's objects
+    assert (out / "results.csv").read_text().count("\n") == 102  # header and rows 0..100, whole
+    bad = subprocess.run(
+        [sys.executable, "-c", EXIT_PROBE, "run", "no_such_scenario"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "frozen" in bad.stderr
+
+
+def test_main_called_in_a_longer_process_freezes_nothing(capsys):
+    import gc
+
+    from helicosim.__main__ import main
+
+    before = gc.get_freeze_count()
+    assert main(["--version"]) == 0
+    assert gc.get_freeze_count() == before
