@@ -23,13 +23,15 @@ savings and without them, and the stepping CPU inside); the peak RSS of
 ``helicosim run tracking_gust --fmus native --stop-time T``; the CPU time of
 ``helicosim --version`` and of ``helicosim run tracking_gust --fmus native``; the CPU time
 of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``, ``--sweeps`` times),
-each against its floor: as many runs of as many steps in the pure C loop (tracking_gust at
-the components' own start values, as the stepping measurement runs it), two processes at a
-time as the sweep's two workers (``c_loop ... RUNS``), their loops' CPU measured just before
-and just after it; the median ratio counts; one more sweep with timers inside says where
-its CPU went (:mod:`sweep_parts`). The issue's 7 s for 128 runs was 1.38x the
-floor of then, 128 runs at one C loop's 1.98 us/step; two C loops at a time run at the speed
-of one within this machine's noise (four alternations: 0.90x to 1.23x, median 1.01x); the
+each against its floor: the same runs in the pure C loop (each with the start values and
+scenario factors its sweep job sets: ``c_loop ... RUNS STARTS``; one job's record is
+compared bit for bit with its run in the harness), two processes at a time as the sweep's
+two workers, their loops' CPU measured just before and just after it; the median ratio
+counts; the ratio to the floor at the components' own start values is reported beside it;
+one more sweep with timers inside says where its CPU went (:mod:`sweep_parts`). The
+issue's 7 s for 128 runs was 1.38x the floor of then, 128 runs at one C loop's 1.98
+us/step; two C loops at a time run at the speed of one within this machine's noise (four
+alternations: 0.90x to 1.23x, median 1.01x); the
 CPU of ``import numpy, fmpy.fmi2`` (what every run imports first: the floor of the run
 command's CPU); the 20k-row scenario's parse (:mod:`bench_scenario`).
 Each command runs in a fresh Python process that runs it as its only child and reports
@@ -47,6 +49,8 @@ with the measured value and whether it is met.
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 import json
 import os
 import shutil
@@ -103,9 +107,12 @@ class CLoop:
         self.tmp = tmp
         self.args: list[str] = []
         vrs: dict[str, dict[str, int]] = {}
+        #: {(component, variable): (value reference, type letter R/I/B)}: a run's start values
+        self.variables: dict[tuple[str, str], tuple[int, str]] = {}
         for name, fmu in bench_loop.fmu_paths(pair).items():
             md = read_model_description(str(fmu))
             vrs[name] = {v.name: v.valueReference for v in md.modelVariables}
+            self.variables.update(((name, v.name), (v.valueReference, v.type[0])) for v in md.modelVariables)
             where = Path(extract(str(fmu), unzipdir=str(tmp / f"{pair}_{name}")))
             so = where / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
             self.args += [name, str(so), md.guid, (where / "resources").as_uri()]
@@ -116,7 +123,7 @@ class CLoop:
         np.ascontiguousarray(bench_loop.scenario_grid(seconds)[: self.n], dtype="<f8").tofile(self.scenario)
         self.record = tmp / f"{pair}_record.bin"
 
-    def command(self, record: Path | None = None, runs: int = 1) -> list[str]:
+    def command(self, record: Path | None = None, runs: int = 1, starts: Path | None = None) -> list[str]:
         cmd = [
             str(self.exe),
             *self.args,
@@ -125,7 +132,22 @@ class CLoop:
             str(self.n),
             str(record or self.record),
         ]
-        return cmd + ([str(runs)] if runs != 1 else [])
+        return cmd + ([str(runs)] if runs != 1 or starts else []) + ([str(starts)] if starts else [])
+
+    def write_starts(self, path: Path, sweep_jobs: list) -> Path:
+        """c_loop's STARTS file: one line per sweep job, its start values (``Job.start``)
+        and its scenario factors (``Job.scale``), as the job's run sets them."""
+        columns = bench_loop.REFS + bench_loop.DIST
+        lines = []
+        for job in sweep_jobs:
+            items = []
+            for (comp, var), value in job.start:
+                vr, kind = self.variables[(comp, var)]
+                items.append(f"{comp[0]}:{kind}:{vr}:{float(value)!r}")
+            items += [f"s:{columns.index(col)}:{float(f)!r}" for col, f in job.scale]
+            lines.append(" ".join(items) + "\n")
+        path.write_text("".join(lines))
+        return path
 
     @staticmethod
     def _us_per_step(proc) -> float:
@@ -142,17 +164,53 @@ class CLoop:
         """µs per step of the C loop (raises RuntimeError with its complaint)."""
         return self._us_per_step(subprocess.run(self.command(), capture_output=True, text=True, timeout=600))
 
-    def runs_in_parallel(self, runs: int, jobs: int) -> float:
+    def runs_in_parallel(self, runs: int, jobs: int, sweep_jobs: list | None = None) -> float:
         """CPU seconds of the loops of ``runs`` runs of the C loop, ``jobs`` processes at a
-        time (each its share of the runs one after another), as a sweep's workers run them."""
+        time (each its share of the runs one after another), as a sweep's workers run them;
+        with ``sweep_jobs`` (``runs`` of them), each run sets what that job sets: the same
+        plants and controllers (process i runs jobs i, i + jobs, ...)."""
         shares = [runs // jobs + (1 if i < runs % jobs else 0) for i in range(jobs)]
+        starts = [
+            self.write_starts(self.tmp / f"starts_{i}.txt", sweep_jobs[i::jobs]) if sweep_jobs else None
+            for i in range(jobs)
+        ]
         procs = [
             (k, subprocess.Popen(
-                self.command(self.tmp / f"record_{i}.bin", k), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+                self.command(self.tmp / f"record_{i}.bin", k, starts[i]),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             ))
             for i, k in enumerate(shares) if k
         ]  # fmt: skip
         return sum(self._us_per_step(p) * 1e-6 * self.n * k for k, p in procs)
+
+    def identical_to_sweep_run(self, spec, job) -> bool:
+        """The C loop's record of one sweep job (its start values and scenario factors)
+        equals the columns of the job's run in the harness bit for bit (rows 1 .. n)."""
+        from helicosim.harness.batch import sweep  # noqa: PLC0415
+
+        self._us_per_step(subprocess.run(
+            self.command(self.record, 1, self.write_starts(self.tmp / "starts_check.txt", [job])),
+            capture_output=True, text=True, timeout=600,
+        ))  # fmt: skip
+        mine = np.fromfile(self.record, dtype="<f8").reshape(self.n, len(RECORD))
+        bundle = sweep.make_bundle(spec)
+        system = copy.copy(bundle.system)  # with its FMUs where the job's run finds them
+        system.components = {
+            name: dataclasses.replace(c, fmu=sweep.materialize(bundle, str(c.fmu)))
+            for name, c in bundle.system.components.items()
+        }
+        res = harness.run(
+            sweep.materialize(bundle, bundle.scenarios[job.scenario]),
+            system=system,
+            set_values=dict(job.start),
+            stop_time=bundle.stop_time,
+            window=bundle.windows[0][1],
+            scenario_scale=dict(job.scale),
+        )
+        theirs = res.data[1 : self.n + 1, [res.columns.index(c) for c in RECORD]]
+        return theirs.shape == mine.shape and bool(
+            np.array_equal(theirs.view(np.uint64), mine.view(np.uint64))
+        )
 
     def identical_to_harness(self, pair: str, seconds: float) -> bool:
         """The C loop's record equals ``harness.run``'s columns bit for bit (rows 1 .. n)."""
@@ -308,13 +366,22 @@ SWEEP_FLOOR_RATIO = round(7.0 / (128 * 20_000 * 1.98e-6), 2)
 def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
     """CPU [s] of ``helicosim sweep`` of the shipped robustness spec (``--jobs 2``: the
     parent's and its workers' CPU, summary and figures included), ``sweeps`` times, each
-    against its own floor: the same number of runs of the same steps in the pure C loop, two
-    processes at a time as the sweep's workers, their loops' CPU, measured just before and
-    just after the sweep (the mean of the two; this machine's speed drifts within seconds, a
-    few short C loops around a sweep of several seconds did not follow it: ratios from 0.88
-    to 1.62 in one bench). Reports each sweep's CPU, floor and ratio and their medians, the
-    floors' speed per step, and where one more sweep's CPU went (``parts_over_floor``:
-    :mod:`sweep_parts`, each part over that sweep's own floor)."""
+    against its own floors, measured just before and just after it (the mean of the two;
+    this machine's speed drifts within seconds, a few short C loops around a sweep of several
+    seconds did not follow it: ratios from 0.88 to 1.62 in one bench): the same number of
+    runs of the same steps in the pure C loop, two processes at a time as the sweep's
+    workers, their loops' CPU,
+
+    - ``floor_s``: each run with the sweep's own start values and scenario factors (the same
+      plants and controllers: c_loop's STARTS; its record of one job equals that job's run
+      bit for bit, ``floor_record_identical``): the target's floor;
+    - ``floor_own_start_s``: each run at the components' own start values, as the stepping
+      measurement runs them (the floor the issue's 1.98 us/step was measured on; the sweep's
+      plants with motor lag take about 6 % more instructions, counted by callgrind).
+
+    Reports each sweep's CPU, floors and ratios and their medians, the floors' speed per
+    step, and where one more sweep's CPU went (``parts_over_floor``: :mod:`sweep_parts`, each
+    part over that sweep's own floor)."""
     from helicosim.harness.batch import sweep  # noqa: PLC0415 (the spec's runs)
     from helicosim.paths import package_dir  # noqa: PLC0415
 
@@ -326,7 +393,12 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
     steps = int(round((stop - system.start_time) / system.step))
     (tmp / "sweep_floor").mkdir(exist_ok=True)
     c_loop = CLoop("native", steps * bench_loop.H, tmp / "sweep_floor")
-    floors = [c_loop.runs_in_parallel(len(runs), jobs)]
+    identical = c_loop.identical_to_sweep_run(spec, runs[len(runs) // 2])
+
+    def floors() -> tuple[float, float]:  # (the sweep's plants, own start values)
+        return c_loop.runs_in_parallel(len(runs), jobs, runs), c_loop.runs_in_parallel(len(runs), jobs)
+
+    around = [floors()]
     cpus = []
     for _ in range(sweeps):
         cpu, _rss = usage(
@@ -342,9 +414,9 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
         )
         shutil.rmtree(tmp / "sweep", ignore_errors=True)
         cpus.append(cpu)
-        floors.append(c_loop.runs_in_parallel(len(runs), jobs))
-    around = [(floors[i] + floors[i + 1]) / 2 for i in range(sweeps)]
-    ratios = [c / f for c, f in zip(cpus, around, strict=True)]
+        around.append(floors())
+    mean = [[(around[i][j] + around[i + 1][j]) / 2 for i in range(sweeps)] for j in (0, 1)]
+    ratios = [[c / f for c, f in zip(cpus, mean[j], strict=True)] for j in (0, 1)]
     # one more sweep with timers inside (bench/sweep_parts.py), each part over its own floor
     proc = subprocess.run(
         [sys.executable, str(HERE / "sweep_parts.py"), str(spec_path), str(tmp / "sweep_parts"), str(jobs)],
@@ -354,22 +426,28 @@ def shipped_sweep(tmp: Path, sweeps: int, jobs: int = 2) -> dict:
     )
     if proc.returncode != 0:
         raise RuntimeError(f"sweep_parts failed: {proc.stderr[-2000:]}")
-    floors.append(c_loop.runs_in_parallel(len(runs), jobs))
+    around.append(floors())
     shutil.rmtree(tmp / "sweep_parts", ignore_errors=True)
     parts = json.loads(proc.stdout.strip().splitlines()[-1])
-    floor = (floors[-2] + floors[-1]) / 2
+    floor = (around[-2][0] + around[-1][0]) / 2
     over = {k: round(v / floor, 3) for k, v in parts.items() if k != "runs"}
     over["total"] = round((parts["parent"] + parts["workers"]) / floor, 3)
+    per_step = len(runs) * steps * 1e-6
     return {
         "runs": len(runs),
         "steps_per_run": steps,
         "sweeps": sweeps,
         "jobs": jobs,
         "cpu_s": round(statistics.median(cpus), 2),
-        "floor_s": round(statistics.median(around), 2),
-        "floor_us_per_step": round(statistics.median(floors) * 1e6 / (len(runs) * steps), 3),
-        "ratio": round(statistics.median(ratios), 3),
-        "ratios": [round(r, 3) for r in ratios],
+        "floor_s": round(statistics.median(mean[0]), 2),
+        "floor_us_per_step": round(statistics.median(a for a, _ in around) / per_step, 3),
+        "floor_record_identical": identical,
+        "ratio": round(statistics.median(ratios[0]), 3),
+        "ratios": [round(r, 3) for r in ratios[0]],
+        "floor_own_start_s": round(statistics.median(mean[1]), 2),
+        "floor_own_start_us_per_step": round(statistics.median(b for _, b in around) / per_step, 3),
+        "ratio_own_start": round(statistics.median(ratios[1]), 3),
+        "ratios_own_start": [round(r, 3) for r in ratios[1]],
         "parts_over_floor": over,
     }
 
@@ -409,6 +487,7 @@ def targets(
         }
     if sweep_cpu:  # the median of the sweeps' ratios, each to its own floor
         out["shipped sweep CPU / its pure C loop floor"] = target(sweep_cpu["ratio"], SWEEP_FLOOR_RATIO)
+        out["shipped sweep CPU / its pure C loop floor"]["own_start_values"] = sweep_cpu["ratio_own_start"]
     out["20k-row scenario parse [ms]"] = target(parse["parse_ms"], 25.0)
     out["helicosim --version CPU [s]"] = target(round(commands["version_cpu_s"]["median"], 3), 0.1)
     run_cpu = target(round(commands["run_tracking_gust_native_cpu_s"]["median"], 3), 0.4)
@@ -444,9 +523,14 @@ def table(result: dict) -> str:
     if sw:
         lines.append(
             f"shipped sweep: {sw['runs']} runs of {sw['steps_per_run']} steps, {sw['cpu_s']} s CPU"
-            f" (floor: as many runs in the pure C loop, {sw['jobs']} at a time, {sw['floor_us_per_step']} us/step,"
-            f" {sw['floor_s']} s; medians"
+            f" (floor: the same runs in the pure C loop, {sw['jobs']} at a time, {sw['floor_us_per_step']} us/step,"
+            f" {sw['floor_s']} s, record identical {sw['floor_record_identical']}; medians"
             f" of {sw['sweeps']}, ratios {', '.join(map(str, sw['ratios']))})"
+        )
+        lines.append(
+            f"shipped sweep over the floor at the components' own start values ({sw['floor_own_start_us_per_step']}"
+            f" us/step, {sw['floor_own_start_s']} s): {sw['ratio_own_start']}"
+            f" (ratios {', '.join(map(str, sw['ratios_own_start']))})"
         )
         parts = ", ".join(f"{k} {v}" for k, v in sw["parts_over_floor"].items())
         lines.append(f"shipped sweep, one more with timers, over its floor: {parts}")
