@@ -745,9 +745,10 @@ def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict])
 def _check_choices(spec: SweepSpec, system: System) -> None:
     """Every controller is an option of the system's choice group (named as the
     specification's), and no varied start value is also set by a chosen controller."""
-    name = application().choice_group or ""
+    choice_group = application().choice_group
+    name = choice_group or ""
     group = system.choices.get(name, {})
-    for ctrl in spec.controllers if application().choice_group is not None else []:
+    for ctrl in spec.controllers if choice_group is not None else []:
         if ctrl is not None and ctrl not in group:
             known = ", ".join(sorted(group)) or "none"
             raise SystemFileError(
