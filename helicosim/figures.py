@@ -23,3 +23,17 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | N
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)  # its canvas: the Agg renderer (tight_layout measures text with it)
     return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def save(fig, target, *, dpi: float, **kw: Any) -> None:
+    """``fig`` laid out tight and saved as PNG to ``target`` (a path or a binary file;
+    ``**kw``: ``Figure.savefig``'s, e.g. ``metadata``).
+
+    ``Figure.tight_layout`` places the axes once and leaves a placeholder layout engine on
+    the figure, for which ``savefig`` would draw the whole figure once more before it
+    renders it (to lay it out again, which nothing here asks for): the engine is dropped
+    first, the same pixels and bytes for one draw less (about 20 ms of a sweep summary's
+    figure)."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+    fig.savefig(target, dpi=dpi, format="png", **kw)

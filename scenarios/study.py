@@ -26,6 +26,7 @@ import pandas as pd
 from helicosim.core.autopilot import ControllerParams
 from helicosim.core.plant import PlantParams
 from helicosim.errors import HelicosimError
+from helicosim.figures import save as save_figure
 from helicosim.figures import subplots
 from helicosim.harness.api import strict_json
 from helicosim.harness.batch import sweep_report as sr
@@ -273,8 +274,7 @@ def figures(results: list[dict], out: Path, params: str) -> list[tuple[str, str]
     made = []
 
     def save(fig, name, caption):
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=100)
+        save_figure(fig, out / name, dpi=100)
         made.append((name, caption))
 
     _figure5(dfs, params, save)

@@ -357,3 +357,36 @@ def test_the_quick_finite_test_cuts_at_the_first_non_finite_row_and_only_there(v
     else:
         assert rec.status == "error" and len(rec.data) == row
         assert rec.message.startswith(f"b is {value!r} at t = 0.07 s")
+
+
+def test_a_saved_figure_is_drawn_once_and_has_the_bytes_of_tight_layout_then_savefig(monkeypatch):
+    """figures.save drops the placeholder layout engine tight_layout leaves: savefig then
+    draws the figure once (not once more to lay it out), and the PNG's bytes are those of
+    ``tight_layout(); savefig()``."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    from helicosim import figures
+
+    def drawn() -> Figure:
+        fig, (a, b) = figures.subplots(2, 1, figsize=(5, 4), sharex=True)
+        a.plot([0, 1, 2], [1, 3, 2], label="x")
+        a.legend()
+        b.semilogy([0, 1, 2], [1e-3, 1e-1, 1.0])
+        b.set_xlabel("time [s]")
+        return fig
+
+    draws = []
+    real = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, r: draws.append(1) or real(self, r))
+    ours = io.BytesIO()
+    figures.save(drawn(), ours, dpi=80)
+    ours_draws = len(draws)
+    draws.clear()
+    plain = io.BytesIO()
+    fig = drawn()
+    fig.tight_layout()
+    fig.savefig(plain, format="png", dpi=80)
+    assert ours.getvalue() == plain.getvalue()
+    assert (ours_draws, len(draws)) == (1, 2)

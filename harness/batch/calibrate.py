@@ -1022,8 +1022,7 @@ def _convergence_png(res: FitResult, path: Path) -> None:
     ax.set_ylabel("fit cost")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    figures.save(fig, path, dpi=110, metadata={"Software": None})
 
 
 def _fmt(x: float) -> str:

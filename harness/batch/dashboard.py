@@ -228,9 +228,8 @@ def _figures(r: dict, entry, base) -> list[str]:
         ax1.legend(loc="best", fontsize=8)
         for ax in (ax1, ax2):
             ax.grid(alpha=0.3)
-        fig.tight_layout()
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=90)
+        figures.save(fig, buf, dpi=90)
         data = base64.b64encode(buf.getvalue()).decode("ascii")
         out.append(
             f'<figure><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'

@@ -384,8 +384,7 @@ def _figures(
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel(metric)
     path = out / f"{prefix}sweep_distribution.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    figures.save(fig, path, dpi=110)
     figs.append(
         (
             path,
@@ -412,8 +411,7 @@ def _figures(
         ax.grid(alpha=0.3)
         ax.set_title(f"{col} against the quantity it follows most ({top})", fontsize=9)
         path = out / f"{prefix}sweep_sensitivity.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        figures.save(fig, path, dpi=110)
         figs.append(
             (path, f"`{col}` against `{top}` (feasible samples); red rings: the run fails a criterion.")
         )

@@ -411,8 +411,7 @@ def _figure(path: Path, t, columns, runs, plot: Sequence[str] = ()) -> None:
     if len(runs) > 1:  # one master alone: no difference drawn, no legend
         b.legend(fontsize=8)
     b.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    figures.save(fig, path, dpi=110)
 
 
 def text(result: dict) -> str:
