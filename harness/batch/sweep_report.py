@@ -382,7 +382,7 @@ def _figures(
         ax.set_title(f"{w}" + (" (log scale)" if log else ""), fontsize=9)
         ax.tick_params(axis="x", labelsize=7, rotation=20)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel(metric)
+        ax.set_ylabel(metric)  # each panel its own scale (a window's own, linear or log)
     path = out / f"{prefix}sweep_distribution.png"
     figures.save(fig, path, dpi=110)
     figs.append(
