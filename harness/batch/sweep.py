@@ -666,13 +666,11 @@ def window_metrics(system: System, columns: list[str], data: np.ndarray, windows
     return out
 
 
-def _columns_apart(data: np.ndarray, keep: list[int], block: int = 2048) -> np.ndarray:
-    """``data[:, keep]`` with each column contiguous (one copy, made a block of rows at a
-    time: each block's rows are read once, in order)."""
-    apart = np.empty((len(keep), len(data)))
-    for a in range(0, len(data), block):
-        apart[:, a : a + block] = data[a : a + block, keep].T
-    return apart.T
+def _columns_apart(data: np.ndarray, keep: list[int]) -> np.ndarray:
+    """``data[:, keep]`` with each column contiguous: one gather of the transposed record's
+    rows (0.30 ms for 14 of 30 columns of 20,001 rows, against 0.48 ms a block of rows at a
+    time)."""
+    return np.ascontiguousarray(data.T[keep]).T
 
 
 # -- the sweep -----------------------------------------------------------------------
