@@ -8,14 +8,16 @@ change time and digest), as git's index remembers a file's stat. It is used only
 file has the same size and both times; the status change time cannot be set back (a rewrite
 with its old modification time restored still changes it). A file modified less than
 :data:`_RACY_NS` before it was hashed is not remembered (its next change could fall in the
-same tick of the file system's clock), nor kept in the cache when its status changed that
-recently.
+same tick of the file system's clock), nor when its status changed that recently (a rewrite in
+place with the old modification time restored, within one tick, could leave both times as
+they were).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import stat
 import time
 from pathlib import Path
 
@@ -32,15 +34,19 @@ PERSISTENT = True
 KEPT_DIGESTS = 2048
 
 
-def file_key(path: str | Path) -> tuple[int, int, int, int] | None:
-    """(device, inode, size, modification time in ns) of a file: the same for every path to
-    it, other once it is rewritten; None when it cannot be read. (One ``stat`` call: no
-    path resolution.)"""
+def file_key(path: str | Path) -> str | None:
+    """The SHA-256 of a regular file's content, the key of the caches of what is read from
+    it (model descriptions, checks, unpacked folders, kept instances): the same for every path
+    to it and every copy of it, other once its content changes; None when it cannot be read
+    or is not a regular file. Hashed once while the file keeps its size and times (one
+    ``stat`` call then), and at every call while it changed less than :data:`_RACY_NS` ago:
+    a key of its size and times alone would let a rewrite in place within one tick of the
+    file system's clock, its modification time restored, pass for the file before."""
     try:
         st = os.stat(path)
+        return sha256_file(path) if stat.S_ISREG(st.st_mode) else None
     except (OSError, ValueError):
         return None
-    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
 def _stamp(st: os.stat_result) -> tuple[int, int, int]:
@@ -94,11 +100,10 @@ def _remember(path: str | Path, st: os.stat_result, digest: str, started: int) -
     """Keep ``digest`` for the file as ``st`` saw it, unless it was rewritten while it was
     read or changed too shortly before (see :data:`_RACY_NS`)."""
     after = os.stat(path)
-    if _stamp(after) != _stamp(st) or st.st_mtime_ns >= started - _RACY_NS:
-        return
+    if _stamp(after) != _stamp(st) or max(st.st_mtime_ns, st.st_ctime_ns) >= started - _RACY_NS:
+        return  # either time set by a change just before could recur at the next change
     _DIGESTS[(st.st_dev, st.st_ino)] = (*_stamp(st), digest)
-    if st.st_ctime_ns < started - _RACY_NS:  # a status change time set by a change just before could recur
-        _keep_on_disk(st, digest)
+    _keep_on_disk(st, digest)
 
 
 def _disk_path(st: os.stat_result) -> Path:

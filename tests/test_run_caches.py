@@ -112,6 +112,7 @@ def _write(path: Path, rows: list[tuple[float, float]], mtime_ns: int) -> None:
 
 
 def test_a_scenario_file_is_read_again_when_it_changes(tmp_path, monkeypatch):
+    monkeypatch.setattr(filehash, "_RACY_NS", 0)  # the file below was written just now
     path = tmp_path / "s.csv"
     _write(path, [(0.0, 1.0), (1.0, 2.0)], 10**18)
     reads = []
@@ -143,6 +144,67 @@ def test_file_keys_name_one_file_by_every_path_and_change_with_it(tmp_path):
     assert filehash.file_key(a) != before
     assert filehash.file_key(tmp_path / "absent") is None
     assert filehash.sha256_file(a) == filehash.sha256_bytes(a)[1]
+
+
+def test_a_file_whose_status_changed_just_now_is_not_remembered_by_its_times(tmp_path, monkeypatch):
+    """A file copied in with an old modification time (``cp -p``, ``shutil.copy2``) and
+    rewritten in place within one tick of a coarse clock, its times restored, keeps its size and
+    both times: a digest remembered by them would name the old content. Its status change
+    time is recent, so it is hashed again at each use until that is :data:`_RACY_NS` ago."""
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    path = tmp_path / "s.csv"
+    path.write_bytes(b"time,a\n0,1\n")
+    os.utime(path, ns=(10**18, 10**18))
+    digest = filehash.sha256_file(path)
+    assert filehash.known_sha256(path) is None  # not remembered: its status changed just now
+    path.write_bytes(b"time,a\n0,2\n")  # the same size
+    os.utime(path, ns=(10**18, 10**18))
+    assert filehash.sha256_file(path) != digest
+    assert filehash.file_key(path) == filehash.sha256_file(path)
+
+
+def test_a_rewritten_fmu_of_the_same_size_and_times_is_read_again_in_the_process(
+    variant_fmus, tmp_path, monkeypatch
+):
+    """The caches of one process (the model descriptions, the contract check, unpacked
+    folders, kept instances) are keyed by the FMU's content: an FMU file rewritten in place
+    with another model description, the same size and its modification time restored, is
+    read again (here its output ``eps_meas`` is renamed, and the run is refused)."""
+    import shutil
+    import zipfile
+
+    from helicosim.errors import HelicosimError
+    from helicosim.harness import api
+    from helicosim.harness.system.load import load_system
+    from helicosim.paths import default_system
+    from helicosim.scenarios import library
+
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    orig, variant = tmp_path / "orig.fmu", tmp_path / "variant.fmu"
+    shutil.copyfile(variant_fmus["native"]["plant"], orig)
+    with zipfile.ZipFile(orig) as zi, zipfile.ZipFile(variant, "w") as zo:
+        for info in zi.infolist():
+            data = zi.read(info)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'name="eps_meas"', b'name="eps_mezs"')
+            zo.writestr(info, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
+    pad = orig.stat().st_size - variant.stat().st_size
+    assert pad >= 0
+    with zipfile.ZipFile(variant, "a") as zo:
+        zo.comment = b"x" * pad
+    assert variant.stat().st_size == orig.stat().st_size
+    plant = tmp_path / "plant.fmu"
+    system = load_system(default_system("native"))
+    system.components["plant"] = dataclasses.replace(system.components["plant"], fmu=plant)
+    scenario = library.path("stabilization")
+    shutil.copyfile(orig, plant)
+    os.utime(plant, ns=(10**18, 10**18))
+    assert api.run(scenario, system=system, stop_time=1.0, window=(0.0, 1.0)).status == "complete"
+    with open(plant, "r+b") as f:  # in place: the same inode
+        f.write(variant.read_bytes())
+    os.utime(plant, ns=(10**18, 10**18))
+    with pytest.raises(HelicosimError, match="eps_meas"):
+        api.run(scenario, system=system, stop_time=1.0, window=(0.0, 1.0))
 
 
 def test_the_checks_copy_is_a_deep_copy_sharing_the_descriptions():

@@ -514,8 +514,10 @@ def _parse_fast_file(path: Path, checked=None) -> tuple[list[str], np.ndarray] |
 
 
 def _unchanged(path: Path, st: os.stat_result) -> bool:
+    """Whether the file keeps the size and both times ``st`` saw (its status change time
+    moves with every write, even one that restores the modification time)."""
     after = path.stat()
-    return (after.st_size, after.st_mtime_ns) == (st.st_size, st.st_mtime_ns)
+    return all(getattr(after, k) == getattr(st, k) for k in ("st_size", "st_mtime_ns", "st_ctime_ns"))
 
 
 def _plain_file(path: Path) -> tuple[list[str], int, os.stat_result] | None:

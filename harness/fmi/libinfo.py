@@ -24,11 +24,11 @@ def may_run_python(library: Path) -> bool:
         st = Path(library).stat()
     except OSError:
         return True
-    return _may_run_python(str(library), st.st_size, st.st_mtime_ns)
+    return _may_run_python(str(library), st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 @lru_cache(maxsize=64)
-def _may_run_python(path: str, size: int, mtime_ns: int) -> bool:
+def _may_run_python(path: str, size: int, mtime_ns: int, ctime_ns: int) -> bool:
     try:
         info = dynamic_info(Path(path).read_bytes())
     except (OSError, NotElf):

@@ -28,8 +28,8 @@ from helicosim.filehash import file_key
 
 _RTLD_NOW, _RTLD_NOLOAD = 0x2, 0x4  # glibc <dlfcn.h>
 _KEEP = 4  # folders kept per FMU file: a system may hold the same FMU more than once
-_FREE: dict[tuple, list[str]] = {}
-_TAKEN: dict[str, tuple | None] = {}  # folder -> key_of its FMU (None: never reused)
+_FREE: dict[str, list[str]] = {}
+_TAKEN: dict[str, str | None] = {}  # folder -> key_of its FMU (None: never reused)
 #: the archive's folders a run never reads
 _LEFT_IN_ARCHIVE = ("sources/", "documentation/")
 #: this machine's folders of ``binaries/`` (FMI 2.0's and FMI 3.0's names)
@@ -43,9 +43,9 @@ def needed(name: str) -> bool:
     return not name.startswith("binaries/") or name.startswith(_OWN_BINARIES)
 
 
-def key_of(fmu_path: Path) -> tuple | None:
-    """The FMU file's :func:`~helicosim.filehash.file_key` (device, inode, size, modification
-    time); None when it cannot be read."""
+def key_of(fmu_path: Path) -> str | None:
+    """The FMU file's :func:`~helicosim.filehash.file_key` (its content's SHA-256); None when
+    it cannot be read."""
     return file_key(fmu_path)
 
 

@@ -202,8 +202,9 @@ def _shown(md, fmi_type: str) -> str:
 def read_description(path):
     """fmpy's model description of an FMI 2.0 or 3.0 FMU; FMI 3.0 Float64, Int32 and Boolean
     variables carry the type names Real, Integer and Boolean (``fmiVersion`` tells which
-    API the master calls). Read once a process per FMU file (its path, size and
-    modification time): the runs of a sweep or suite share it; nothing changes it. Across
+    API the master calls). Read once a process per FMU content
+    (:func:`~helicosim.filehash.file_key`): the runs of a sweep or suite share it; nothing
+    changes it. Across
     processes the cache keeps fmpy's reading of an FMU file by its bytes' SHA-256
     (``<cache>/descriptions``, pickled, per fmpy and Python version): a command then
     neither parses the XML nor loads lxml."""
