@@ -41,7 +41,7 @@ from helicosim.harness.engine.recorder import (
 )
 from helicosim.harness.engine.recorder import format_csv_rows as format_csv_rows  # the API's name
 from helicosim.harness.engine.scenario import Scenario, read_scenario
-from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
+from helicosim.harness.fmi.numbers import how_to_write, is_decimal, parse_decimal
 from helicosim.harness.fmi.types import value_range
 from helicosim.harness.system.contract import (
     Plan,
@@ -157,7 +157,7 @@ def parse_assignment(text: str) -> tuple[tuple[str, str], object]:
         return (comp, var), v.lower() == "true"
     if not is_decimal(v):
         if any(c.isdigit() for c in v) and _looks_numeric(v):
-            raise HelicosimError(f"--set {text!r}: {v!r} is not a decimal number (write 1000, not 1_000)")
+            raise HelicosimError(f"--set {text!r}: {v!r} is not a decimal number ({how_to_write(v)})")
         return (comp, var), v
     if "." not in v and "e" not in v.lower() and v.lstrip("+-").isdigit():
         return (comp, var), int(v)  # exactly: 4294968296 stays 4294968296 to be range-checked

@@ -264,6 +264,19 @@ def test_number_with_underscore_1_000_is_refused(fmus, tmp_path, capsys, where):
     assert expected in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", ["٠.٠٥", "０.05", "0.0٥"])
+def test_a_number_in_other_digits_than_0_to_9_is_refused(fmus, tmp_path, capsys, value):
+    """``float`` reads every script's decimal digits (``float("٠.٠٥") == 0.05``); a value
+    written so is refused, in ``--set`` and in a scenario cell."""
+    args = [str(_short(tmp_path)), "--set", f"controller.mu_eps={value}"]
+    assert main(["run", *args, "--window", "0", "2", "--out", str(tmp_path / "o")]) == 2
+    assert f"{value!r} is not a decimal number (write numbers in the digits 0-9)" in capsys.readouterr().err
+    csv = tmp_path / "u.csv"
+    csv.write_text(f"time,eps_ref,psi_ref\n0,0,0\n2,{value},0\n")
+    assert main(["run", str(csv), "--window", "0", "2", "--out", str(tmp_path / "o2")]) == 2
+    assert f"row 3, column 'eps_ref': non-numeric value {value!r}" in capsys.readouterr().err
+
+
 # -- 3. sweeps refuse what cannot work ----------------------------------------------------------
 SWEEP = """
 fmus = "native"

@@ -136,6 +136,43 @@ def test_errors_name_the_same_row_and_column_on_both_paths(body, message, tmp_pa
     assert fast[0] == "error" and f"{path}, {message}" in fast[1]
 
 
+HEAD = ("time," + ",".join(COLUMNS) + "\n").encode()
+
+
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        (b"\n" + HEAD + b"0,1,2,3\n1,1,2,3\n", "row 1: the first line is empty"),
+        (b"\xef\xbb\xbf\r\n" + HEAD + b"0,1,2,3\n", "row 1: the first line is empty"),
+        # only "\n", "\r\n" and "\r" end a line: a form feed or U+2028 is a character of its cell
+        (HEAD + b"0,1,2,3\n1,1,2,3\x0c\n2,1,2,3\n", "row 3, column 'F_eps': non-numeric value '3\\x0c'"),
+        (HEAD + b"0,1,2,3\n1,1,\xe2\x80\xa82,3\n", "row 3, column 'psi_ref': non-numeric value '\\u20282'"),
+        (HEAD + b"0,1,2,3\r1,1,x,3\r", "row 3, column 'psi_ref': non-numeric value 'x'"),
+        # a quoted cell over two lines is refused where it starts; the rows after keep their numbers
+        (HEAD + b'0,1,"2\n",3\n1,1,2,3\n', "row 2: a quoted cell runs past the end of its line"),
+        # other scripts' digits and blanks other than spaces and tabs
+        (
+            "time,eps_ref,psi_ref,F_eps\n٠,1,2,3\n".encode(),
+            "row 2, column 'time': non-numeric value '٠': write numbers in the digits 0-9",
+        ),
+        (
+            HEAD + "0,1,2,3\n1,1,２,3\n".encode(),
+            "row 3, column 'psi_ref': non-numeric value '２': write numbers in the digits 0-9",
+        ),
+        (HEAD + "0,1,2,3\n1,1,\u00a02,3\n".encode(), "row 3, column 'psi_ref': non-numeric value '\\xa02'"),
+        # bytes that are not UTF-8: where they are
+        (HEAD + b"0,1,2,3\n1,1,\xe9,3\n", "row 3, column 'psi_ref': not UTF-8 text: byte 0xE9"),
+        (b"time,eps\xe9ref\n0,1\n", "row 1: not UTF-8 text: byte 0xE9"),
+    ],
+)
+def test_odd_characters_are_refused_where_they_stand(raw, message, tmp_path, monkeypatch):
+    path = tmp_path / "s.csv"
+    path.write_bytes(raw)
+    fast = _outcome(path, monkeypatch, True, optional=COLUMNS)
+    assert fast == _outcome(path, monkeypatch, False, optional=COLUMNS)
+    assert fast[0] == "error" and f"{path}, {message}" in fast[1], fast[1]
+
+
 def test_integer_ranges_compare_exactly(tmp_path, monkeypatch):
     # 2**64 is a float equal to float(2**64 - 1): the range check compares Python numbers
     path = tmp_path / "s.csv"

@@ -9,7 +9,7 @@ import re
 
 from helicosim.errors import HelicosimError
 from helicosim.harness.composition import Composition
-from helicosim.harness.fmi.numbers import parse_decimal
+from helicosim.harness.fmi.numbers import how_to_write, parse_decimal
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -31,9 +31,7 @@ def decimal(text: str) -> float:
     try:
         return parse_decimal(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a decimal number (write 1000, not 1_000)"
-        ) from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not a decimal number ({how_to_write(text)})") from None
 
 
 def count(text: str) -> int:

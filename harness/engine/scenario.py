@@ -13,21 +13,24 @@ Every rejection names the file, the row (file line number) and the column.
 
 from __future__ import annotations
 
+import codecs
 import csv
 import json
 import math
 import mmap
 import os
+import re
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
 from helicosim.errors import ScenarioError
 from helicosim.filehash import known_sha256, sha256_bytes, sha256_file
-from helicosim.harness.fmi.numbers import is_decimal, parse_decimal
+from helicosim.harness.fmi.numbers import how_to_write, parse_decimal
 from helicosim.harness.fmi.types import FMI3_INT_RANGES
 from helicosim.paths import cache_dir, keep_in_cache
 
@@ -217,7 +220,7 @@ def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.array_equal(a.view(np.int64), np.ascontiguousarray(b).view(np.int64)))
 
 
-def _fail(path: Path, row: int | None, column: str | None, message: str):
+def _fail(path: Path, row: int | None, column: str | None, message: str) -> NoReturn:
     where = f"{path}"
     if row is not None:
         where += f", row {row}"
@@ -313,8 +316,8 @@ def _parse(
     if raw is None:  # a kept table these expectations refuse: the cell walk words why
         raw = path.read_bytes()
     text = _text(path, raw)
-    rows = list(csv.reader(text.splitlines()))
-    while rows and not any(cell.strip() for cell in rows[-1]):
+    rows = _rows(path, text)
+    while rows and not any(cell.strip(_BLANK) for cell in rows[-1]):
         rows.pop()
     if not rows:
         _fail(path, None, None, "the file is empty")
@@ -327,19 +330,56 @@ def _parse(
         if len(row) != len(header):
             _fail(path, line, None, f"{len(row)} cells, expected {len(header)}")
         for j, cell in enumerate(row):
-            data[i, j] = _cell_value(path, line, header[j], cell, types, i == 0 and not _is_number(row[0]))
+            data[i, j] = _cell_value(path, line, header[j], cell, types, i == 0 and _words(row[0]))
     return _finish(path, digest, header, data, len(rows), t_start, t_stop, types)
 
 
+#: a line ends at "\n", "\r\n" or "\r" (and nowhere else: a form feed or U+2028 is a character
+#: of its cell, which is then refused where it stands)
+_LINE_END = re.compile(r"\r\n|\r|\n")
+#: what may stand around a cell: spaces and tabs (the fast path's set)
+_BLANK = " \t"
+
+
+def _rows(path: Path, text: str) -> list[list[str]]:
+    """The file's rows of cells, one per line (row k is line k); a quoted cell that goes on
+    past the end of its line is refused at the row it starts on."""
+    lines = _LINE_END.split(text)
+    if lines and lines[-1] == "":
+        lines.pop()  # the final line's end
+    reader = csv.reader(lines)
+    rows = []
+    for row in reader:
+        rows.append(row)
+        if reader.line_num != len(rows):
+            _fail(path, len(rows), None, "a quoted cell runs past the end of its line")
+    return rows
+
+
 def _text(path: Path, raw: bytes) -> str:
+    body = raw[len(codecs.BOM_UTF8) :] if raw.startswith(codecs.BOM_UTF8) else raw
     try:
-        return raw.decode("utf-8-sig")
+        return body.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+        # where: the text before the bad byte is UTF-8; its lines and commas give row and column
+        before = _LINE_END.split(body[: exc.start].decode("utf-8"))
+        column = None
+        if len(before) > 1:  # a data row: the header's name of its cell
+            names = next(csv.reader([_LINE_END.split(body.decode("utf-8", "replace"), 1)[0]]), [])
+            j = before[-1].count(",")
+            column = names[j].strip(_BLANK).strip('"') if j < len(names) else None
+        _fail(
+            path,
+            len(before),
+            column,
+            f"not UTF-8 text: byte 0x{body[exc.start]:02X} ({exc.reason}); save the file as UTF-8",
+        )
 
 
 def _check_header(path: Path, cells: list[str], required, optional) -> list[str]:
-    header = [h.strip().strip('"') for h in cells]
+    header = [h.strip(_BLANK).strip('"') for h in cells]
+    if not header:
+        _fail(path, 1, None, "the first line is empty: it must be the header, its first column 'time'")
     if header[0] != "time":
         _fail(path, 1, header[0] if header else None, "the first column must be 'time'")
     seen = set()
@@ -367,7 +407,7 @@ def _check_header(path: Path, cells: list[str], required, optional) -> list[str]
 
 def _cell_value(path: Path, line: int, column: str, cell: str, types, units_row: bool) -> float:
     """One cell's value, or the error that names its row and column."""
-    cell = cell.strip()
+    cell = cell.strip(_BLANK)
     if cell == "":
         _fail(path, line, column, "empty cell")
     kind = types.get(column, "Real")
@@ -383,6 +423,8 @@ def _cell_value(path: Path, line: int, column: str, cell: str, types, units_row:
                 column,
                 f"non-numeric value {cell!r}: a units row is not part of the format (units are SI base units)",
             )
+        if any(c.isdigit() and not c.isascii() for c in cell):
+            _fail(path, line, column, f"non-numeric value {cell!r}: {how_to_write(cell)}")
         _fail(path, line, column, f"non-numeric value {cell!r}")
     if not math.isfinite(value):
         _fail(path, line, column, f"value {cell!r} is not finite")
@@ -746,8 +788,9 @@ def _finish(
     )
 
 
-def _is_number(cell: str) -> bool:
-    return is_decimal(cell)
+def _words(cell: str) -> bool:
+    """Whether a first data row's first cell reads as a unit (no digit at all: ``s``, ``[s]``)."""
+    return not any(c.isdigit() for c in cell)
 
 
 def write_scenario(path: str | Path, columns: dict[str, np.ndarray]) -> None:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import re
 
-_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
+_DECIMAL = re.compile(
+    r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|infinity|nan)", re.IGNORECASE
+)
 
 
 def parse_decimal(text: str) -> float:
@@ -21,3 +23,10 @@ def parse_decimal(text: str) -> float:
 
 def is_decimal(text: str) -> bool:
     return _DECIMAL.fullmatch(text) is not None
+
+
+def how_to_write(text: str) -> str:
+    """What to write instead of ``text``, a value that is not a decimal number, for an error message."""
+    if any(c.isdigit() and not c.isascii() for c in text):
+        return "write numbers in the digits 0-9"
+    return "write 1000, not 1_000"
