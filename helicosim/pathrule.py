@@ -162,6 +162,11 @@ class FolderLock:
             self._acquire(fcntl)
         except OSError as exc:  # the folder's parent cannot be made, or holds no files (/proc)
             self._remove_made()
+            if exc.errno == errno.ELOOP:
+                raise HelicosimError(
+                    f"{self.what} {self.folder}: its lock file {self.path} is a symbolic link; "
+                    "remove it (the lock is written, never through a link)"
+                ) from None
             raise HelicosimError(
                 f"{self.what} {self.folder}: cannot write there: {exc.strerror or exc}"
             ) from None
@@ -181,7 +186,8 @@ class FolderLock:
         self.folder.parent.mkdir(parents=True, exist_ok=True)
         while True:
             try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+                # never through a symbolic link: the lock's file is written (its process id)
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
             except FileNotFoundError:
                 if self.folder.parent.is_dir():  # the file system makes no files there
                     raise

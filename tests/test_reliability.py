@@ -82,6 +82,74 @@ def test_path_rule_refuses_every_escape(tmp_path):
     assert inside(tmp_path / "root", "a/b.json", "name") == (tmp_path / "root" / "a" / "b.json").resolve()
 
 
+@pytest.mark.parametrize("value", ["0", "1", "-1", "abc", "1e9", "²", " 64"])
+def test_a_record_chunk_size_that_is_not_a_whole_number_of_rows_is_refused(
+    fmus, tmp_path, capsys, monkeypatch, value
+):
+    monkeypatch.setenv("HELICOSIM_RECORD_CHUNK_ROWS", value)
+    out = tmp_path / "o"
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"HELICOSIM_RECORD_CHUNK_ROWS={value!r}: expected a whole number of rows, at least 2" in err, err
+    assert not out.exists() and "Traceback" not in err
+
+
+def test_a_lock_file_that_is_a_symbolic_link_is_refused_and_its_target_left_alone(fmus, tmp_path, capsys):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / ".o.lock").symlink_to(victim)
+    out = tmp_path / "o"
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out}: its lock file {tmp_path / '.o.lock'} is a symbolic link" in err, err
+    assert victim.read_text() == "precious" and not out.exists()
+
+
+def test_a_mount_point_is_told_from_a_folder():
+    from helicosim.harness.engine import outputs
+
+    assert outputs._mount_point(Path("/proc")) and outputs._mount_point(Path("/"))
+    assert not outputs._mount_point(ROOT)
+
+
+def test_an_out_that_is_a_mount_point_is_refused_before_the_run(fmus, tmp_path, capsys):
+    """A run is written beside ``--out`` and moved into place: a mounted folder (a volume in
+    a container, say) cannot be replaced, which is said before the run starts."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.decode().strip()}")
+    try:
+        assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(mnt)]) == 2
+        err = capsys.readouterr().err
+        assert f"--out {mnt}: is a mount point" in err and f"(e.g. {mnt / 'run'})" in err, err
+        assert list(mnt.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["mnt", "s.csv"]
+        assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(mnt / "run")]) == 0
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_a_run_that_cannot_be_moved_into_place_says_where_its_record_is(fmus, tmp_path, capsys, monkeypatch):
+    from helicosim.harness.engine import outputs
+
+    out = tmp_path / "o"
+    real = os.replace
+
+    def busy(src, dst):
+        if Path(dst) == out:
+            raise OSError(16, "Device or resource busy")
+        return real(src, dst)
+
+    monkeypatch.setattr(outputs.os, "replace", busy)
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert f"could not move the results into {out}: Device or resource busy; they are in" in err, err
+    assert "Traceback" not in err
+    (kept,) = tmp_path.glob(".o.partial*")
+    assert json.loads((kept / "manifest.json").read_text())["status"] == "complete"
+
+
 @pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
 def test_export_target_dev_null_is_refused(fmus, command, capsys):
     before = os.stat("/dev/null")

@@ -118,6 +118,11 @@ def prepare(out: Path, force: bool = False) -> Target:
                     f"--out {out}: exists and is not a helicosim run folder (no manifest.json); "
                     "choose another folder"
                 )
+            if _mount_point(out):
+                raise HelicosimError(
+                    f"--out {out}: is a mount point: a run is written beside it and moved into place, "
+                    f"which cannot replace a mount point; choose a folder inside it (e.g. {out / 'run'})"
+                )
             foreign = foreign_files(out)
             if foreign:
                 raise HelicosimError(
@@ -134,6 +139,26 @@ def prepare(out: Path, force: bool = False) -> Target:
         lock.release()
         raise
     return Target(out, tmp, lock)
+
+
+def _mount_point(folder: Path) -> bool:
+    """Whether ``folder`` is the root of a mounted file system (or a bind mount, where the
+    kernel's mount table says so)."""
+    try:
+        if os.path.ismount(folder) or folder.stat().st_dev != folder.parent.stat().st_dev:
+            return True
+        mounts = Path("/proc/self/mountinfo").read_text()
+    except OSError:
+        return False
+    # the fifth field of each line is the mount point, with spaces and the like octal-escaped
+    escaped = (
+        str(folder.resolve())
+        .replace("\\", "\\134")
+        .replace(" ", "\\040")
+        .replace("\t", "\\011")
+        .replace("\n", "\\012")
+    )
+    return any(line.split(" ")[4] == escaped for line in mounts.splitlines() if line.count(" ") >= 4)
 
 
 def check_space(
@@ -190,11 +215,19 @@ def commit(target: Target, write: Callable[[Path], None]) -> None:
             ) from None
         final = target.final
         old = None
-        if final.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{final.name}{OLD}", dir=final.parent))
-            os.rmdir(old)
-            os.replace(final, old)
-        os.replace(target.temporary, final)
+        try:
+            if final.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{final.name}{OLD}", dir=final.parent))
+                os.rmdir(old)
+                os.replace(final, old)
+            os.replace(target.temporary, final)
+        except OSError as exc:  # prepare refused what it could foresee; the record stays whole
+            if old is not None and old.exists() and not final.exists():
+                os.replace(old, final)
+            raise SimulationError(
+                f"could not move the results into {final}: {exc.strerror or exc}; "
+                f"they are in {target.temporary}"
+            ) from None
         if old is not None:
             for name in own_files(old):  # a run's own files only (prepare refused anything else)
                 (old / name).unlink(missing_ok=True)

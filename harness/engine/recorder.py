@@ -22,6 +22,8 @@ from typing import BinaryIO
 import numpy as np
 import orjson
 
+from helicosim.errors import HelicosimError
+
 #: rows of a streamed record's buffer (``HELICOSIM_RECORD_CHUNK_ROWS`` overrides it)
 CHUNK_ROWS = 8192
 #: rows formatted and written at a time to results.csv
@@ -34,9 +36,18 @@ CSV_VALUE_BYTES = 25
 
 
 def chunk_rows() -> int:
-    """The rows of a streamed record's buffer (at least 2: row k and row k + 1)."""
+    """The rows of a streamed record's buffer (at least 2: row k and row k + 1);
+    ``HELICOSIM_RECORD_CHUNK_ROWS``, when set, a whole number of rows in the digits 0-9."""
     text = os.environ.get("HELICOSIM_RECORD_CHUNK_ROWS", "")
-    return max(2, int(text)) if text.strip().isdigit() else CHUNK_ROWS
+    if not text:  # unset or empty
+        return CHUNK_ROWS
+    rows = int(text) if text.isascii() and text.isdigit() else 0
+    if rows < 2:
+        raise HelicosimError(
+            f"HELICOSIM_RECORD_CHUNK_ROWS={text!r}: expected a whole number of rows, at least 2 "
+            f"(unset: {CHUNK_ROWS})"
+        )
+    return rows
 
 
 def csv_bytes(data: np.ndarray) -> bytes | memoryview:
