@@ -26,10 +26,17 @@ from pathlib import Path
 import numpy as np
 
 from helicosim import __version__, distinfo
-from helicosim.errors import ContractError, HelicosimError, ScenarioError, SimulationError, SystemFileError
+from helicosim.errors import (
+    ContractError,
+    HelicosimError,
+    InterruptedAfterRun,
+    ScenarioError,
+    SimulationError,
+    SystemFileError,
+)
 from helicosim.filehash import sha256_file
 from helicosim.harness import composition
-from helicosim.harness.engine import outputs, recorder
+from helicosim.harness.engine import lifeline, outputs, recorder
 from helicosim.harness.engine.loop import RunRecord, simulate, step_count
 from helicosim.harness.engine.metrics import columns_read, compute_metrics
 from helicosim.harness.engine.recorder import (
@@ -536,7 +543,38 @@ def run(
         system, scenario, choices, params, set_values, stop_time, window, scenario_scale, stream=stream
     )
     every = _output_every(output_interval, prep.system.step)
-    target = outputs.prepare(Path(out), force) if out is not None else None
+    if out is None:
+        return _run(prep, None, stream, progress, window, measure, every, formats, choices, params,
+                    output_interval, raise_on_failure, wall0)  # fmt: skip
+    # Ctrl-C and SIGTERM outside the loop (which catches them itself) are held until the
+    # record is written whole: then InterruptedAfterRun
+    with lifeline.Finishing() as finishing:
+        target = outputs.prepare(Path(out), force)
+        result = _run(prep, target, stream, progress, window, measure, every, formats, choices, params,
+                      output_interval, False, wall0)  # fmt: skip
+    if finishing.interrupted:
+        raise InterruptedAfterRun(result)
+    if result.status in ("failed", "error") and raise_on_failure:
+        raise SimulationError(result.message + f" (partial results in {result.out})")
+    return result
+
+
+def _run(
+    prep: Prepared,
+    target,
+    stream: bool,
+    progress: bool,
+    window,
+    measure: bool,
+    every: int,
+    formats: tuple[str, ...],
+    choices,
+    params,
+    output_interval: float | None,
+    raise_on_failure: bool,
+    wall0: float,
+) -> RunResult:
+    """:func:`run` once prepared: simulate, measure, and write into ``target`` (None: no files)."""
     rec, metrics = _simulate(prep, target, stream, progress, window, measure, every, formats)
     warnings = _run_warnings(prep, rec)
     manifest = _manifest(prep, rec, choices, params, warnings)

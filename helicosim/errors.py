@@ -39,3 +39,12 @@ class SimulationError(HelicosimError):
         self.component, self.function, self.time = component, function, time
         self.status, self.log = status, log
         super().__init__(message)
+
+
+class InterruptedAfterRun(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM came after a run's last step, while its metrics and files were made:
+    they were finished first, and the run's whole record is in ``result.out``."""
+
+    def __init__(self, result):
+        self.result = result
+        super().__init__("interrupted after the run; its record was written whole")

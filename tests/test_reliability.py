@@ -588,6 +588,50 @@ def test_a_second_signal_while_the_table_is_written_waits_for_it(variant_fmus, t
     assert not list(out.glob(".*.part"))
 
 
+# `helicosim run` signalled after its last step: inside the metrics' pass over the record, or
+# while its files are written
+_RUN_SIGNAL_AFTER_THE_LOOP = """
+import os, sys
+from helicosim.harness import api
+from helicosim.app import main
+
+sig, where = int(sys.argv[1]), sys.argv[2]
+real = getattr(api, where)
+
+def signalled(*args, **kwargs):
+    os.kill(os.getpid(), sig)
+    return real(*args, **kwargs)
+
+setattr(api, where, signalled)
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+@pytest.mark.parametrize("where", ["compute_metrics", "write_results"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_after_the_runs_last_step_waits_for_its_record(fmus, tmp_path, sig, where):
+    """The loop catches a signal itself (the partial record kept); after its last step the
+    signal waits until the metrics and files are written whole, then the command exits 130."""
+    out = tmp_path / "o"
+    args = ["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]
+    proc = popen(
+        [sys.executable, "-c", _RUN_SIGNAL_AFTER_THE_LOOP, str(int(sig)), where, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _, err = finish(proc)
+    assert proc.returncode == 130, err
+    assert (
+        f"interrupted ({signal.Signals(sig).name}) after the run (complete)" in err and "Traceback" not in err
+    )
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["recorded_until"] == 2.0
+    assert len((out / "results.csv").read_text().splitlines()) == 202
+    assert json.loads((out / "metrics.json").read_text())
+    assert not list(tmp_path.glob(".o.*"))  # no temporary folder left beside it
+
+
 # `helicosim suite` interrupted, then signalled again while it prints its table and writes
 # suite.json: the second signal waits for them
 _SUITE_SIGNAL_WHILE_WRITING = """

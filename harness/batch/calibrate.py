@@ -95,7 +95,7 @@ import numpy as np
 from helicosim import figures
 from helicosim.errors import HelicosimError, SystemFileError
 from helicosim.harness.api import resolve_scenario, start_values, strict_json
-from helicosim.harness.batch import pool, sweep, sweep_checks
+from helicosim.harness.batch import sweep, sweep_checks
 from helicosim.harness.batch.sweep import Job
 from helicosim.harness.composition import current as application
 from helicosim.harness.engine import lifeline
@@ -1191,7 +1191,7 @@ def run_calibration(
     system = load_system(spec.system)
     base = load_parameter_set(system, spec.params) if spec.params else {}
     # Ctrl-C or SIGTERM while the outputs are written waits for them (written whole)
-    with pool.Finishing() as finishing:
+    with lifeline.Finishing() as finishing:
         written = write_outputs(spec, res, out, base, system, time.perf_counter() - t0)
         marker.write_text(
             strict_json(

@@ -2,7 +2,7 @@
 
 Workers leave Ctrl-C to the parent between runs (a run catches it itself, see
 :mod:`helicosim.harness.engine.loop`); they end with the parent (:mod:`.lifeline`). On Ctrl-C
-in the parent, SIGTERM (see :func:`sigterm_as_interrupt`) or a run that reports it was
+in the parent, SIGTERM (see :func:`~helicosim.harness.engine.lifeline.sigterm_as_interrupt`) or a run that reports it was
 interrupted, the parent sets the stop event: runs in flight see it within a few milliseconds
 (64 steps of the Python loop, a chunk of the C loop) and end with their partial records, jobs
 not started are cancelled (or return None at once), and a worker still busy after a second
@@ -13,7 +13,7 @@ at a time: ``concurrent.futures.wait()`` would walk every pending future for eac
 ends (quadratic in the number of jobs: 7 s of the parent's CPU for 4,000 jobs).
 
 While the pool runs, the parent's Python handlers of SIGINT and SIGTERM (Ctrl-C's
-KeyboardInterrupt, :func:`sigterm_as_interrupt`) are deferred to the points between two waits
+KeyboardInterrupt, :func:`~helicosim.harness.engine.lifeline.sigterm_as_interrupt`) are deferred to the points between two waits
 (at most :data:`POLL` s apart): raised at any other point, the exception could land inside
 :mod:`concurrent.futures` while it holds a lock (``wait()`` takes every future's lock in turn)
 and leave it held; the pool's manager thread would then wait for it forever, and the
@@ -110,7 +110,7 @@ def run_pool(
     carries the results not given to ``done`` of the runs that ended within a second."""
     ctx = get_context("fork" if fork else "spawn")
     stop = ctx.Event()
-    with Deferred() as signals:
+    with lifeline.Deferred() as signals:
         pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=ctx,
@@ -154,62 +154,6 @@ def run_pool(
             raise PoolInterrupted([]) from None
 
 
-class Deferred:
-    """The Python handlers of SIGINT and SIGTERM, called only by :meth:`deliver` while the
-    block runs (main thread only; a signal ignored or left to the system stays so): a
-    KeyboardInterrupt raised inside a wait on other threads' locks could leave one of them
-    held (the process then hangs at exit), so it is raised between the waits instead."""
-
-    def __init__(self) -> None:
-        self.previous: dict[int, Callable] = {}
-        self.pending: list[int] = []
-
-    def __enter__(self) -> Deferred:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                handler = signal.getsignal(sig)
-                if callable(handler):
-                    self.previous[sig] = handler
-                    signal.signal(sig, self._note)
-        return self
-
-    def _note(self, signum: int, frame: object) -> None:
-        self.pending.append(signum)
-
-    def deliver(self) -> None:
-        """Call the handlers of the signals received since the last call, in their order."""
-        while self.pending:
-            signum = self.pending.pop(0)
-            self.previous[signum](signum, None)
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
-
-
-class Finishing:
-    """Ctrl-C and SIGTERM held while a suite or sweep writes what it has (its table, summary,
-    reports): they are written whole, then ``interrupted`` says whether a signal came meanwhile
-    (a second Ctrl-C after the first stopped the runs, say). Main thread only; SIGTERM is
-    Ctrl-C's twin here (:func:`sigterm_as_interrupt`: the exit code follows the last one)."""
-
-    interrupted = False
-
-    def __enter__(self) -> Finishing:
-        self._restore = sigterm_as_interrupt()
-        self._held = Deferred().__enter__()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._held.__exit__(*exc)
-        try:
-            self._held.deliver()
-        except KeyboardInterrupt:
-            self.interrupted = True
-        finally:
-            self._restore()
-
-
 def _stop(pool: ProcessPoolExecutor, left: set[Future]) -> list:
     """Cancel what has not started; wait at most 1 s for the runs in flight; end a worker
     still busy then. Returns the results of those that ended."""
@@ -231,17 +175,3 @@ def _stop(pool: ProcessPoolExecutor, left: set[Future]) -> list:
             if proc.is_alive():
                 proc.kill()
     return results
-
-
-def sigterm_as_interrupt() -> Callable[[], object]:
-    """SIGTERM stops a suite or sweep as Ctrl-C does (main thread only); returns the restorer."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-    previous = signal.getsignal(signal.SIGTERM)
-
-    def handler(signum, frame):
-        lifeline.note(signum)
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, handler)
-    return lambda: signal.signal(signal.SIGTERM, previous)

@@ -412,7 +412,7 @@ def run_entries(entries: list[Entry], out: Path | None, jobs: int | None = None,
             raise KeyboardInterrupt
 
     preload = ("pyarrow.parquet",) if any(e.checks or e.accept or e.diff for e in entries) else ()
-    restore = pool.sigterm_as_interrupt()
+    restore = lifeline.sigterm_as_interrupt()
     try:
         pool.run_pool(_entry_job, [(e, out) for e in entries], min(jobs, len(entries)), done, preload=preload)
     except pool.PoolInterrupted as exc:
@@ -688,7 +688,7 @@ def _run_checked(
     """Run the checked entries, print the table, write suite.json and the reports."""
     print(f"running {len(entries)} suite entries on {jobs or os.cpu_count()} process(es)...", file=sys.stderr)
     interrupted = False
-    restore = pool.sigterm_as_interrupt()  # between runs too (a run catches signals itself)
+    restore = lifeline.sigterm_as_interrupt()  # between runs too (a run catches signals itself)
     try:
         results = run_entries(
             entries,
@@ -704,7 +704,7 @@ def _run_checked(
         restore()
     # Ctrl-C or SIGTERM now (a second one, after the runs stopped) waits for suite.json and
     # the reports: they are written whole, then the suite ends as interrupted
-    with pool.Finishing() as finishing:
+    with lifeline.Finishing() as finishing:
         for r in results:
             if r.get("diff") is not None:
                 print(f"changes of {r['id']} against its baseline:")

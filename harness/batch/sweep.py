@@ -886,7 +886,7 @@ def _run_dask(jobs: list[Job], bundle: Bundle, scheduler: str, n_jobs: int, done
             client.submit(run_job, job, remote, key=f"helicosim-sweep-{job.key}", pure=False) for job in jobs
         ]
         try:
-            with pool.Deferred() as signals:  # Ctrl-C and SIGTERM between the waits, not inside Dask's
+            with lifeline.Deferred() as signals:  # Ctrl-C and SIGTERM between the waits, not inside Dask's
                 left = set(futures)
                 while left:
                     try:
@@ -955,7 +955,7 @@ def run_sweep(
     seconds = time.perf_counter() - t0
     # Ctrl-C or SIGTERM now (a second one, after the runs stopped) waits for the table and
     # the summary: they are written whole, then the sweep ends as interrupted
-    with pool.Finishing() as finishing:
+    with lifeline.Finishing() as finishing:
         records = [json.loads(paths[j.key].read_text()) for j in all_jobs if paths[j.key].is_file()]
         table = build_table(spec, records, values, screens, only)
         write_table(table, out)
@@ -1052,7 +1052,7 @@ def _run_todo(
             bar.update(1)
 
     interrupted = False
-    restore = pool.sigterm_as_interrupt()  # SIGTERM stops the sweep as Ctrl-C does (exit 143)
+    restore = lifeline.sigterm_as_interrupt()  # SIGTERM stops the sweep as Ctrl-C does (exit 143)
     try:
         if todo:
             bundle = make_bundle(spec)

@@ -92,24 +92,35 @@ def add_arguments(p, app: Composition) -> None:
 
 
 def run(args, app: Composition) -> int:
+    from helicosim.errors import InterruptedAfterRun  # noqa: PLC0415 (lazy: start-up)
     from helicosim.harness.api import run as run_scenario  # noqa: PLC0415 (lazy: start-up)
+    from helicosim.harness.engine import lifeline  # noqa: PLC0415 (lazy: as above)
 
-    result = run_scenario(
-        args.csv,
-        system=system_of(args, app),
-        choices=choices_of(args, app),
-        params=args.params,
-        set_values=args.set_values,
-        out=args.out,
-        stop_time=args.stop_time,
-        window=tuple(args.window) if args.window else None,
-        progress=True,
-        raise_on_failure=False,
-        force=args.force,
-        stream=True,
-        output_interval=args.output_interval,
-        formats=args.formats,
-    )
+    try:
+        result = run_scenario(
+            args.csv,
+            system=system_of(args, app),
+            choices=choices_of(args, app),
+            params=args.params,
+            set_values=args.set_values,
+            out=args.out,
+            stop_time=args.stop_time,
+            window=tuple(args.window) if args.window else None,
+            progress=True,
+            raise_on_failure=False,
+            force=args.force,
+            stream=True,
+            output_interval=args.output_interval,
+            formats=args.formats,
+        )
+    except InterruptedAfterRun as exc:
+        done = exc.result
+        print(
+            f"{app.prog}: interrupted ({lifeline.signal_name()}) after the run ({done.status}), while its "
+            f"record was written: it was finished first; results in {done.out}",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED  # as a run stopped in its loop
     for w in result.warnings[:5]:
         print(f"warning: {w}", file=sys.stderr)
     if result.status == "interrupted":

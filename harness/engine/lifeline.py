@@ -1,5 +1,6 @@
 """Processes that end together: worker processes die with their parent, and a stopped
-suite or sweep knows which signal stopped it (SIGTERM: exit 143, SIGINT: 130).
+suite or sweep knows which signal stopped it (SIGTERM: exit 143, SIGINT: 130); signals held
+while a command writes what it has (:class:`Deferred`, :class:`Finishing`).
 
 A pool worker asks the kernel for SIGKILL when its parent dies (Linux
 ``PR_SET_PDEATHSIG``), so a parent killed with SIGKILL leaves no worker behind; where that
@@ -15,6 +16,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 _PR_SET_PDEATHSIG = 1
@@ -82,3 +84,73 @@ def quiet_dask(level: int = logging.CRITICAL) -> None:
     for name in ["tornado", "tornado.application", *logging.root.manager.loggerDict]:
         if name.split(".")[0] in ("distributed", "tornado"):
             logging.getLogger(name).setLevel(level)
+
+
+class Deferred:
+    """The Python handlers of SIGINT and SIGTERM, called only by :meth:`deliver` while the
+    block runs (main thread only; a signal ignored or left to the system stays so): a
+    KeyboardInterrupt raised inside a wait on other threads' locks could leave one of them
+    held (the process then hangs at exit), so it is raised between the waits instead."""
+
+    def __init__(self) -> None:
+        self.previous: dict[int, Callable] = {}
+        self.pending: list[int] = []
+
+    def __enter__(self) -> Deferred:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    self.previous[sig] = handler
+                    signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.pending.append(signum)
+
+    def deliver(self) -> None:
+        """Call the handlers of the signals received since the last call, in their order."""
+        while self.pending:
+            signum = self.pending.pop(0)
+            self.previous[signum](signum, None)
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+
+class Finishing:
+    """Ctrl-C and SIGTERM held while a suite or sweep writes what it has (its table, summary,
+    reports): they are written whole, then ``interrupted`` says whether a signal came meanwhile
+    (a second Ctrl-C after the first stopped the runs, say). Main thread only; SIGTERM is
+    Ctrl-C's twin here (:func:`sigterm_as_interrupt`: the exit code follows the last one)."""
+
+    interrupted = False
+
+    def __enter__(self) -> Finishing:
+        self._restore = sigterm_as_interrupt()
+        self._held = Deferred().__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._held.__exit__(*exc)
+        try:
+            self._held.deliver()
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
+            self._restore()
+
+
+def sigterm_as_interrupt() -> Callable[[], object]:
+    """SIGTERM stops a suite or sweep as Ctrl-C does (main thread only); returns the restorer."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def handler(signum, frame):
+        note(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)
