@@ -361,19 +361,17 @@ def _text(path: Path, raw: bytes) -> str:
     try:
         return body.decode("utf-8")
     except UnicodeDecodeError as exc:
-        # where: the text before the bad byte is UTF-8; its lines and commas give row and column
-        before = _LINE_END.split(body[: exc.start].decode("utf-8"))
-        column = None
-        if len(before) > 1:  # a data row: the header's name of its cell
-            names = next(csv.reader([_LINE_END.split(body.decode("utf-8", "replace"), 1)[0]]), [])
-            j = before[-1].count(",")
-            column = names[j].strip(_BLANK).strip('"') if j < len(names) else None
-        _fail(
-            path,
-            len(before),
-            column,
-            f"not UTF-8 text: byte 0x{body[exc.start]:02X} ({exc.reason}); save the file as UTF-8",
-        )
+        at, reason = exc.start, exc.reason
+    # where: the text before the bad byte is UTF-8; its lines and commas give row and column
+    before = _LINE_END.split(body[:at].decode("utf-8"))
+    column = None
+    if len(before) > 1:  # a data row: the header's name of its cell
+        names = next(csv.reader([_LINE_END.split(body.decode("utf-8", "replace"), 1)[0]]), [])
+        j = before[-1].count(",")
+        column = names[j].strip(_BLANK).strip('"') if j < len(names) else None
+    _fail(
+        path, len(before), column, f"not UTF-8 text: byte 0x{body[at]:02X} ({reason}); save the file as UTF-8"
+    )
 
 
 def _check_header(path: Path, cells: list[str], required, optional) -> list[str]:
@@ -381,7 +379,7 @@ def _check_header(path: Path, cells: list[str], required, optional) -> list[str]
     if not header:
         _fail(path, 1, None, "the first line is empty: it must be the header, its first column 'time'")
     if header[0] != "time":
-        _fail(path, 1, header[0] if header else None, "the first column must be 'time'")
+        _fail(path, 1, header[0], "the first column must be 'time'")
     seen = set()
     for name in header:
         if not name:
