@@ -4,6 +4,7 @@ where the FMU can hold Python objects, and the records are the same either way."
 from __future__ import annotations
 
 import gc
+import os
 import statistics
 import subprocess
 import sys
@@ -78,7 +79,7 @@ def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkey
     monkeypatch.setattr(instances, "ENABLED", False)  # folders alone (no instance kept)
     instances.free_all()
     system = default_system("native")
-    unpacked._remove_all()
+    unpacked.remove_free()
     extracted = []
     real = unpacked.extract
     monkeypatch.setattr(unpacked, "extract", lambda p, **kw: extracted.append(p) or real(p, **kw))
@@ -86,7 +87,7 @@ def test_native_folders_are_reused_and_give_the_same_record(variant_fmus, monkey
     assert len(extracted) == 2 and sum(len(v) for v in unpacked._FREE.values()) == 2
     again = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     assert len(extracted) == 2  # the second run unpacked nothing
-    unpacked._remove_all()
+    unpacked.remove_free()
     fresh = harness.run("tracking_gust", system=system, stop_time=20.0, window=(0.0, 20.0))
     assert len(extracted) == 4
     assert _digest(first) == _digest(again) == _digest(fresh)
@@ -128,7 +129,7 @@ def test_a_run_unpacks_its_own_platforms_binaries_and_no_sources(variant_fmus, v
 def test_pythonfmu_folders_are_not_kept(variant_fmus):
     from helicosim.harness.fmi import unpacked
 
-    unpacked._remove_all()
+    unpacked.remove_free()
     # what earlier tests of this worker keep (instances of native FMUs kept for reuse hold
     # their folders) is not this run's
     taken = set(unpacked._TAKEN)
@@ -211,7 +212,7 @@ def test_reset_instances_give_the_record_of_fresh_ones(variant_fmus, variant, mo
     system = default_system(variant)
     kw = dict(system=system, stop_time=20.0, window=(0.0, 20.0))
     instances.free_all()
-    unpacked._remove_all()
+    unpacked.remove_free()
     made = []
     cls = master.FMI3Instance if variant == "fmi3" else master.FMI2Instance
     real = cls.slave_class
@@ -390,3 +391,39 @@ def test_a_saved_figure_is_drawn_once_and_has_the_bytes_of_tight_layout_then_sav
     fig.savefig(plain, format="png", dpi=80)
     assert ours.getvalue() == plain.getvalue()
     assert (ours_draws, len(draws)) == (1, 2)
+
+
+SWEEP = """
+fmus = "native"
+scenarios = ["tracking_gust"]
+controllers = ["astw", "pid"]
+params = "paper"
+samples = 2
+stop_time = 1.0
+window = [0.0, 1.0]
+[vary]
+"plant.K_F" = { relative = 0.1 }
+"""
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_a_command_leaves_no_unpacked_fmu_behind(variant_fmus, tmp_path, command):
+    """The instances kept for the next run are freed and their folders removed as the
+    process ends: at exit in the command's process, and, in a sweep's workers (which end
+    past the atexit handlers), by multiprocessing's finalizers."""
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    if command == "run":
+        args = ["run", "tracking_gust", "--fmus", "native", "--stop-time", "1", "--window", "0", "1"]
+    else:
+        (tmp_path / "s.toml").write_text(SWEEP)
+        args = ["sweep", str(tmp_path / "s.toml"), "--jobs", "2"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", *args, "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "TMPDIR": str(own_tmp)},
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in own_tmp.iterdir()) == []

@@ -25,6 +25,7 @@ from __future__ import annotations
 import gc
 import importlib
 import multiprocessing
+import multiprocessing.util
 import queue
 import signal
 import sys
@@ -34,7 +35,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Any
 
-from helicosim.harness.engine import heap, lifeline, loop
+from helicosim.harness.engine import heap, lifeline, loop, reuse
 
 _STOP = None  # in a worker: the parent's stop event
 
@@ -67,6 +68,9 @@ def _worker_init(stop, preload: tuple[str, ...], setup: Callable | None, setup_a
     parent = multiprocessing.parent_process()
     lifeline.die_with_parent(parent.ident if parent is not None else None)
     heap.keep_freed_memory()  # one run after another: each reuses the pages the one before freed
+    # a worker ends with os._exit, past the atexit handlers: its kept instances and their
+    # unpacked folders go with multiprocessing's finalizers, which run before it
+    multiprocessing.util.Finalize(None, reuse.free_all, exitpriority=10)
     # what a job needs after its run (Parquet for baselines) is imported now, so that a job
     # whose results are written returns them at once
     for name in preload:

@@ -16,6 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from helicosim.harness.fmi import unpacked
+
 ENABLED = os.environ.get("HELICOSIM_REUSE", "1") != "0"
 
 
@@ -46,10 +48,12 @@ def keep(key: tuple, kept: Kept) -> bool:
 
 @atexit.register
 def free_all() -> None:
-    """Free every kept instance (also at exit)."""
+    """Free every kept instance (also at exit), then remove the unpacked folders they gave
+    back (at exit this may run after :mod:`~helicosim.harness.fmi.unpacked`'s own clean-up)."""
     while _KEPT:
         _key, kept = _KEPT.popitem()
         try:
             kept.free()
         except Exception:  # noqa: BLE001, S110 - cleanup at exit must go on
             pass
+    unpacked.remove_free()

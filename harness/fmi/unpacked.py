@@ -93,7 +93,8 @@ def give_back(folder: str, library: str | None, reusable: bool) -> None:
 
 
 @atexit.register
-def _remove_all() -> None:
+def remove_free() -> None:
+    """Remove every folder kept for reuse (also at exit)."""
     for folders in _FREE.values():
         for folder in folders:
             shutil.rmtree(folder, ignore_errors=True)
