@@ -4,6 +4,7 @@ this platform, and one with a corrupt binary."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import zipfile
@@ -88,3 +89,41 @@ def test_a_file_that_is_not_an_fmu_is_an_input_error(tmp_path):
     proc = doctor(bad)
     assert proc.returncode == 2 and "not an FMU" in proc.stderr and "Traceback" not in proc.stderr
     assert doctor(tmp_path / "missing.fmu").returncode == 2
+
+
+def test_the_fmpy_trial_writes_only_inside_its_own_folder(variant_fmus, tmp_path):
+    """The trial's archive is made in the doctor's own temporary folder: a link planted in
+    TMPDIR under any name is left alone, nothing is left there, and two doctors at once
+    do not share a file."""
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    for name in ("probe.zip", "probe.fmu"):
+        (own_tmp / name).symlink_to(victim)
+    env = {**os.environ, "TMPDIR": str(own_tmp)}
+    cmd = [sys.executable, "-m", "helicosim", "doctor", "--host", "fmpy"]
+    procs = [
+        subprocess.Popen([*cmd, str(variant_fmus["native"][c])], env=env, stdout=subprocess.PIPE, text=True)
+        for c in ("plant", "controller")
+    ]
+    for proc in procs:
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0 and ": loads" in out, out
+    assert victim.read_text() == "precious"
+    assert sorted(p.name for p in own_tmp.iterdir()) == ["probe.fmu", "probe.zip"]
+
+
+def test_an_archive_with_a_damaged_binary_is_reported_without_a_traceback(variant_fmus, tmp_path):
+    fmu = tmp_path / "Heli3Dof.fmu"
+    fmu.write_bytes(variant_fmus["native"]["plant"].read_bytes())
+    with zipfile.ZipFile(fmu) as z:
+        info = z.getinfo("binaries/linux64/Heli3Dof.so")
+        at = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra) + info.compress_size // 2
+    data = bytearray(fmu.read_bytes())
+    data[at] ^= 0xFF  # one byte of the compressed binary: its CRC no longer matches
+    fmu.write_bytes(bytes(data))
+    proc = doctor(fmu)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "binaries/linux64/Heli3Dof.so: cannot be unpacked" in proc.stdout
+    assert proc.stdout.count("does not load") == 2 and "the archive is damaged" in proc.stdout

@@ -23,6 +23,7 @@ import sys
 import sysconfig
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -111,7 +112,13 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
         for h in hosts:
             d.loads[h], d.advice[h] = False, [advice]
         return d
-    data = archive.read(member)
+    try:
+        data = archive.read(member)
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:  # a damaged member
+        d.say(f"binary {member}: cannot be unpacked ({exc})")
+        for h in hosts:
+            d.loads[h], d.advice[h] = False, ["the archive is damaged: build or download the FMU again"]
+        return d
     py_symbols = _describe_binary(d, member, data)
     front = re.search(rb"libpython3\.\d+\.so[.\d]*", data)
     pylib = python_library()
@@ -119,9 +126,16 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
         _describe_python(d, front, pylib, present)
     fmi3 = str(md.fmiVersion).startswith("3")
     with tempfile.TemporaryDirectory(prefix="helicosim_doctor_") as tmp:
-        archive.extractall(tmp)
+        unzipped = Path(tmp) / "fmu"  # the trial's own files (the fmpy trial's archive) beside it
+        try:
+            archive.extractall(unzipped)
+        except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
+            d.say(f"the archive cannot be unpacked ({exc})")
+            for h in hosts:
+                d.loads[h], d.advice[h] = False, ["the archive is damaged: build or download the FMU again"]
+            return d
         for host in hosts:
-            ok, stages = _trial(host, Path(tmp), md, member, fmi3)
+            ok, stages = _trial(host, unzipped, md, member, fmi3)
             d.say(f"trial ({host}, child process): {stages}")
             d.loads[host] = ok
             if not ok:
