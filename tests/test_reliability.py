@@ -823,6 +823,65 @@ def test_sweep_distributions_inside_the_declared_range_pass_the_check(variant_fm
     assert len(jobs) == 8 and all(v["plant.r_psi"] >= 0.0 and v["plant.K_F"] > 0.0 for v in values)
 
 
+@pytest.mark.parametrize(
+    "name", ["sample", "controller", "status", "feasible", "passed a", "a/max_abs_e_eps_deg"]
+)
+def test_sweep_factor_named_as_a_table_column_is_refused_at_load(tmp_path, capsys, name):
+    spec = _sweep_spec(tmp_path, f'"{name}" = {{ scale = ["F_theta"], uniform = [0.5, 2.0] }}')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: vary.{name}: this name is one of the sweep table's own columns" in err, err
+
+
+def test_sweep_factor_listing_a_column_twice_is_refused_at_load(tmp_path, capsys):
+    spec = _sweep_spec(tmp_path, 'gust = { scale = ["F_theta", "F_theta"], uniform = [0.5, 2.0] }')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    assert f"{spec}: vary.gust.scale: 'F_theta' is listed twice" in capsys.readouterr().err
+
+
+def test_two_runs_that_would_share_a_record_file_are_refused():
+    from helicosim.harness.batch import sweep
+
+    spec = type("Spec", (), {"path": Path("spec.toml")})()
+    jobs = [sweep.Job(0, "s.csv", "x_y", (), ()), sweep.Job(0, "s_x.csv", "y", (), ())]
+    with pytest.raises(HelicosimError, match=r"spec.toml: scenario 's.csv' with controller 'x_y' and scenario "
+                       r"'s_x.csv' with controller 'y' would share the record file runs/00000_s_x_y.json"):  # fmt: skip
+        sweep._check_keys(spec, jobs)
+    sweep._check_keys(spec, jobs[:1])
+
+
+def test_a_screen_that_raises_is_an_input_error_naming_it_and_the_sample(fmus, tmp_path, capsys, monkeypatch):
+    (tmp_path / "myscreen.py").write_text(
+        "def screen(start, columns):\n    raise RuntimeError('no model here')\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
+    spec.write_text(spec.read_text().replace("[vary]", '[feasibility]\nscreen = "myscreen:screen"\n\n[vary]'))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: feasibility: myscreen:screen, sample 0: it raised RuntimeError: no model here" in err, (
+        err
+    )
+    assert "Traceback" not in err
+
+
+def test_a_sweep_summary_names_the_defaults_that_ran_and_counts_only_the_runs_that_ran(fmus, tmp_path):
+    from helicosim.harness.batch import sweep_report
+
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }', samples=1)
+    text = "\n".join(
+        ln for ln in spec.read_text().splitlines() if not ln.startswith(("controllers", "params"))
+    )
+    spec.write_text(text)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 0
+    summary = (tmp_path / "o" / "summary.md").read_text()
+    assert "controllers the system's default (`default`) on the same samples" in summary
+    assert "base parameter set the system's default;" in summary and "None" not in summary
+    assert "1 runs recorded" in summary
+    table = pd.DataFrame({"status": ["complete", "not run", "failed"]})
+    assert sweep_report._recorded(table) == 2
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

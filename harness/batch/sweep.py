@@ -332,8 +332,32 @@ def _distribution(path: Path, key: str, t: VaryTable) -> tuple[str, tuple]:
     return dist, tuple(raw)
 
 
+#: the sweep table's own columns: a varied quantity is a column of its name too
+TABLE_COLUMNS = frozenset(
+    {
+        "sample",
+        "scenario",
+        "controller",
+        "feasible",
+        "screen_reason",
+        "passed",
+        "outcome",
+        "status",
+        "message",
+    }
+)
+
+
 def _parse_varied(path: Path, name: str, t: VaryTable) -> Varied:
     key = f"vary.{name}"
+    if name in TABLE_COLUMNS or name.startswith(("passed ", "screen.")) or "/" in name:
+        raise _err(
+            path,
+            key,
+            "this name is one of the sweep table's own columns (sample, scenario, controller, feasible, "
+            "screen_reason, passed, outcome, status, message, passed <window>, screen.<quantity>, "
+            "<window>/<metric>): name the quantity otherwise",
+        )
     dist, args = _distribution(path, key, t)
     lo = _num(path, f"{key}.min", t.min) if t.min is not None else -math.inf
     hi = _num(path, f"{key}.max", t.max) if t.max is not None else math.inf
@@ -354,6 +378,9 @@ def _parse_varied(path: Path, name: str, t: VaryTable) -> Varied:
         cols = [t.scale] if isinstance(t.scale, str) else t.scale
         if not cols:
             raise _err(path, key, "scale must list scenario columns")
+        twice = sorted({c for c in cols if cols.count(c) > 1})
+        if twice:
+            raise _err(path, f"{key}.scale", f"{twice[0]!r} is listed twice (it would be multiplied twice)")
         if dist == "relative":
             raise _err(path, key, "a scenario factor has no base value: use uniform, normal or choice")
         return Varied(
@@ -722,6 +749,13 @@ def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict])
                 raise HelicosimError(
                     f"{spec.path}: feasibility: {spec.screen.target}, sample {k}: {exc}"
                 ) from None
+            except HelicosimError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - the user's screen failed: say where, not how
+                raise HelicosimError(
+                    f"{spec.path}: feasibility: {spec.screen.target}, sample {k}: it raised "
+                    f"{type(exc).__name__}: {exc}"
+                ) from None
             if not isinstance(r, dict) or not isinstance(r.get("feasible"), (bool, np.bool_)):
                 raise HelicosimError(
                     f"{spec.screen.target}: must return a mapping with feasible = True/False (got {r!r:.200})"
@@ -813,7 +847,22 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
     values = sample_values(spec, base, rep.plan.types)
     sweep_checks.check_sampled(spec, rep.plan, values)
     screens = _screen_all(spec, system, base, values)
-    return _jobs(spec, system, values, screens), values, screens
+    jobs = _jobs(spec, system, values, screens)
+    _check_keys(spec, jobs)
+    return jobs, values, screens
+
+
+def _check_keys(spec: SweepSpec, jobs: list[Job]) -> None:
+    """Every run has a record file of its own (``runs/<sample>_<scenario>_<controller>.json``)."""
+    seen: dict[str, Job] = {}
+    for job in jobs:
+        other = seen.setdefault(job.key, job)
+        if other is not job:
+            raise SystemFileError(
+                f"{spec.path}: scenario {other.scenario!r} with controller {other.controller!r} and scenario "
+                f"{job.scenario!r} with controller {job.controller!r} would share the record file "
+                f"runs/{job.key}.json: rename a scenario or a controller"
+            )
 
 
 def evaluate(window: Window, metrics: dict) -> dict[str, bool]:

@@ -311,7 +311,8 @@ def protections(spec) -> list[str]:
         sets = choices.get(ctrl, {})
         what = ", ".join(f"`{c}.{v} = {x}`" for (c, v), x in sorted(sets.items()))
         text = spec.protections.get(str(ctrl), "none stated")
-        lines.append(f"**{ctrl}**: {text}" + (f" (choice sets {what})" if what else ""))
+        name = "default" if ctrl is None else ctrl  # the table's name of the system's default
+        lines.append(f"**{name}**: {text}" + (f" (choice sets {what})" if what else ""))
     return lines
 
 
@@ -600,14 +601,27 @@ def _sensitivity_section(rep: Report, ranking: pd.DataFrame, h: int) -> None:
         rep.table(ranking, ".2f")
 
 
+def _controllers_text(spec) -> str:
+    return ", ".join("the system's default (`default`)" if c is None else str(c) for c in spec.controllers)
+
+
+def _params_text(spec) -> str:
+    return "the system's default" if spec.params is None else f"`{spec.params}`"
+
+
+def _recorded(table: pd.DataFrame) -> int:
+    """The rows of runs that ran (an infeasible sample not run has a row too)."""
+    return int((table["status"] != "not run").sum()) if "status" in table else len(table)
+
+
 def write_summary(spec, table: pd.DataFrame, out: Path, seconds: float) -> None:
     rep = Report(f"Sweep: {spec.path.name}")
     rep.para(spec.description or "")
     rep.para(
         f"{spec.samples} samples ({spec.sampling}, seed {spec.seed}) of {len(spec.varied)} quantities; scenarios "
-        f"{', '.join(f'`{s}`' for s in spec.scenarios)}; controllers {', '.join(map(str, spec.controllers))} "
-        f"on the same samples; base parameter set `{spec.params}`; system `{spec.system.name}`. "
-        f"{len(table)} runs recorded; this invocation took {seconds:.1f} s."
+        f"{', '.join(f'`{s}`' for s in spec.scenarios)}; controllers {_controllers_text(spec)} "
+        f"on the same samples; base parameter set {_params_text(spec)}; system `{spec.system.name}`. "
+        f"{_recorded(table)} runs recorded; this invocation took {seconds:.1f} s."
     )
     write_sections(rep, spec, table, out)
     (out / "summary.md").write_text(rep.markdown())
