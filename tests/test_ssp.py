@@ -5,8 +5,11 @@ what the harness cannot honour is reported."""
 
 from __future__ import annotations
 
+import html
+import json
 import math
 import os
+import re
 import subprocess
 import sys
 import zipfile
@@ -328,3 +331,75 @@ def test_what_is_wrong_inside_an_ssp_is_named_inside_it(variant_fmus, tmp_path, 
     assert f"contract problem(s) in {corrupt}:" in err, err
     assert f"cannot read the model description of {corrupt}: resources/Heli3Dof.fmu" in err, err
     assert ".cache" not in err, err
+
+
+def _ssd_edited(ssp: Path, target: Path, edit) -> Path:
+    with zipfile.ZipFile(ssp) as src:
+        text = src.read("SystemStructure.ssd").decode()
+    return _edited_ssp(ssp, target, replace=("SystemStructure.ssd", edit(text).encode()))
+
+
+def _annotation_edited(key: str, value):
+    """An edit of the SSD that sets (or, with ``value`` None, removes) ``key`` of the
+    helicosim annotation's JSON."""
+
+    def edit(text: str) -> str:
+        start = text.index("<helicosim:System")
+        begin = text.index(">", start) + 1
+        end = text.index("</helicosim:System>", begin)
+        info = json.loads(html.unescape(text[begin:end]))
+        info[key] = value
+        return text[:begin] + html.escape(json.dumps(info), quote=False) + text[end:]
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        (_annotation_edited("coupling", "Jacobi"), "coupling = 'Jacobi': expected 'gauss-seidel' or 'jacobi'"),
+        (_annotation_edited("step", True), "step = True: expected a number, got a boolean"),
+        (_annotation_edited("step", "0.01"), "step = '0.01': expected a number, got a string"),
+        (_annotation_edited("start_time", "abc"), "start_time = 'abc': expected a number, got a string"),
+        (_annotation_edited("order", 5), "order = 5: expected an array, got an integer"),
+        (_annotation_edited("optional_columns", "F_eps"), "optional_columns = 'F_eps': expected an array"),
+        (_annotation_edited("parameter_sets", ["rig"]), "parameter_sets = ['rig']: expected a table, got an array"),
+        (_annotation_edited("choices", {"controller": {"pid": 2}}), "choices.controller.pid = 2: expected a table"),
+        (_annotation_edited("stepx", 0.01), "unknown key(s) stepx"),
+        (_annotation_edited("default_parameter_set", "rigg"), "default_parameter_set = 'rigg': not one of its"),
+        (lambda t: t.replace('name="plant"', "", 1), "element 2 of the system (Component) has no name"),
+        (lambda t: t.replace('name="controller"', 'name="plant"', 1), "two elements of the system are named 'plant'"),
+        (
+            lambda t: t.replace("<ssd:System ", '<ssd:DefaultExperiment startTime="abc"/><ssd:System ', 1),
+            "DefaultExperiment startTime = 'abc': expected a finite number of seconds",
+        ),
+    ],
+    ids=["coupling", "step-bool", "step-str", "start-str", "order", "optional", "psets", "choices", "unknown",
+         "default", "noname", "duplicate", "default-experiment"],
+)  # fmt: skip
+def test_an_ssp_description_of_the_wrong_shape_is_refused_naming_the_key(
+    variant_fmus, tmp_path, capsys, edit, expected
+):
+    from helicosim.app import main
+
+    ssp = tmp_path / "sys.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--out", str(ssp)]) == 0
+    bad = _ssd_edited(ssp, tmp_path / "bad.ssp", edit)
+    assert main(["check", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: " in err and expected in err and "Traceback" not in err, err
+
+
+def test_a_fixed_step_master_step_that_is_not_a_number_is_refused(variant_fmus, tmp_path, capsys):
+    from helicosim.app import main
+
+    ssp = tmp_path / "sys.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--out", str(ssp)]) == 0
+
+    def edit(text: str) -> str:
+        text = re.sub(r'stepSize="[^"]*"', 'stepSize="abc"', text)
+        return _annotation_edited("step", None)(text)  # null: the master's step counts
+
+    bad = _ssd_edited(ssp, tmp_path / "bad.ssp", edit)
+    assert main(["check", str(bad)]) == 2
+    assert "FixedStepMaster stepSize = 'abc': expected a finite number of seconds" in capsys.readouterr().err

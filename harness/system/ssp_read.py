@@ -25,12 +25,15 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Annotated, Any, Literal
 from xml.etree import ElementTree as ET
 
+import msgspec
 from fmpy import read_model_description
 from fmpy.ssp import ssd as fssd
 from lxml import etree
@@ -43,6 +46,7 @@ from helicosim.paths import cache_dir
 from .model import Component, Connection, MetricSpec, System, parse_metrics
 from .ssp_names import ANNOTATION, UNPACKED
 from .ssp_names import q as _q
+from .typed import convert
 
 #: the SSP 1.0 schemas, by the root element they check (fmpy ships the standard's v1.0.1 files)
 SCHEMAS = {
@@ -198,8 +202,26 @@ def _connection(c) -> fssd.Connection:
     return conn
 
 
+class AnnotationTable(msgspec.Struct, forbid_unknown_fields=True):
+    """The helicosim annotation's JSON: what SSP has no element for (as ``export-ssp`` writes
+    it; the keys of a TOML system file of the same names)."""
+
+    step: Annotated[float, msgspec.Meta(gt=0, description="the communication step [s]")] | None = None
+    coupling: Literal["gauss-seidel", "jacobi"] = "gauss-seidel"
+    order: Annotated[list[str] | None, msgspec.Meta(description="the components' names")] = None
+    start_time: Annotated[float, msgspec.Meta(description="[s]")] | None = None
+    optional_columns: Annotated[list[str], msgspec.Meta(description="system input connectors")] = []
+    parameter_sets: Annotated[dict[str, str], msgspec.Meta(description="name = an .ssv member")] = {}
+    default_parameter_set: str | None = None
+    choices: Annotated[
+        dict[str, dict[str, dict[str, Any]]],
+        msgspec.Meta(description='{GROUP: {OPTION: {"component.variable": value}}}'),
+    ] = {}
+    metrics: Annotated[dict[str, Any], msgspec.Meta(description="the [metrics] table of a system file")] = {}
+
+
 def _annotation(path: Path, root) -> dict:
-    """The helicosim annotation's JSON ({} without one)."""
+    """The helicosim annotation's JSON, its shape checked ({} without one)."""
     info: dict = {}
     for ann in root.iter(_q("ssc:Annotation")):
         if ann.get("type") == ANNOTATION:
@@ -208,6 +230,9 @@ def _annotation(path: Path, root) -> dict:
                 info = json.loads(child.text or "{}") if child is not None else {}
             except json.JSONDecodeError as exc:
                 raise SystemFileError(f"{path}: the {ANNOTATION} annotation is not JSON: {exc}") from None
+            if not isinstance(info, dict):
+                raise SystemFileError(f"{path}: the {ANNOTATION} annotation must be a JSON object")
+            convert(info, AnnotationTable, path, f"annotation {ANNOTATION}")
     return info
 
 
@@ -246,6 +271,14 @@ def read_structure(path: Path, ssd: Path) -> fssd.SystemStructureDescription:
     if sys_el is None:
         raise SystemFileError(f"{path}: the description has no System")
     elements = sys_el.find(_q("ssd:Elements"))
+    names: set[str] = set()
+    for i, el in enumerate(list(elements) if elements is not None else []):
+        name = el.get("name")
+        if not name:
+            raise SystemFileError(f"{path}: element {i + 1} of the system ({_tag(el)}) has no name")
+        if name in names:
+            raise SystemFileError(f"{path}: two elements of the system are named {name!r}")
+        names.add(name)
     system = fssd.System(
         name=sys_el.get("name"),
         description=sys_el.get("description", ""),
@@ -263,10 +296,25 @@ def read_structure(path: Path, ssd: Path) -> fssd.SystemStructureDescription:
     de = None
     if de_el is not None:
         de = fssd.DefaultExperiment()
-        de.startTime = de_el.get("startTime", 0.0)
+        de.startTime = _seconds(path, "DefaultExperiment startTime", de_el.get("startTime", "0"))
     return fssd.SystemStructureDescription(
         name=root.get("name"), system=system, defaultExperiment=de, annotations=[_annotation(path, root)]
     )
+
+
+def _seconds(path: Path, where: str, text: str) -> float:
+    """An attribute's time [s], a finite decimal number (xs:double)."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not math.isfinite(value) or not _DOUBLE.fullmatch(str(text).strip()):
+        raise SystemFileError(f"{path}: {where} = {text!r}: expected a finite number of seconds")
+    return value
+
+
+#: a number as xs:double writes it (what float also reads, less 1_000 and inf)
+_DOUBLE = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 # -- the object model onto the system model ----------------------------------------------------
@@ -381,6 +429,11 @@ def load_ssp(path: str | Path) -> System:
     psets, default = _parameter_sets(path, ssd, sys_obj, info, unsupported)
     if info.get("default_parameter_set"):
         default = info["default_parameter_set"]
+        if default not in psets:
+            raise SystemFileError(
+                f"{path}: annotation {ANNOTATION}.default_parameter_set = {default!r}: not one of its "
+                f"parameter sets (known: {', '.join(sorted(psets)) or 'none'})"
+            )
     order = info.get("order") or list(comps)
     choices = {
         g: {
@@ -488,7 +541,7 @@ def _step(path: Path, info: dict, sys_obj: fssd.System, comps: dict[str, Compone
     step = info.get("step")
     master = sys_obj.simulationInformation.fixedStepMaster
     if step is None and master is not None:
-        step = float(master.stepSize)
+        step = _seconds(path, "FixedStepMaster stepSize", master.stepSize)
     if step is None:
         steps = []
         for c in comps.values():
