@@ -132,3 +132,44 @@ def test_on_rig_with_its_motor_lag_the_container_matches_jacobi(rig_container, t
     for c in ANGLES:
         assert np.max(np.abs(res[c] - jacobi[c].to_numpy())) <= 1e-9, c
     assert np.max(np.abs(jacobi["controller.Vf"].to_numpy())) > 1.0, "the motors are driven"
+
+
+def test_start_values_of_inputs_are_the_containers_as_the_systems(variant_fmus, tmp_path):
+    """An input a scenario column drives starts the container's input of that column at the
+    system's start value (what it holds where the scenario leaves the column out), and an
+    input nothing drives is a container input started at its start value: fmpy runs the
+    container as the harness runs the system."""
+    system = tmp_path / "s.toml"
+    system.write_text(
+        f'extends = "{ROOT / "systems" / "closed_loop_fmi3.toml"}"\ncoupling = "jacobi"\n'
+        "[components.plant]\n"
+        f'fmu = "{variant_fmus["fmi3"]["plant"]}"\n'
+        "start = { F_eps = 0.05 }\n"
+    )
+    fmu = export_fmu(system, tmp_path / "c.fmu", params="paper")
+    starts = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
+    assert starts["F_eps"] == "0.05" and starts["F_theta"] == "0.0"
+    scen = tmp_path / "refs.csv"
+    scen.write_text("time,eps_ref,psi_ref\n0,-0.48,0\n10,0,0\n")  # no F_eps column: it holds 0.05
+    stop = 5.0
+    ours = harness.run(scen, system=system, params="paper", stop_time=stop, window=(0, stop)).df
+    rows = read_csv(str(scen))
+    theirs = simulate_fmu(str(fmu), stop_time=stop, output_interval=0.01, input=rows, output=ANGLES)
+    assert len(theirs) == len(ours) == 501
+    for c in ANGLES:
+        assert np.max(np.abs(theirs[c] - ours[c].to_numpy())) <= 1e-9, c
+    # F_eps driven by nothing: the container's input plant.F_eps, started at the system's 0.05
+    text = (ROOT / "systems" / "closed_loop.toml").read_text().replace('F_eps = ["plant.F_eps"]\n', "")
+    text = text.replace('"params/', f'"{ROOT / "systems" / "params"}/').replace("${fmus}/", "${fmus}/fmi3/")
+    text = text.replace('"F_eps", ', "").replace('coupling = "gauss-seidel"', 'coupling = "jacobi"')
+    text = text.replace("[components.plant]\n", "[components.plant]\nstart = { F_eps = 0.05 }\n", 1)
+    undriven = tmp_path / "undriven.toml"
+    undriven.write_text(text)
+    fmu = export_fmu(undriven, tmp_path / "u.fmu", params="paper")
+    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    assert "F_eps" not in variables
+    assert (variables["plant.F_eps"].causality, variables["plant.F_eps"].start) == ("input", "0.05")
+    ours = harness.run(scen, system=undriven, params="paper", stop_time=stop, window=(0, stop)).df
+    theirs = simulate_fmu(str(fmu), stop_time=stop, output_interval=0.01, input=rows, output=ANGLES)
+    for c in ANGLES:
+        assert np.max(np.abs(theirs[c] - ours[c].to_numpy())) <= 1e-9, c

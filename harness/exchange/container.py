@@ -4,8 +4,10 @@ macOS that runs FMI 2.0 and 3.0 components inside, connected as ``resources/cont
 says).
 
 The container's variables: ``time``; one input per scenario column (it drives the
-component inputs the system's ``[scenario]`` table names; no unit conversion, so they
-must be identity links); every output of every component, as ``component.variable``; and
+component inputs the system's ``[scenario]`` table names, and starts at their start value;
+no unit conversion, so they must be identity links); each component input that nothing
+drives and the system gives a start value, as ``component.variable`` started there; every
+output of every component, as ``component.variable``; and
 every parameter of every component as ``component.variable``, started at the values of the
 chosen parameter set (``--params``) and choices (``--choice GROUP=OPTION``). The
 components' connections are the system's (identity links only: the container converts no
@@ -99,19 +101,58 @@ def _components(system: System, prefer_native: bool) -> tuple[dict, dict]:
     return comps, mds
 
 
-def _inputs(system: System, comps: dict, by_name: dict, variables: list, mappings: dict) -> None:
-    """One input per scenario column, mapped to the component inputs it drives."""
+def _start_text(value, cv: ModelVariable) -> str:
+    """A start value as the container's configuration writes it."""
+    if cv.type == "Boolean":
+        return "true" if str(value).lower() in ("true", "1", "1.0") else "false"
+    return str(value)
+
+
+def _inputs(
+    system: System, plan, comps: dict, by_name: dict, values: dict, variables: list, mappings: dict
+) -> None:
+    """One input per scenario column, mapped to the component inputs it drives and started
+    at their start value (what they hold in a run whose scenario leaves the column out);
+    then each component input that nothing drives and the system gives a start value, as
+    ``component.variable`` started there (else the component would start it at its own)."""
+    driven = {(c, var) for targets in system.scenario_inputs.values() for c, var in targets}
+    driven |= {(ln.dst, ln.dst_var) for ln in plan.links}
     for col, targets in system.scenario_inputs.items():
+        starts = {
+            _start_text(values.get((c, var), by_name[c][var].start or 0.0), by_name[c][var])
+            for c, var in targets
+        }
+        if len(starts) > 1:
+            raise HelicosimError(
+                f"{system.path}: scenario column {col} drives inputs with different start values "
+                f"({', '.join(sorted(starts))}): the container has one input for them"
+            )
         v = ModelVariable(
             name=col,
             type="Float64",
             causality="input",
             variability="continuous",
-            start="0.0",
+            start=starts.pop() if starts else "0.0",
             description=f"scenario column {col} (SI base units)",
         )
         variables.append(v)
         mappings[v] = [(comps[c], by_name[c][var]) for c, var in targets]
+    for name in comps:
+        for cv in by_name[name].values():
+            key = (name, cv.name)
+            if cv.causality != "input" or cv.type not in _TYPES or key in driven or key not in values:
+                continue
+            v = ModelVariable(
+                name=f"{name}.{cv.name}",
+                type=_as_fmi3(cv).type,
+                causality="input",
+                variability=cv.variability or "continuous",
+                start=_start_text(values[key], cv),
+                description=cv.description,
+                unit=cv.unit,
+            )
+            variables.append(v)
+            mappings[v] = [(comps[name], cv)]
 
 
 def _outputs(comps: dict, mds: dict, variables: list, mappings: dict) -> list:
@@ -141,9 +182,7 @@ def _parameters(comps: dict, mds: dict, values: dict, variables: list, mappings:
         for cv in md.modelVariables:
             if cv.causality != "parameter" or cv.type not in _TYPES:
                 continue
-            start = values.get((name, cv.name), cv.start)
-            if cv.type == "Boolean":
-                start = "true" if str(start).lower() in ("true", "1", "1.0") else "false"
+            start = _start_text(values.get((name, cv.name), cv.start), cv)
             v = ModelVariable(
                 name=f"{name}.{cv.name}",
                 type=_as_fmi3(cv).type,
@@ -232,7 +271,7 @@ def export_fmu(
         ModelVariable(name="time", type="Float64", causality="independent", variability="continuous")
     ]
     mappings: dict = {}
-    _inputs(system, comps, by_name, variables, mappings)
+    _inputs(system, plan, comps, by_name, values, variables, mappings)
     outputs = _outputs(comps, mds, variables, mappings)
     _parameters(comps, mds, values, variables, mappings)
     connections = [
