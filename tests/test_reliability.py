@@ -882,6 +882,29 @@ def test_a_sweep_summary_names_the_defaults_that_ran_and_counts_only_the_runs_th
     assert sweep_report._recorded(table) == 2
 
 
+def test_a_resumed_sweep_runs_again_the_records_that_are_not_a_finished_runs(fmus, tmp_path, capsys):
+    """Records are written whole (a temporary file moved into place): one that does not
+    read as the run's record was damaged or edited by hand, and is run again."""
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }', samples=2)
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 0
+    before = pd.read_csv(out / "sweep.csv")
+    runs = sorted((out / "runs").glob("*.json"))
+    assert len(runs) == 4
+    runs[0].write_text(runs[0].read_text()[:40])  # truncated
+    edited = json.loads(runs[1].read_text())
+    runs[1].write_text(json.dumps({**edited, "sample": 7}))
+    runs[2].write_text(json.dumps({**edited, "status": "bogus"}))
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "3 record(s) in" in err and "are not a finished run's record (damaged or edited" in err, err
+    assert "3 to run" in err and "Traceback" not in err
+    after = pd.read_csv(out / "sweep.csv")
+    metrics = [c for c in before.columns if "/" in c]
+    assert metrics and after[metrics].equals(before[metrics])
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

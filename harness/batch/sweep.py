@@ -990,7 +990,19 @@ def run_sweep(
         all_jobs = [j for j in all_jobs if j.sample in set(only)]
     _mark(out, spec, only, known, all_jobs)
     paths = {j.key: _record_path(out, j.key) for j in all_jobs}  # each checked once
-    todo = [j for j in all_jobs if not paths[j.key].is_file()]
+    done = {j.key for j in all_jobs if paths[j.key].is_file()}
+    damaged = [j for j in all_jobs if j.key in done and not _is_record_of(paths[j.key], j)]
+    if damaged:
+        print(
+            f"sweep: {len(damaged)} record(s) in {out / 'runs'} are not a finished run's record (damaged or "
+            f"edited: {', '.join(paths[j.key].name for j in damaged[:3])}{', ...' if len(damaged) > 3 else ''}): "
+            "run again",
+            file=sys.stderr,
+        )
+        for j in damaged:
+            paths[j.key].unlink()
+            done.discard(j.key)
+    todo = [j for j in all_jobs if j.key not in done]
     skipped = len(all_jobs) - len(todo)
     print(
         f"sweep: {spec.samples} samples x {len(spec.scenarios)} scenario(s) x {len(spec.controllers)} "
@@ -1025,6 +1037,28 @@ def run_sweep(
         return lifeline.exit_code()
     print(f"sweep: {len(records)} runs in {seconds:.1f} s; results in {out} (sweep.parquet, summary.html)")
     return 0
+
+
+#: the statuses a finished run's record holds (an interrupted run is not recorded)
+_RECORDED = ("complete", "terminated", "failed", "error")
+
+
+def _is_record_of(path: Path, job: Job) -> bool:
+    """Whether ``path`` holds a finished run's record of ``job``, as :func:`run_job` wrote it."""
+    try:
+        r = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return (
+        isinstance(r, dict)
+        and (r.get("sample"), r.get("scenario"), r.get("controller"))
+        == (job.sample, job.scenario, job.controller)
+        and r.get("status") in _RECORDED
+        and isinstance(r.get("message"), str)
+        and isinstance(r.get("metrics"), dict)
+        and all(isinstance(m, dict) for m in r["metrics"].values())
+        and (not job.trace or "trace" in r)
+    )
 
 
 def _sweep_folder(out: Path, spec: SweepSpec, only: list[int] | None) -> dict | None:
