@@ -94,6 +94,48 @@ def test_a_record_chunk_size_that_is_not_a_whole_number_of_rows_is_refused(
     assert not out.exists() and "Traceback" not in err
 
 
+@pytest.mark.parametrize("damage", ["crc", "member-path"])
+def test_an_fmu_that_cannot_be_unpacked_is_an_input_error_leaving_nothing(variant_fmus, tmp_path, damage):
+    fmu = tmp_path / "Heli3Dof.fmu"
+    source = variant_fmus["native"]["plant"]
+    if damage == "crc":
+        data = bytearray(source.read_bytes())
+        with zipfile.ZipFile(source) as z:
+            info = z.getinfo("binaries/linux64/Heli3Dof.so")
+            at = (
+                info.header_offset
+                + 30
+                + len(info.filename.encode())
+                + len(info.extra)
+                + info.compress_size // 2
+            )
+        data[at] ^= 0xFF  # one byte of the compressed binary: its CRC no longer matches
+        fmu.write_bytes(bytes(data))
+        expected = "Bad CRC-32 for file 'binaries/linux64/Heli3Dof.so'"
+    else:
+        fmu.write_bytes(source.read_bytes())
+        with zipfile.ZipFile(fmu, "a") as z:
+            z.writestr("resources/a:b.txt", "x")
+        expected = "Illegal path resources/a:b.txt"
+    system = tmp_path / "s.toml"
+    system.write_text(
+        f'extends = "{ROOT / "systems" / "closed_loop_native.toml"}"\n[components.plant]\nfmu = "{fmu}"\n'
+    )
+    own_tmp = tmp_path / "tmp"
+    own_tmp.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "helicosim", "run", str(_short(tmp_path)), "--system", str(system)]
+        + ["--window", "0", "2", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "TMPDIR": str(own_tmp)},
+        timeout=300,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert f"{fmu}: cannot unpack the FMU: {expected}" in proc.stderr and "Traceback" not in proc.stderr
+    assert list(own_tmp.iterdir()) == [] and not (tmp_path / "o").exists()
+
+
 def test_a_lock_file_that_is_a_symbolic_link_is_refused_and_its_target_left_alone(fmus, tmp_path, capsys):
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")

@@ -19,11 +19,13 @@ import atexit
 import ctypes
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import fmpy
 from fmpy import extract
 
+from helicosim.errors import HelicosimError
 from helicosim.filehash import file_key
 
 _RTLD_NOW, _RTLD_NOLOAD = 0x2, 0x4  # glibc <dlfcn.h>
@@ -58,7 +60,12 @@ def take(fmu_path: Path) -> str:
         if Path(folder).is_dir():
             _TAKEN[folder] = key
             return folder
-    folder = extract(str(fmu_path), include=needed)
+    folder = tempfile.mkdtemp()
+    try:
+        extract(str(fmu_path), unzipdir=folder, include=needed)
+    except Exception as exc:  # noqa: BLE001 - a damaged archive (BadZipFile), fmpy's refusal of a member's path
+        shutil.rmtree(folder, ignore_errors=True)
+        raise HelicosimError(f"{fmu_path}: cannot unpack the FMU: {exc}") from None
     _TAKEN[folder] = key
     return folder
 
