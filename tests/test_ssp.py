@@ -403,3 +403,31 @@ def test_a_fixed_step_master_step_that_is_not_a_number_is_refused(variant_fmus, 
     bad = _ssd_edited(ssp, tmp_path / "bad.ssp", edit)
     assert main(["check", str(bad)]) == 2
     assert "FixedStepMaster stepSize = 'abc': expected a finite number of seconds" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "old, new, expected",
+    [
+        ('<ssv:Integer value="4096"', '<ssv:Integer value="4_096"', "'4_096' is not a valid Integer (a whole number)"),
+        ('<ssv:Real value="', '<ssv:Real value="NaN" x="', "'NaN' is not a valid Real (a finite decimal number)"),
+        ("</ssv:Parameters>", '<ssv:Parameter name="plant.r_eps"><ssv:Real value="1"/></ssv:Parameter></ssv:Parameters>',
+         "parameter plant.r_eps: given twice"),
+        ("ssv:ParameterSet", "ssv:ParameterSetX", "not an SSP parameter set (its root is ParameterSetX"),
+    ],
+    ids=["underscore", "nan", "twice", "root"],
+)  # fmt: skip
+def test_a_parameter_value_the_ssv_schema_refuses_is_refused_naming_the_member(
+    variant_fmus, tmp_path, capsys, old, new, expected
+):
+    from helicosim.app import main
+
+    ssp = tmp_path / "sys.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--params", "rig", "--out", str(ssp)]) == 0
+    with zipfile.ZipFile(ssp) as z:
+        text = z.read("resources/rig.ssv").decode()
+    assert old in text, text[:600]
+    edited = text.replace(old, new, -1 if "ParameterSet" in old else 1)  # the root: its start and end tags
+    bad = _edited_ssp(ssp, tmp_path / "bad.ssp", replace=("resources/rig.ssv", edited.encode()))
+    assert main(["check", str(bad)]) == 2
+    out = capsys.readouterr().out
+    assert f"{bad}: resources/rig.ssv: " in out and expected in out, out

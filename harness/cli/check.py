@@ -27,7 +27,8 @@ def add_arguments(p, app: Composition) -> None:
 def run(args, app: Composition) -> int:
     from helicosim.harness.system.contract import check  # noqa: PLC0415 (lazy: start-up)
     from helicosim.harness.system.load import load_system  # noqa: PLC0415 (lazy: start-up)
+    from helicosim.harness.system.ssp_names import in_archives  # noqa: PLC0415 (lazy: start-up)
 
     rep = check(load_system(system_of(args, app)), load_binaries=True)
-    print(rep.text())
+    print(in_archives(rep.text()))  # an SSP's members named in it, not in the cache's copy
     return EXIT_OK if rep.ok else EXIT_BAD_INPUT

@@ -94,6 +94,10 @@ def read_ssv(path: Path, prefix: str = "") -> dict[str, object]:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
         raise SystemFileError(f"{path}: not a readable SSP parameter set: {exc}") from None
+    if root.tag != _q("ssv:ParameterSet"):
+        raise SystemFileError(
+            f"{path}: not an SSP parameter set (its root is {_tag(root)}, not ParameterSet)"
+        )
     return parameter_values(_parameter_set(root), path, prefix)
 
 
@@ -120,18 +124,27 @@ def parameter_values(pset: fssd.ParameterSet, where, prefix: str = "") -> dict[s
         name, kind, value = p.name, p.type, p.value
         if prefix and name.startswith(prefix):
             name = name[len(prefix) :]
-        try:
-            if kind == "Real":
-                out[name] = float(value)
-            elif kind in ("Integer", "Enumeration"):
-                out[name] = int(value)
-            elif kind == "Boolean":
-                out[name] = value in ("true", "1")
-            else:
-                raise SystemFileError(f"{where}: parameter {name}: {kind} values are not supported")
-        except (TypeError, ValueError):
-            raise SystemFileError(f"{where}: parameter {name}: {value!r} is not a valid {kind}") from None
+        if name in out:
+            raise SystemFileError(f"{where}: parameter {name}: given twice")
+        text = str(value).strip() if value is not None else ""
+        if kind == "Real" and _DOUBLE.fullmatch(text) and math.isfinite(float(text)):
+            out[name] = float(text)
+        elif kind in ("Integer", "Enumeration") and _INTEGER.fullmatch(text):
+            out[name] = int(text)
+        elif kind == "Boolean" and text in ("true", "false", "1", "0"):
+            out[name] = text in ("true", "1")
+        elif kind not in ("Real", "Integer", "Enumeration", "Boolean"):
+            raise SystemFileError(f"{where}: parameter {name}: {kind} values are not supported")
+        else:
+            written = {"Real": "a finite decimal number", "Boolean": "true, false, 1 or 0"}.get(
+                kind, "a whole number"
+            )
+            raise SystemFileError(f"{where}: parameter {name}: {value!r} is not a valid {kind} ({written})")
     return out
+
+
+#: xs:int as SSP writes it
+_INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
 def _connectors(el) -> list[fssd.Connector]:
