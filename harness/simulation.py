@@ -31,7 +31,7 @@ from helicosim.errors import HelicosimError, SimulationError
 from helicosim.harness.api import RunResult, prepare
 from helicosim.harness.engine import loop as master
 from helicosim.harness.engine import schedule
-from helicosim.harness.system.contract import _fits
+from helicosim.harness.system.contract import fits
 
 
 @dataclass(frozen=True)
@@ -214,7 +214,7 @@ class Simulation:
         if value is None:
             self._overrides.pop((comp, var), None)
             return
-        if not _fits(v.type, value):
+        if not fits(v.type, value):
             raise HelicosimError(f"Simulation.set: {name} = {value!r} is not a valid {v.type}")
         self._overrides[(comp, var)] = value
 

@@ -947,6 +947,49 @@ def test_a_resumed_sweep_runs_again_the_records_that_are_not_a_finished_runs(fmu
     assert metrics and after[metrics].equals(before[metrics])
 
 
+@pytest.mark.parametrize(
+    "vary, expected",
+    [
+        ('"plant.tau_m" = { choice = [0.01, "b"] }', None),  # mixed: refused at load
+        ('"plant.tau_m" = { choice = ["a", "b"] }', "choice lists 'a', which is not a valid finite Real value of plant.tau_m"),
+        ('"plant.tau_m" = { choice = [0.01, nan] }', "choice lists nan, which is not a valid finite Real value of plant.tau_m"),
+        ('"controller.prefilter" = { uniform = [0.0, 1.0] }', "which is not a valid Boolean value of controller.prefilter"),
+    ],
+    ids=["mixed", "strings", "nan", "uniform-boolean"],
+)  # fmt: skip
+def test_sweep_values_that_are_not_of_the_variables_type_are_refused_before_the_first_run(
+    fmus, tmp_path, capsys, vary, expected
+):
+    spec = _sweep_spec(tmp_path, vary)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: vary." in err and (expected is None or expected in err), err
+    assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
+
+
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        (("stop_time = 2.0", "stop_time = -1.0"), "stop_time = -1: must lie after the system's start time 0 s"),
+        (("stop_time = 2.0", "stop_time = 0.0"), "stop_time = 0: must lie after the system's start time 0 s"),
+        (("stop_time = 2.0", "stop_time = 999.0"), "stop_time = 999: the scenario tracking_gust ends at 200 s"),
+        (("window = [0.0, 2.0]\n", ""), "the system's metric window (give window = [T0, T1] in the spec): span "
+                                        "[80, 200] s lies outside the run [0, 2] s of tracking_gust"),
+    ],
+    ids=["negative", "zero", "past-the-scenario", "system-window"],
+)  # fmt: skip
+def test_a_sweep_stop_time_or_window_no_run_can_meet_is_refused_naming_the_spec(
+    fmus, tmp_path, capsys, edit, expected
+):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
+    assert edit[0] in spec.read_text()
+    spec.write_text(spec.read_text().replace(*edit))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: {expected}" in err, err
+    assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

@@ -702,16 +702,32 @@ def _columns_apart(data: np.ndarray, keep: list[int]) -> np.ndarray:
 
 # -- the sweep -----------------------------------------------------------------------
 def _check_windows(spec: SweepSpec, system: System) -> None:
-    """Every window inside every scenario's run span, found before anything runs."""
+    """The stop time after the start and inside every scenario, and every window inside
+    every scenario's run span (the system's metric window where the spec gives no span),
+    found before anything runs."""
+    t0 = system.start_time
+    if spec.stop_time is not None and not spec.stop_time > t0:
+        raise SystemFileError(
+            f"{spec.path}: stop_time = {spec.stop_time:g}: must lie after the system's start time {t0:g} s"
+        )
     for scen in spec.scenarios:
         sc = read_scenario(
-            resolve_scenario(scen), system.required_columns, system.optional_columns,
-            t_start=system.start_time, t_stop=spec.stop_time,
+            resolve_scenario(scen), system.required_columns, system.optional_columns, t_start=t0
         )  # fmt: skip
-        t0 = system.start_time
-        t1 = spec.stop_time if spec.stop_time is not None else float(sc.time[-1])
+        end = float(sc.time[-1])
+        if spec.stop_time is not None and spec.stop_time > end + 1e-9:
+            raise SystemFileError(
+                f"{spec.path}: stop_time = {spec.stop_time:g}: the scenario {scen} ends at {end:g} s"
+            )
+        t1 = spec.stop_time if spec.stop_time is not None else end
         for w in spec.windows:
-            sweep_checks.check_span_inside(f"{spec.path}: windows.{w.name}", w.span, t0, t1, scen)
+            if w.span is not None:
+                sweep_checks.check_span_inside(f"{spec.path}: windows.{w.name}", w.span, t0, t1, scen)
+            else:  # the system's metric window
+                sweep_checks.check_span_inside(
+                    f"{spec.path}: the system's metric window (give window = [T0, T1] in the spec)",
+                    system.metrics.window, t0, t1, scen,
+                )  # fmt: skip
 
 
 def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict]) -> dict:

@@ -242,6 +242,18 @@ def check_sampled(spec, plan, values: list[dict]) -> None:
             continue
         comp, var = v.start
         x = next(x for x in plan.descriptions[comp].modelVariables if x.name == var)
+        listed = [("lists", value) for value in v.args] if v.dist == "choice" else []
+        integer = x.type in INTEGER_RANGES or x.type in INT_RANGES
+        for what, value in [*listed, *((f"sample {k} draws", row[v.name]) for k, row in enumerate(values))]:
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if integer and number:
+                continue  # its range and roundness: below, worded for its type
+            if not (contract.fits(x.type, value) and (not number or math.isfinite(value))):
+                real = x.type in ("Real", "Float32", "Float64")
+                raise SystemFileError(
+                    f"{spec.path}: vary.{v.name}: {'choice ' if what == 'lists' else ''}{what} {value!r}, which is "
+                    f"not a valid {'finite ' if real else ''}{x.type} value of {comp}.{var}: give values of its type"
+                )
         if x.type not in INTEGER_RANGES and x.type not in INT_RANGES:
             continue
         lo = float(x.min) if x.min is not None else -math.inf

@@ -653,7 +653,7 @@ def start_value_problems(plan: Plan, system: System, values, role: str = "start 
                 f"{role}: {comp}.{var} has causality {v.causality}; "
                 "only parameters and inputs take start values"
             )
-        elif not _fits(v.type, values[(comp, var)]):
+        elif not fits(v.type, values[(comp, var)]):
             why = integer_problem(v.type, values[(comp, var)]) or f"is not a valid {v.type}"
             problems.append(f"{role}: {comp}.{var} = {values[(comp, var)]!r} {why}")
         else:
@@ -687,7 +687,7 @@ def _range_problem(v, value) -> str | None:
     return None
 
 
-def _fits(fmi_type: str, value) -> bool:
+def fits(fmi_type: str, value) -> bool:
     """Whether a start value can be set as a variable of this FMI type."""
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if fmi_type in ("Real", "Float32"):
