@@ -431,3 +431,14 @@ def test_a_parameter_value_the_ssv_schema_refuses_is_refused_naming_the_member(
     assert main(["check", str(bad)]) == 2
     out = capsys.readouterr().out
     assert f"{bad}: resources/rig.ssv: " in out and expected in out, out
+
+
+def test_an_ssp_exported_again_keeps_its_metrics(variant_fmus, tmp_path):
+    from helicosim.app import main
+
+    first, again = tmp_path / "a.ssp", tmp_path / "b.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--out", str(first)]) == 0
+    assert main(["export-ssp", str(first), "--out", str(again)]) == 0
+    assert load_system(again).metrics == load_system(first).metrics
+    runs = [harness.run("tracking_gust", system=s, stop_time=5.0, window=(0.0, 5.0)) for s in (first, again)]
+    assert len(runs[0].metrics) > 10 and runs[1].metrics == runs[0].metrics

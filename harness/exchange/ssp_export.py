@@ -33,7 +33,7 @@ from helicosim.harness.system.model import System
 from helicosim.harness.system.ssp_names import ANNOTATION, HELICOSIM_NS, OMS_ANNOTATION, OMS_NS
 from helicosim.harness.system.ssp_names import fmt as _fmt
 from helicosim.harness.system.ssp_names import q as _q
-from helicosim.harness.system.ssp_read import schema_problems
+from helicosim.harness.system.ssp_read import annotation_of, schema_problems
 from helicosim.harness.system.toml import _read_with_base, placeholders
 from helicosim.pathrule import export, export_target
 
@@ -211,7 +211,13 @@ def _connections(sys_el, plan) -> None:
 
 def _annotations(sys_el, system: System, pset_files: dict, bound: str | None) -> None:
     """OMSimulator's master annotation, then the harness's: what SSP has no element for."""
-    raw = _read_with_base(Path(system.path), placeholders()) if Path(system.path).suffix == ".toml" else {}
+    source = Path(system.path)
+    if source.suffix.lower() == ".toml":
+        raw = _read_with_base(source, placeholders())
+    elif source.suffix.lower() in (".ssp", ".ssd"):  # an SSP exported again: its annotation's tables
+        raw = annotation_of(source)
+    else:
+        raw = {}
     info = {
         "step": system.step,
         "coupling": system.coupling,

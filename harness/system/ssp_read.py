@@ -425,6 +425,14 @@ def _transform(
         raise SystemFileError(f"{path}: {what}: the linear transformation is not numeric") from None
 
 
+def annotation_of(path: str | Path) -> dict:
+    """The helicosim annotation's JSON of an SSP archive or an .ssd file (its shape checked;
+    {} without one): what an export of the system carries on, the metrics' table as written."""
+    path = Path(path).resolve()
+    ssd = _unpacked(path) / "SystemStructure.ssd" if path.suffix.lower() == ".ssp" else path
+    return read_structure(path, ssd).annotations[0]
+
+
 def load_ssp(path: str | Path) -> System:
     """A :class:`System` from an SSP archive or an .ssd file (see the module docstring)."""
     path = Path(path).resolve()
