@@ -54,6 +54,31 @@ def _suite(tmp_path, *entries: str) -> Path:
     return p
 
 
+def test_suite_fmus_on_an_entry_of_another_system_is_refused_and_switches_a_shipped_one(
+    variant_fmus, tmp_path, capsys
+):
+    """--fmus chooses the FMUs of the shipped system: an entry on a system file of its own
+    would run its own FMUs whatever --fmus says, so that is refused; an entry naming a
+    shipped variant runs on the variant asked for."""
+    from helicosim.harness.batch import suite
+
+    own = tmp_path / "own.toml"
+    own.write_text(f'extends = "{ROOT / "systems" / "closed_loop_native.toml"}"\n')
+    manifest = _suite(tmp_path, f'id = "a"\nscenario = "stabilization"\nsystem = "{own}"')
+    assert main(["suite", str(manifest), "--fmus", "fmi3", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"{manifest}: entry[0] (a).system = '{own}': --fmus fmi3 chooses the FMUs of the shipped system"
+        in err
+    )
+    shipped = _suite(
+        tmp_path,
+        f'id = "a"\nscenario = "stabilization"\nsystem = "{ROOT / "systems" / "closed_loop_native.toml"}"',
+    )
+    (entry,) = suite.load_manifest(shipped, "fmi3").entries
+    assert Path(entry.system).name == "closed_loop_fmi3.toml"
+
+
 # -- 1. paths: nothing outside --out -----------------------------------------------------------
 @pytest.mark.parametrize("bad_id", ["../victim/precious", "..", ".", "", "a/b", "/abs", ".hidden"])
 def test_suite_id_that_is_not_a_name_is_refused_and_nothing_outside_out_is_touched(

@@ -59,7 +59,7 @@ from helicosim.pathrule import (
     holds_out_lock,
     inside,
 )
-from helicosim.paths import default_system, package_dir
+from helicosim.paths import SYSTEM_VARIANTS, default_system, package_dir
 
 _SPAN = msgspec.Meta(description="[T0, T1] in seconds")
 _BOUNDS = msgspec.Meta(description="metric = number")
@@ -183,8 +183,15 @@ def _entry(path: Path, i: int, defaults: dict, raw: dict, default_checks: list, 
     check_name(t.id, f"{path}: entry[{i}].id")  # it names the entry's folder
     csv = (path.parent / t.csv).resolve() if t.csv is not None else None
     system = (path.parent / t.system).resolve() if t.system is not None else default_system()
-    if fmus is not None and system == default_system().resolve():
-        system = default_system(fmus)  # the shipped loop on the chosen FMU variant
+    if fmus is not None:
+        shipped = {default_system(v).resolve() for v in SYSTEM_VARIANTS}
+        if system.resolve() not in shipped and system.is_file():  # (a missing file: said below)
+            raise SystemFileError(
+                f"{path}: entry[{i}] ({t.id}).system = {t.system!r}: --fmus {fmus} chooses the FMUs of the "
+                "shipped system only; leave --fmus out, or give the entry the shipped system"
+            )
+        if system.resolve() in shipped:
+            system = default_system(fmus)  # the shipped loop on the chosen FMU variant
     checks = default_checks + criteria.parse_checks(
         raw.get("check", []), f"{path}: entry[{i}] ({t.id}).check"
     )
