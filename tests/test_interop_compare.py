@@ -103,3 +103,25 @@ def test_the_readme_compare_example_exits_0(variant_fmus, tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "FLAGGED" not in proc.stdout
+
+
+def test_a_master_named_in_masters_that_cannot_run_fails_the_command(variant_fmus, tmp_path):
+    """On FMI 3.0 FMUs libcosim and fmpy's SSP master do not run: named in --masters, that
+    fails the command (exit 1, saying which); from the default list they are skipped with
+    the reason."""
+
+    def compare(*masters: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "helicosim", "compare", "tracking_gust", "--fmus", "fmi3", *masters,
+             "--stop-time", "1", "--out", str(tmp_path / "o")],
+            capture_output=True,
+            text=True,
+        )  # fmt: skip
+
+    named = compare("--masters", "helicosim,libcosim,fmpy-ssp")
+    assert named.returncode == 1, named.stderr
+    assert "compare: not run: libcosim, fmpy-ssp (see above)" in named.stderr
+    assert "not run: it supports FMI 2.0 components only" in named.stdout
+    default = compare()
+    assert default.returncode == 0, default.stderr
+    assert "not run: it supports FMI 2.0 components only" in default.stdout

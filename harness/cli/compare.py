@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from helicosim.harness.composition import Composition
@@ -17,6 +18,9 @@ from .options import (
     system_of,
 )
 
+#: the masters compared when --masters is not given
+DEFAULT_MASTERS = "helicosim,helicosim-jacobi,libcosim,fmpy-ssp"
+
 NAME = "compare"
 HELP = "one scenario through several masters, with the differences their semantics explain"
 DESCRIPTION = (
@@ -31,7 +35,10 @@ DESCRIPTION = (
 def add_arguments(p, app: Composition) -> None:
     p.add_argument("csv", metavar="SCENARIO", help="scenario CSV or shipped scenario name")
     p.add_argument(
-        "--masters", default="helicosim,helicosim-jacobi,libcosim,fmpy-ssp", help="comma-separated masters"
+        "--masters",
+        default=None,
+        help=f"comma-separated masters (default: {DEFAULT_MASTERS}; those the system does not suit are "
+        "skipped with the reason, where a master named here that does not run fails the command)",
     )
     system_argument(p, app)
     fmus_option(p, app)
@@ -58,9 +65,10 @@ def run(args, app: Composition) -> int:
     from helicosim.harness.exchange.ssp_export import export_ssp  # noqa: PLC0415 (lazy: start-up)
     from helicosim.harness.hosts.compare import compare, parse_tolerances, text  # noqa: PLC0415 (lazy: start-up)
 
+    asked = [m.strip() for m in (args.masters or DEFAULT_MASTERS).split(",") if m.strip()]
     result = compare(
         args.csv,
-        [m.strip() for m in args.masters.split(",") if m.strip()],
+        asked,
         system=system_of(args, app),
         choices=choices_of(args, app),
         params=args.params,
@@ -75,4 +83,8 @@ def run(args, app: Composition) -> int:
     print(text(result))
     print(f"results in {result['out']} (compare.json, compare.png)")
     flagged = [m for m, e in result["masters"].items() if str(e.get("label", "")).startswith("FLAGGED")]
+    missing = [m for m, e in result["masters"].items() if str(e.get("note", "")).startswith("not run")]
+    if args.masters is not None and missing:  # named by the user: a comparison asked for did not happen
+        print(f"{app.prog}: compare: not run: {', '.join(missing)} (see above)", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_FAILED if flagged else EXIT_OK
