@@ -1015,6 +1015,18 @@ def test_a_sweep_stop_time_or_window_no_run_can_meet_is_refused_naming_the_spec(
     assert not (tmp_path / "o" / "runs").exists(), "no sample ran"
 
 
+@pytest.mark.parametrize("key, table", [("metrics", 'metrics = ["nope"]'), ("compare", 'compare = "nope"'),
+                                        ("worst", 'worst = "nope"')])  # fmt: skip
+def test_sweep_report_naming_a_metric_the_system_does_not_compute_is_refused(
+    fmus, tmp_path, capsys, key, table
+):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
+    spec.write_text(spec.read_text() + f"\n[report]\n{table}\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    assert f"{spec}: report.{key}: the system computes no metric 'nope'" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "runs").exists()
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

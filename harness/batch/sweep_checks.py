@@ -326,6 +326,15 @@ def check_criteria(spec, system, plan) -> None:
     for w in windows:
         where = f"windows.{w.name}" if hasattr(w, "span") and w.name != "window" else "criteria"
         check_bounds(names, f"{spec.path}: {where}", w.max, w.min)
+    # the summary's metrics: [report] metrics, worst and compare
+    reported = [("metrics", m) for m in getattr(spec, "metrics", None) or []]
+    reported += [(key, getattr(spec, key, None)) for key in ("worst", "compare")]
+    for key, metric in reported:
+        if metric is not None and metric not in names:
+            raise SystemFileError(
+                f"{spec.path}: report.{key}: the system computes no metric {metric!r} "
+                f"(metrics: {', '.join(sorted(names))})"
+            )
 
 
 def check_span_inside(where: str, span, t0: float, t1: float, scenario) -> None:
