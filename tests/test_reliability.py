@@ -1027,6 +1027,25 @@ def test_sweep_report_naming_a_metric_the_system_does_not_compute_is_refused(
     assert not (tmp_path / "o" / "runs").exists()
 
 
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        (('params = "paper"', 'params = "papr"'), "params = 'papr': not a parameter set of"),
+        (('["tracking_gust"]', '["trackng_gust"]'), "scenarios[0]: trackng_gust: no such scenario file"),
+        (('fmus = "native"', 'fmus = "nativ"'), "fmus = 'nativ': expected 'python' or 'native' or 'fmi3'"),
+    ],
+    ids=["params", "scenario", "fmus"],
+)
+def test_a_sweep_name_that_names_nothing_is_refused_naming_the_spec_and_key(
+    fmus, tmp_path, capsys, edit, expected
+):
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
+    assert edit[0] in spec.read_text()
+    spec.write_text(spec.read_text().replace(*edit))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
+    assert f"{spec}: {expected}" in capsys.readouterr().err
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

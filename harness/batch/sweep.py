@@ -93,7 +93,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 import numpy as np
 
-from helicosim.errors import HelicosimError, SystemFileError
+from helicosim.errors import HelicosimError, ScenarioError, SystemFileError
 from helicosim.filehash import sha256_file
 from helicosim.harness.api import resolve_scenario, run, start_values, strict_json
 from helicosim.harness.batch import pool, sweep_checks
@@ -171,7 +171,9 @@ class SweepTable(msgspec.Struct, forbid_unknown_fields=True):
     ]
     description: str = ""
     system: Annotated[str, msgspec.Meta(description="a system file, relative to this file")] | None = None
-    fmus: str | None = None
+    fmus: Annotated[
+        Literal["python", "native", "fmi3"] | None, msgspec.Meta(description="the shipped system's FMU build")
+    ] = None
     controllers: Any = None  # read below as written
     params: str | None = None
     sampling: Literal["random", "lhs"] = "random"
@@ -465,6 +467,11 @@ def load_spec(path: str | Path) -> SweepSpec:
     )
     scenarios = [str((path.parent / s).resolve()) if s.endswith(".csv") else s for s in t.scenarios]
     sweep_checks.check_scenario_names(path, t.scenarios)
+    for i, s in enumerate(scenarios):
+        try:
+            resolve_scenario(s)
+        except ScenarioError as exc:
+            raise SystemFileError(f"{path}: scenarios[{i}]: {exc}") from None
     controllers = doc.get("controllers", [None])
     if not isinstance(controllers, list) or not controllers:
         raise SystemFileError(f"{path}: controllers must list controller choices of the system")
@@ -851,6 +858,11 @@ def jobs_of(spec: SweepSpec) -> tuple[list[Job], list[dict], dict]:
     """Every run of the sweep (sample-major), the sampled values of each sample and the
     feasibility screen's verdict on each (sample, scenario)."""
     system = load_system(spec.system)
+    if spec.params is not None and spec.params not in system.parameter_sets:
+        known = ", ".join(sorted(system.parameter_sets)) or "none"
+        raise SystemFileError(
+            f"{spec.path}: params = {spec.params!r}: not a parameter set of {system.path} (known: {known})"
+        )
     rep = check(system)
     if rep.problems:
         raise HelicosimError(f"{system.path}: " + "; ".join(rep.problems[:3]))
