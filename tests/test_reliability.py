@@ -1046,6 +1046,21 @@ def test_a_sweep_name_that_names_nothing_is_refused_naming_the_spec_and_key(
     assert f"{spec}: {expected}" in capsys.readouterr().err
 
 
+def test_a_screens_numpy_numbers_are_kept_and_no_reason_is_an_empty_one(fmus, tmp_path, monkeypatch):
+    (tmp_path / "npscreen.py").write_text(
+        "import numpy as np\n"
+        "def screen(start, columns):\n"
+        "    return {'feasible': np.bool_(True), 'reason': None, 'a': np.float32(0.5), 'b': np.int64(3)}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }', samples=1)
+    spec.write_text(spec.read_text().replace("[vary]", '[feasibility]\nscreen = "npscreen:screen"\n\n[vary]'))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 0
+    table = pd.read_parquet(tmp_path / "o" / "sweep.parquet")
+    assert table["screen.a"].tolist() == [0.5, 0.5] and table["screen.b"].tolist() == [3.0, 3.0]
+    assert table["screen_reason"].tolist() == ["", ""]
+
+
 def test_sweep_listing_a_controller_twice_is_refused_at_load(tmp_path, capsys):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.0, 0.05] }', controllers='["astw", "astw"]')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2

@@ -783,15 +783,16 @@ def _screen_all(spec: SweepSpec, system: System, base: dict, values: list[dict])
                 raise HelicosimError(
                     f"{spec.screen.target}: must return a mapping with feasible = True/False (got {r!r:.200})"
                 )
+            reason = r.get("reason")
             out[(k, scen)] = {
                 "feasible": bool(r["feasible"]),
-                "reason": str(r.get("reason", "")),
+                "reason": "" if reason is None else str(reason),
                 **{
                     f"screen.{name}": float(x)
                     for name, x in r.items()
                     if name not in ("feasible", "reason")
-                    and isinstance(x, (int, float))
-                    and not isinstance(x, bool)
+                    and isinstance(x, (int, float, np.integer, np.floating))  # NumPy's numbers too
+                    and not isinstance(x, (bool, np.bool_))
                 },
             }
     return out
