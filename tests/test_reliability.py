@@ -1000,10 +1000,13 @@ def test_sweep_values_that_are_not_of_the_variables_type_are_refused_before_the_
         (("stop_time = 2.0", "stop_time = 999.0"), "stop_time = 999: the scenario tracking_gust ends at 200 s"),
         (("window = [0.0, 2.0]\n", ""), "the system's metric window (give window = [T0, T1] in the spec): span "
                                         "[80, 200] s lies outside the run [0, 2] s of tracking_gust"),
+        (('params = "paper"', 'params = "papr"'), "params = 'papr': not a parameter set of"),
+        (('["tracking_gust"]', '["trackng_gust"]'), "scenarios[0]: trackng_gust: no such scenario file"),
+        (('fmus = "native"', 'fmus = "nativ"'), "fmus = 'nativ': expected 'python' or 'native' or 'fmi3'"),
     ],
-    ids=["negative", "zero", "past-the-scenario", "system-window"],
+    ids=["negative", "zero", "past-the-scenario", "system-window", "params", "scenario", "fmus"],
 )  # fmt: skip
-def test_a_sweep_stop_time_or_window_no_run_can_meet_is_refused_naming_the_spec(
+def test_a_sweep_key_no_run_can_meet_or_naming_nothing_is_refused_naming_the_spec_and_key(
     fmus, tmp_path, capsys, edit, expected
 ):
     spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
@@ -1025,25 +1028,6 @@ def test_sweep_report_naming_a_metric_the_system_does_not_compute_is_refused(
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
     assert f"{spec}: report.{key}: the system computes no metric 'nope'" in capsys.readouterr().err
     assert not (tmp_path / "o" / "runs").exists()
-
-
-@pytest.mark.parametrize(
-    "edit, expected",
-    [
-        (('params = "paper"', 'params = "papr"'), "params = 'papr': not a parameter set of"),
-        (('["tracking_gust"]', '["trackng_gust"]'), "scenarios[0]: trackng_gust: no such scenario file"),
-        (('fmus = "native"', 'fmus = "nativ"'), "fmus = 'nativ': expected 'python' or 'native' or 'fmi3'"),
-    ],
-    ids=["params", "scenario", "fmus"],
-)
-def test_a_sweep_name_that_names_nothing_is_refused_naming_the_spec_and_key(
-    fmus, tmp_path, capsys, edit, expected
-):
-    spec = _sweep_spec(tmp_path, '"plant.tau_m" = { uniform = [0.01, 0.05] }')
-    assert edit[0] in spec.read_text()
-    spec.write_text(spec.read_text().replace(*edit))
-    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--jobs", "1"]) == 2
-    assert f"{spec}: {expected}" in capsys.readouterr().err
 
 
 def test_a_screens_numpy_numbers_are_kept_and_no_reason_is_an_empty_one(fmus, tmp_path, monkeypatch):
