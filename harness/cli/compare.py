@@ -65,7 +65,9 @@ def run(args, app: Composition) -> int:
     from helicosim.harness.exchange.ssp_export import export_ssp  # noqa: PLC0415 (lazy: start-up)
     from helicosim.harness.hosts.compare import compare, parse_tolerances, text  # noqa: PLC0415 (lazy: start-up)
 
-    asked = [m.strip() for m in (args.masters or DEFAULT_MASTERS).split(",") if m.strip()]
+    asked = [
+        m.strip() for m in (DEFAULT_MASTERS if args.masters is None else args.masters).split(",") if m.strip()
+    ]
     result = compare(
         args.csv,
         asked,
