@@ -125,3 +125,33 @@ def test_a_master_named_in_masters_that_cannot_run_fails_the_command(variant_fmu
     default = compare()
     assert default.returncode == 0, default.stderr
     assert "not run: it supports FMI 2.0 components only" in default.stdout
+
+
+def test_libcosim_gets_the_scenario_through_the_systems_linear_transformations(variant_fmus, tmp_path):
+    """An SSP's scenario connection with a factor and an offset: the harness applies them,
+    and so do the values libcosim's manipulator sets (it was flagged for the raw rows), while
+    fmpy's SSP master, which applies none, is still explained by its semantics."""
+    pytest.importorskip("libcosimpy")
+    import zipfile
+
+    from helicosim.harness.exchange.ssp_export import export_ssp
+    from helicosim.paths import default_system
+
+    ssp = export_ssp(default_system(), tmp_path / "loop.ssp")
+    scaled = tmp_path / "scaled.ssp"
+    plain = '<ssd:Connection startConnector="eps_ref" endElement="controller" endConnector="eps_ref" />'
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(scaled, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                assert plain in text
+                with_lt = plain.replace(
+                    " />", '><ssc:LinearTransformation factor="0.5" offset="0.1" /></ssd:Connection>'
+                )
+                data = text.replace(plain, with_lt).encode()
+            dst.writestr(item, data)
+    r = cmp.compare("tracking_gust", ["helicosim", "helicosim-jacobi", "libcosim", "fmpy-ssp"], system=scaled,
+                    stop_time=2.0, out=None, ssp_writer=export_ssp)  # fmt: skip
+    assert r["masters"]["libcosim"]["label"].startswith("explained: same semantics"), r["masters"]["libcosim"]
+    assert r["masters"]["fmpy-ssp"]["label"].startswith("explained:"), r["masters"]["fmpy-ssp"]

@@ -283,7 +283,7 @@ def _other_masters(ctx: _Context, masters: list[str], ssp_writer) -> tuple[dict,
             elif m == "libcosim" and converting:
                 notes[m] = f"not run: its connections convert no units ({converting[0]})"
             elif m == "libcosim":
-                runs[m] = _child("libcosim", spec, Path(tmp))
+                runs[m] = _child("libcosim", {**spec, "rows": spec["linked_rows"]}, Path(tmp))
             elif ssp_writer is None:
                 notes[m] = "not run: no SSP writer was given to write the system as SSP"
             else:
@@ -302,12 +302,13 @@ def _spec(ctx: _Context) -> dict:
         for c in sys_.scenario_inputs
         if f"scenario.{c}" in base.columns
     }
-    inputs = [
-        (ln.dst, ln.dst_var, col)
-        for col, lks in plan.scenario_links.items()
-        for ln in lks
-        if col in scen_cols
-    ]
+    links = [(col, ln) for col, lks in plan.scenario_links.items() for ln in lks if col in scen_cols]
+    inputs = [(ln.dst, ln.dst_var, col) for col, ln in links]
+    rows = base.data[: ctx.n, [scen_cols[col] for col, _ in links]]
+    linked = rows.copy()
+    for i, (_, ln) in enumerate(links):  # a scenario link's factor and offset, as the harness applies them
+        if (ln.gain, ln.offset) != (1.0, 0.0):
+            linked[:, i] = linked[:, i] * ln.gain + ln.offset
     observed = [c.split(".", 1) for c in ctx.columns]
     return {
         "step": sys_.step,
@@ -320,7 +321,8 @@ def _spec(ctx: _Context) -> dict:
         "start": [[c, vr[c][v].valueReference, vr[c][v].type, val] for (c, v), val in ctx.values.items()],
         "inputs": [[c, vr[c][v].valueReference] for c, v, _ in inputs],
         "columns": [col for _, _, col in inputs],
-        "rows": base.data[: ctx.n, [scen_cols[col] for _, _, col in inputs]].tolist(),
+        "rows": rows.tolist(),  # the scenario's (fmpy's SSP master applies no linear transformation)
+        "linked_rows": linked.tolist(),  # what each input gets (libcosim's override manipulator sets them)
         "observe": [[c, vr[c][v].valueReference] for c, v in observed],
         "observe_names": ctx.columns,
         "parameters": {f"{c}.{v}": val for (c, v), val in ctx.values.items()},
