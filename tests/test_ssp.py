@@ -442,3 +442,20 @@ def test_an_ssp_exported_again_keeps_its_metrics(variant_fmus, tmp_path):
     assert load_system(again).metrics == load_system(first).metrics
     runs = [harness.run("tracking_gust", system=s, stop_time=5.0, window=(0.0, 5.0)) for s in (first, again)]
     assert len(runs[0].metrics) > 10 and runs[1].metrics == runs[0].metrics
+
+
+def test_an_ssp_that_would_unpack_to_far_more_than_its_size_is_refused_before_unpacking(
+    variant_fmus, tmp_path, monkeypatch, capsys
+):
+    from helicosim.app import main
+
+    monkeypatch.setenv("HELICOSIM_CACHE_DIR", str(tmp_path / "cache"))
+    ssp = tmp_path / "sys.ssp"
+    assert main(["export-ssp", "--fmus", "native", "--out", str(ssp)]) == 0
+    with zipfile.ZipFile(ssp, "a", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("resources/zeros.bin", bytes(128 << 20))  # 128 MiB of zeros: about 130 KB packed
+    assert ssp.stat().st_size < (4 << 20)
+    assert main(["check", str(ssp)]) == 2
+    err = capsys.readouterr().err
+    assert f"{ssp}: its {ssp.stat().st_size} bytes unpack to" in err and "unpack it yourself" in err, err
+    assert not list((tmp_path / "cache" / "ssp").glob("*/resources/zeros.bin"))

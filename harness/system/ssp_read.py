@@ -371,6 +371,27 @@ def _inside(path: Path, ssd: Path, source: str, what: str) -> Path:
         ) from None
 
 
+#: the most an SSP archive may unpack to [bytes] (its FMUs and parameter sets; a larger one is
+#: given as its unpacked .ssd), and, above :data:`MAX_RATIO_FROM`, to this many times its size
+MAX_UNPACKED_BYTES = 1 << 30
+MAX_RATIO, MAX_RATIO_FROM = 100, 100 << 20
+
+
+def _check_unpacked_size(path: Path, total: int, size: int, where: Path) -> None:
+    """Refuse an archive whose members would fill the disk, exceed :data:`MAX_UNPACKED_BYTES`
+    or, beyond :data:`MAX_RATIO_FROM`, unpack to :data:`MAX_RATIO` times its own size (a
+    zip bomb: FMUs and parameter sets compress a few times), before anything is written."""
+    if total > MAX_UNPACKED_BYTES or (total > MAX_RATIO_FROM and total > MAX_RATIO * size):
+        raise SystemFileError(
+            f"{path}: its {size} bytes unpack to {total} (at most {MAX_UNPACKED_BYTES} bytes, and "
+            f"{MAX_RATIO} times the archive above {MAX_RATIO_FROM}): unpack it yourself and give its "
+            "SystemStructure.ssd"
+        )
+    free = shutil.disk_usage(where).free
+    if total > free:
+        raise SystemFileError(f"{path}: unpacks to {total} bytes, {free} are free in {where}")
+
+
 def _unpacked(path: Path) -> Path:
     """The folder of an .ssd, or the SSP archive extracted into the cache by its hash."""
     if path.suffix.lower() == ".ssd":
@@ -392,6 +413,9 @@ def _unpacked(path: Path) -> Path:
         try:
             try:
                 with zipfile.ZipFile(path) as z:
+                    _check_unpacked_size(
+                        path, sum(i.file_size for i in z.infolist()), len(data), folder.parent
+                    )
                     z.extractall(tmp)
             except (zipfile.BadZipFile, OSError) as exc:
                 raise SystemFileError(f"{path}: not an SSP archive: {exc}") from None
