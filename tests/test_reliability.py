@@ -161,6 +161,15 @@ def test_an_fmu_that_cannot_be_unpacked_is_an_input_error_leaving_nothing(varian
     assert list(own_tmp.iterdir()) == [] and not (tmp_path / "o").exists()
 
 
+def test_a_stepping_loop_that_is_neither_c_nor_python_is_refused(fmus, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("HELICOSIM_LOOP", "pyhton")
+    out = tmp_path / "o"
+    assert main(["run", str(_short(tmp_path)), "--window", "0", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "HELICOSIM_LOOP='pyhton': expected c or python" in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
 def test_a_lock_file_that_is_a_symbolic_link_is_refused_and_its_target_left_alone(fmus, tmp_path, capsys):
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from helicosim.errors import HelicosimError
 from helicosim.toolchain import cached_build
 
 log = logging.getLogger("helicosim")
@@ -141,8 +142,13 @@ def library() -> ctypes.CDLL | None:
     """The compiled loop, or None (the Python loop runs): compiled once per source version,
     compiler version and flags."""
     global _LIB
+    choice = os.environ.get("HELICOSIM_LOOP", "").lower()
+    if choice not in ("", "c", "python"):
+        raise HelicosimError(
+            f"HELICOSIM_LOOP={os.environ['HELICOSIM_LOOP']!r}: expected c or python (unset: c, where it compiles)"
+        )
     if _LIB is None:
-        if os.environ.get("HELICOSIM_LOOP", "").lower() == "python":
+        if choice == "python":
             return None
         try:
             path = compile()
