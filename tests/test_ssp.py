@@ -459,3 +459,31 @@ def test_an_ssp_that_would_unpack_to_far_more_than_its_size_is_refused_before_un
     err = capsys.readouterr().err
     assert f"{ssp}: its {ssp.stat().st_size} bytes unpack to" in err and "unpack it yourself" in err, err
     assert not list((tmp_path / "cache" / "ssp").glob("*/resources/zeros.bin"))
+
+
+def test_fmu_files_of_one_name_get_members_of_their_own_and_one_file_one_member(variant_fmus, tmp_path):
+    """Components b and c on two files named Heli3Dof.fmu, a component a on a file named
+    c_Heli3Dof.fmu (the name the second would take), d on the same file as b: three members,
+    each component's source its own file's."""
+    import shutil
+
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    shutil.copyfile(variant_fmus["native"]["plant"], tmp_path / "x" / "Heli3Dof.fmu")
+    shutil.copyfile(variant_fmus["fmi3"]["plant"], tmp_path / "y" / "Heli3Dof.fmu")
+    shutil.copyfile(variant_fmus["native"]["plant"], tmp_path / "c_Heli3Dof.fmu")
+    system = tmp_path / "s.toml"
+    system.write_text(
+        "step = 0.01\n"
+        '[components.a]\nfmu = "c_Heli3Dof.fmu"\n[components.b]\nfmu = "x/Heli3Dof.fmu"\n'
+        '[components.c]\nfmu = "y/Heli3Dof.fmu"\n[components.d]\nfmu = "x/Heli3Dof.fmu"\n'
+        '[scenario]\nVf = ["a.Vf"]\n'
+    )
+    ssp = export_ssp(system, tmp_path / "s.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        members = [n for n in z.namelist() if n.endswith(".fmu")]
+        assert len(members) == len(set(members)) == 3, members
+        for name, source in (("a", tmp_path / "c_Heli3Dof.fmu"), ("b", tmp_path / "x" / "Heli3Dof.fmu"),
+                             ("c", tmp_path / "y" / "Heli3Dof.fmu"), ("d", tmp_path / "x" / "Heli3Dof.fmu")):  # fmt: skip
+            comp = load_system(ssp).components[name]
+            assert Path(comp.fmu).read_bytes() == source.read_bytes(), name

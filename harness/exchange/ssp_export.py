@@ -177,8 +177,15 @@ def _elements(sys_el, system: System, plan, bound: str | None, used_units: set) 
     initial = _initial_inputs(system, plan, bound)
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
     sources: dict[str, str] = {}
+    by_file: dict[Path, str] = {}  # one member per FMU file, however many components it makes
     for comp_name, comp in system.components.items():
-        fname = comp.fmu.name if comp.fmu.name not in sources.values() else f"{comp_name}_{comp.fmu.name}"
+        fname = by_file.get(Path(comp.fmu).resolve())
+        if fname is None:
+            fname, k = comp.fmu.name, 1
+            while fname in by_file.values():  # another file of the same name: the component's own name
+                fname = f"{comp_name}_{comp.fmu.name}" if k == 1 else f"{comp_name}_{k}_{comp.fmu.name}"
+                k += 1
+            by_file[Path(comp.fmu).resolve()] = fname
         sources[comp_name] = fname
         start = {**comp.start, **initial.get(comp_name, {})}
         _component(elements, system, plan, comp_name, fname, start, used_units)
@@ -286,8 +293,9 @@ def export_ssp(
     def write(part: Path) -> None:
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="utf-8", xml_declaration=True))
-            for comp_name, comp in system.components.items():
-                z.write(comp.fmu, f"resources/{sources[comp_name]}")
+            for member in dict.fromkeys(sources.values()):  # each file once
+                comp = next(c for n, c in system.components.items() if sources[n] == member)
+                z.write(comp.fmu, f"resources/{member}")
             for pname, member in pset_files.items():
                 values = load_parameter_set(system, pname)
                 z.writestr(member, _ssv(pname, values, plan.types, plan.units))
