@@ -5,7 +5,6 @@ system (``--system`` / ``--fmus``) and its choices (``--choice GROUP=OPTION``, a
 from __future__ import annotations
 
 import argparse
-import re
 
 from helicosim.errors import HelicosimError
 from helicosim.harness.composition import Composition
@@ -21,9 +20,6 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionH
         if action.default in (None, []) or action.nargs == 0 or "default:" in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
-
-
-_WHOLE = re.compile(r"[+-]?[0-9]+")
 
 
 def decimal(text: str) -> float:

@@ -25,6 +25,14 @@ def is_decimal(text: str) -> bool:
     return _DECIMAL.fullmatch(text) is not None
 
 
+_WHOLE = re.compile(r"[+-]?[0-9]+")
+
+
+def is_whole(text: str) -> bool:
+    """Whether ``text`` is a whole number in the digits 0-9 (``int`` also reads ``1_000``)."""
+    return _WHOLE.fullmatch(text) is not None
+
+
 def how_to_write(text: str) -> str:
     """What to write instead of ``text``, a value that is not a decimal number, for an error message."""
     if any(c.isdigit() and not c.isascii() for c in text):

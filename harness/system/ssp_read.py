@@ -25,7 +25,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 import shutil
 import tempfile
 import zipfile
@@ -39,6 +38,7 @@ from fmpy.ssp import ssd as fssd
 from lxml import etree
 
 from helicosim.errors import HelicosimError, SystemFileError
+from helicosim.harness.fmi.numbers import is_decimal, is_whole
 from helicosim.harness.fmi.types import SSP_KINDS
 from helicosim.pathrule import inside
 from helicosim.paths import cache_dir
@@ -127,9 +127,9 @@ def parameter_values(pset: fssd.ParameterSet, where, prefix: str = "") -> dict[s
         if name in out:
             raise SystemFileError(f"{where}: parameter {name}: given twice")
         text = str(value).strip() if value is not None else ""
-        if kind == "Real" and _DOUBLE.fullmatch(text) and math.isfinite(float(text)):
+        if kind == "Real" and is_decimal(text) and math.isfinite(float(text)):
             out[name] = float(text)
-        elif kind in ("Integer", "Enumeration") and _INTEGER.fullmatch(text):
+        elif kind in ("Integer", "Enumeration") and is_whole(text):
             out[name] = int(text)
         elif kind == "Boolean" and text in ("true", "false", "1", "0"):
             out[name] = text in ("true", "1")
@@ -141,10 +141,6 @@ def parameter_values(pset: fssd.ParameterSet, where, prefix: str = "") -> dict[s
             )
             raise SystemFileError(f"{where}: parameter {name}: {value!r} is not a valid {kind} ({written})")
     return out
-
-
-#: xs:int as SSP writes it
-_INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
 def _connectors(el) -> list[fssd.Connector]:
@@ -317,17 +313,10 @@ def read_structure(path: Path, ssd: Path) -> fssd.SystemStructureDescription:
 
 def _seconds(path: Path, where: str, text: str) -> float:
     """An attribute's time [s], a finite decimal number (xs:double)."""
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        value = math.nan
-    if not math.isfinite(value) or not _DOUBLE.fullmatch(str(text).strip()):
+    written = str(text).strip()
+    if not (is_decimal(written) and math.isfinite(float(written))):
         raise SystemFileError(f"{path}: {where} = {text!r}: expected a finite number of seconds")
-    return value
-
-
-#: a number as xs:double writes it (what float also reads, less 1_000 and inf)
-_DOUBLE = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+    return float(written)
 
 
 # -- the object model onto the system model ----------------------------------------------------
