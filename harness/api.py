@@ -543,60 +543,34 @@ def run(
         system, scenario, choices, params, set_values, stop_time, window, scenario_scale, stream=stream
     )
     every = _output_every(output_interval, prep.system.step)
-    if out is None:
-        return _run(prep, None, stream, progress, window, measure, every, formats, choices, params,
-                    output_interval, raise_on_failure, wall0)  # fmt: skip
-    # Ctrl-C and SIGTERM outside the loop (which catches them itself) are held until the
-    # record is written whole: then InterruptedAfterRun
-    with lifeline.Finishing() as finishing:
-        target = outputs.prepare(Path(out), force)
-        result = _run(prep, target, stream, progress, window, measure, every, formats, choices, params,
-                      output_interval, False, wall0)  # fmt: skip
-    if finishing.interrupted:
+    # Ctrl-C and SIGTERM outside the loop (which catches them itself) are held while the
+    # output folder is prepared, measured and written: it is written whole, then InterruptedAfterRun
+    with lifeline.Finishing() if out is not None else contextlib.nullcontext() as finishing:
+        target = outputs.prepare(Path(out), force) if out is not None else None
+        rec, metrics = _simulate(prep, target, stream, progress, window, measure, every, formats)
+        warnings = _run_warnings(prep, rec)
+        manifest = _manifest(prep, rec, choices, params, warnings)
+        if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
+            manifest["output_interval"] = output_interval
+        if formats:  # the record's files beside results.csv (absent: results.csv alone)
+            manifest["record_files"] = [recorder.RECORD_FORMATS[k] for k in formats]
+        result = RunResult(
+            columns=rec.columns,
+            data=rec.data,
+            metrics=metrics,
+            manifest=manifest,
+            status=rec.status,
+            message=rec.message,
+            warnings=warnings,
+            text=rec.text,
+            streamed_rows=rec.rows if rec.sink is not None else None,
+        )
+        manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+        if target is not None:
+            outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units, every))
+            result.out = target.final
+    if finishing is not None and finishing.interrupted:
         raise InterruptedAfterRun(result)
-    if result.status in ("failed", "error") and raise_on_failure:
-        raise SimulationError(result.message + f" (partial results in {result.out})")
-    return result
-
-
-def _run(
-    prep: Prepared,
-    target,
-    stream: bool,
-    progress: bool,
-    window,
-    measure: bool,
-    every: int,
-    formats: tuple[str, ...],
-    choices,
-    params,
-    output_interval: float | None,
-    raise_on_failure: bool,
-    wall0: float,
-) -> RunResult:
-    """:func:`run` once prepared: simulate, measure, and write into ``target`` (None: no files)."""
-    rec, metrics = _simulate(prep, target, stream, progress, window, measure, every, formats)
-    warnings = _run_warnings(prep, rec)
-    manifest = _manifest(prep, rec, choices, params, warnings)
-    if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
-        manifest["output_interval"] = output_interval
-    if formats:  # the record's files beside results.csv (absent: results.csv alone)
-        manifest["record_files"] = [recorder.RECORD_FORMATS[k] for k in formats]
-    result = RunResult(
-        columns=rec.columns,
-        data=rec.data,
-        metrics=metrics,
-        manifest=manifest,
-        status=rec.status,
-        message=rec.message,
-        warnings=warnings,
-        text=rec.text,
-        streamed_rows=rec.rows if rec.sink is not None else None,
-    )
-    manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
-    if target is not None:
-        outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units, every))
-        result.out = target.final
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
