@@ -69,6 +69,18 @@ def python_library() -> Path | None:
     return Path(found) if found else None
 
 
+#: what reading a damaged archive member raises (a CRC or a stream that does not match)
+_DAMAGED = (zipfile.BadZipFile, OSError, EOFError, zlib.error)
+
+
+def _damaged(d: Diagnosis, hosts: tuple[str, ...], what: str) -> Diagnosis:
+    """The diagnosis of an archive that cannot be unpacked: no host loads it."""
+    d.say(what)
+    for h in hosts:
+        d.loads[h], d.advice[h] = False, ["the archive is damaged: build or download the FMU again"]
+    return d
+
+
 def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
     fmu = Path(fmu)
     d = Diagnosis(fmu)
@@ -114,11 +126,8 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
         return d
     try:
         data = archive.read(member)
-    except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:  # a damaged member
-        d.say(f"binary {member}: cannot be unpacked ({exc})")
-        for h in hosts:
-            d.loads[h], d.advice[h] = False, ["the archive is damaged: build or download the FMU again"]
-        return d
+    except _DAMAGED as exc:  # a damaged member
+        return _damaged(d, hosts, f"binary {member}: cannot be unpacked ({exc})")
     py_symbols = _describe_binary(d, member, data)
     front = re.search(rb"libpython3\.\d+\.so[.\d]*", data)
     pylib = python_library()
@@ -129,11 +138,8 @@ def diagnose(fmu: str | Path, hosts: tuple[str, ...] = HOSTS) -> Diagnosis:
         unzipped = Path(tmp) / "fmu"  # the trial's own files (the fmpy trial's archive) beside it
         try:
             archive.extractall(unzipped)
-        except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as exc:
-            d.say(f"the archive cannot be unpacked ({exc})")
-            for h in hosts:
-                d.loads[h], d.advice[h] = False, ["the archive is damaged: build or download the FMU again"]
-            return d
+        except _DAMAGED as exc:
+            return _damaged(d, hosts, f"the archive cannot be unpacked ({exc})")
         for host in hosts:
             ok, stages = _trial(host, unzipped, md, member, fmi3)
             d.say(f"trial ({host}, child process): {stages}")
