@@ -548,24 +548,8 @@ def run(
     with lifeline.Finishing() if out is not None else contextlib.nullcontext() as finishing:
         target = outputs.prepare(Path(out), force) if out is not None else None
         rec, metrics = _simulate(prep, target, stream, progress, window, measure, every, formats)
-        warnings = _run_warnings(prep, rec)
-        manifest = _manifest(prep, rec, choices, params, warnings)
-        if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
-            manifest["output_interval"] = output_interval
-        if formats:  # the record's files beside results.csv (absent: results.csv alone)
-            manifest["record_files"] = [recorder.RECORD_FORMATS[k] for k in formats]
-        result = RunResult(
-            columns=rec.columns,
-            data=rec.data,
-            metrics=metrics,
-            manifest=manifest,
-            status=rec.status,
-            message=rec.message,
-            warnings=warnings,
-            text=rec.text,
-            streamed_rows=rec.rows if rec.sink is not None else None,
-        )
-        manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
+        result = _result(prep, rec, metrics, choices, params, output_interval, formats)
+        result.manifest["wall_time_s"] = round(time.perf_counter() - wall0, 3)
         if target is not None:
             outputs.commit(target, lambda folder: write_results(result, folder, formats, rec.units, every))
             result.out = target.final
@@ -574,6 +558,29 @@ def run(
     if rec.status in ("failed", "error") and raise_on_failure:
         raise SimulationError(rec.message + (f" (partial results in {result.out})" if result.out else ""))
     return result
+
+
+def _result(
+    prep: Prepared, rec: RunRecord, metrics: dict, choices, params, output_interval, formats
+) -> RunResult:
+    """The run's result, its manifest saying how it was run and what it wrote."""
+    warnings = _run_warnings(prep, rec)
+    manifest = _manifest(prep, rec, choices, params, warnings)
+    if output_interval is not None:  # results.csv holds every n-th row (absent: every row)
+        manifest["output_interval"] = output_interval
+    if formats:  # the record's files beside results.csv (absent: results.csv alone)
+        manifest["record_files"] = [recorder.RECORD_FORMATS[k] for k in formats]
+    return RunResult(
+        columns=rec.columns,
+        data=rec.data,
+        metrics=metrics,
+        manifest=manifest,
+        status=rec.status,
+        message=rec.message,
+        warnings=warnings,
+        text=rec.text,
+        streamed_rows=rec.rows if rec.sink is not None else None,
+    )
 
 
 def _record_formats(formats, out) -> tuple[str, ...]:
