@@ -89,7 +89,7 @@ def _without_savings(job, bundle) -> float:
         instances.ENABLED = True
         filehash.PERSISTENT = True
         instances.free_all()
-        unpacked._remove_all()
+        unpacked.remove_free()
         for d, before in zip(_KEPT_STATE, kept, strict=True):
             d.clear()
             d.update(before)
